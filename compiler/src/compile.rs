@@ -1,0 +1,335 @@
+//! Step two of the paper: CNF to DNNF by conditioning on separators (*CNF to DNNF*).
+//!
+//! The compiler walks the dtree with a partial assignment α of the variables conditioned
+//! on so far, and implements the paper's two equations:
+//!
+//! ```text
+//! dnnf(N, α)    = ⋁_{β ∈ instances(N.Sep, α)} ( β ∧ ⋀_{c ∈ N.kids} dnnf(c, α ∧ β) )
+//! dnnf(disj, α) = True                           if α ⇒ disj
+//!               = ⋁ { β ∈ disj : α ⇏ ¬β }         if some literal survives α
+//!               = False                          otherwise
+//! ```
+//!
+//! with the two optimisations the paper takes from Darwiche (2002):
+//!
+//! * **caching** — `dnnf(N, α)` depends on α only through N's *context*, so results are
+//!   cached per dtree node under the context's values;
+//! * **node merging** — every node goes through the [`DnnfBuilder`]'s unique table.
+//!
+//! Two refinements do not change the result. An instance β that falsifies some clause
+//! below N would compile to False, so the instance enumeration assigns the separator one
+//! variable at a time and abandons a prefix as soon as a clause below N has every literal
+//! false; and a False left child skips the right one.
+//!
+//! **Leaf omission** (paper, end of *Evaluating DNNF*): literals that the evaluator always
+//! prices at zero — an action that is *not* taken, and any state at an intermediate level
+//! 1..n−1 — are compiled as True. Every node then computes the same cost for every query,
+//! the drill-down picks the same actions, and the structure shrinks (by ~25 % in the
+//! paper). `keep_zero_leaves` turns this off and yields a DNNF equivalent to the CNF.
+
+use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
+use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions, DtreeWidth};
+use crate::encode::{Encoding, Lit, VarKind, FALSE};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rustc_hash::FxHashMap as HashMap;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+const UNASSIGNED: u16 = u16::MAX;
+
+/// How to choose among candidate dtrees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Selection {
+    /// Compile every candidate and keep the smallest DNNF (nodes + edges). The default:
+    /// width bounds do not predict the compiled size well (docs/design.md).
+    #[default]
+    Size,
+    /// Compile only the candidate with the fewest separator instances at its widest node.
+    Width,
+}
+
+/// Everything that shapes a compilation.
+#[derive(Clone, Debug)]
+pub struct CompileOptions {
+    pub keep_zero_leaves: bool,
+    /// How many dtrees to build; the best is kept by `selection`.
+    pub tries: usize,
+    pub selection: Selection,
+    pub seed: u64,
+    pub dtree: DtreeOptions,
+}
+
+impl Default for CompileOptions {
+    fn default() -> Self {
+        CompileOptions {
+            keep_zero_leaves: false,
+            tries: 4,
+            selection: Selection::Size,
+            seed: 0,
+            dtree: DtreeOptions::default(),
+        }
+    }
+}
+
+/// Counts from one compilation (SPEC §4).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompileStats {
+    pub nodes: usize,
+    pub edges: usize,
+    pub clauses: usize,
+    pub cnf_vars: usize,
+    pub max_separator: usize,
+    pub max_context: usize,
+    pub log2_max_instances: u32,
+    /// Context-cache entries made while compiling the kept dtree.
+    pub cache_entries: usize,
+    /// Nodes the builder made, reachable or not, for the kept dtree.
+    pub nodes_made: usize,
+    pub tries: usize,
+    /// Which try was kept, from 0.
+    pub chosen_try: usize,
+    pub compile_ms: f64,
+}
+
+/// A compiled DNNF with the dtree it came from.
+#[derive(Clone, Debug)]
+pub struct Compiled {
+    pub dnnf: Dnnf,
+    pub dtree: Dtree,
+    pub stats: CompileStats,
+}
+
+/// Should literal `l` be compiled as True under leaf omission?
+pub fn omitted(enc: &Encoding, l: Lit) -> bool {
+    match enc.kind(l.var) {
+        VarKind::Action { .. } => l.value == FALSE,
+        VarKind::State { level, .. } => level > 0 && level < enc.levels,
+    }
+}
+
+/// Build `opts.tries` dtrees and compile the best one.
+pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
+    let start = Instant::now();
+    let mut rng = StdRng::seed_from_u64(opts.seed);
+    let tries = opts.tries.max(1);
+    let trees: Vec<Dtree> = (0..tries)
+        .map(|_| Dtree::build(enc, &opts.dtree, &mut rng))
+        .collect();
+    let candidates: Vec<usize> = match opts.selection {
+        Selection::Size => (0..tries).collect(),
+        Selection::Width => {
+            let key = |t: &Dtree| {
+                let w: DtreeWidth = t.width(enc);
+                (w.log2_max_instances, w.max_context)
+            };
+            vec![(0..tries).min_by_key(|&i| key(&trees[i])).unwrap()]
+        }
+    };
+    // Candidates are independent: compile them on every core, then keep the smallest
+    // (nodes + edges; the earliest on ties, so the result does not depend on threads).
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(candidates.len());
+    let mut results: Vec<(usize, Dnnf, usize, usize)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let (trees, candidates) = (&trees, &candidates);
+                scope.spawn(move || {
+                    candidates
+                        .iter()
+                        .skip(t)
+                        .step_by(threads)
+                        .map(|&i| {
+                            let (dnnf, cache, made) =
+                                compile_dtree(enc, &trees[i], opts.keep_zero_leaves);
+                            (i, dnnf, cache, made)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("compile thread"))
+            .collect()
+    });
+    results.sort_by_key(|(i, d, _, _)| (d.node_count() + d.edge_count(), *i));
+    let best = results.into_iter().next();
+    let (chosen, dnnf, cache_entries, nodes_made) = best.unwrap();
+    let dtree = trees.into_iter().nth(chosen).unwrap();
+    let w = dtree.width(enc);
+    let stats = CompileStats {
+        nodes: dnnf.node_count(),
+        edges: dnnf.edge_count(),
+        clauses: enc.clauses.len(),
+        cnf_vars: enc.num_vars(),
+        max_separator: w.max_separator,
+        max_context: w.max_context,
+        log2_max_instances: w.log2_max_instances,
+        cache_entries,
+        nodes_made,
+        tries,
+        chosen_try: chosen,
+        compile_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Compiled { dnnf, dtree, stats }
+}
+
+/// Compile one dtree. Returns the DNNF, the number of cache entries and of nodes made.
+pub fn compile_dtree(
+    enc: &Encoding,
+    dtree: &Dtree,
+    keep_zero_leaves: bool,
+) -> (Dnnf, usize, usize) {
+    let mut c = Conditioner::new(enc, dtree, keep_zero_leaves);
+    let root = if dtree.is_empty() {
+        DnnfBuilder::TRUE
+    } else {
+        c.node(dtree.root)
+    };
+    let entries = c.cache.iter().map(|m| m.len()).sum();
+    let made = c.builder.made();
+    (c.builder.finish(root), entries, made)
+}
+
+/// The recursive conditioning state of one compilation.
+pub(crate) struct Conditioner<'a> {
+    enc: &'a Encoding,
+    dtree: &'a Dtree,
+    keep_zero_leaves: bool,
+    /// α: the value of every variable conditioned on so far, or [`UNASSIGNED`].
+    alpha: Vec<u16>,
+    /// For every variable, the leaf positions of the clauses that mention it, ascending.
+    occurrences: Vec<Vec<u32>>,
+    pub(crate) builder: DnnfBuilder,
+    pub(crate) cache: Vec<HashMap<Box<[u16]>, NodeId>>,
+    /// Scratch for cache keys, so a lookup allocates only on a miss.
+    key: Vec<u16>,
+}
+
+impl<'a> Conditioner<'a> {
+    pub(crate) fn new(enc: &'a Encoding, dtree: &'a Dtree, keep_zero_leaves: bool) -> Self {
+        let mut occurrences = vec![Vec::new(); enc.num_vars()];
+        for (pos, &c) in dtree.leaf_order.iter().enumerate() {
+            for l in &enc.clauses[c as usize] {
+                let occ: &mut Vec<u32> = &mut occurrences[l.var as usize];
+                if occ.last() != Some(&(pos as u32)) {
+                    occ.push(pos as u32);
+                }
+            }
+        }
+        Conditioner {
+            enc,
+            dtree,
+            keep_zero_leaves,
+            alpha: vec![UNASSIGNED; enc.num_vars()],
+            occurrences,
+            builder: DnnfBuilder::new(),
+            cache: vec![HashMap::default(); dtree.nodes.len()],
+            key: Vec::new(),
+        }
+    }
+
+    fn lit(&mut self, l: Lit) -> NodeId {
+        if !self.keep_zero_leaves && omitted(self.enc, l) {
+            DnnfBuilder::TRUE
+        } else {
+            self.builder.lit(l)
+        }
+    }
+
+    /// `dnnf(N, α)`.
+    pub(crate) fn node(&mut self, n: DtreeId) -> NodeId {
+        let node = &self.dtree.nodes[n];
+        match node.kind {
+            DtreeKind::Leaf { clause } => self.leaf(clause),
+            DtreeKind::Internal { left, right } => {
+                self.key.clear();
+                self.key
+                    .extend(node.context.iter().map(|&x| self.alpha[x as usize]));
+                if let Some(&hit) = self.cache[n].get(self.key.as_slice()) {
+                    return hit;
+                }
+                let key: Box<[u16]> = self.key.as_slice().into();
+                let mut lits = Vec::with_capacity(node.separator.len() + 2);
+                let mut disjuncts = Vec::new();
+                self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
+                let result = self.builder.or(&disjuncts);
+                self.cache[n].insert(key, result);
+                result
+            }
+        }
+    }
+
+    /// Enumerate the separator instances of node `n` from its `k`-th variable on.
+    fn instances(
+        &mut self,
+        n: DtreeId,
+        k: usize,
+        left: DtreeId,
+        right: DtreeId,
+        lits: &mut Vec<NodeId>,
+        disjuncts: &mut Vec<NodeId>,
+    ) {
+        let sep = &self.dtree.nodes[n].separator;
+        if k == sep.len() {
+            let l = self.node(left);
+            if l == DnnfBuilder::FALSE {
+                return;
+            }
+            let r = self.node(right);
+            if r == DnnfBuilder::FALSE {
+                return;
+            }
+            let mark = lits.len();
+            lits.push(l);
+            lits.push(r);
+            disjuncts.push(self.builder.and(lits));
+            lits.truncate(mark);
+            return;
+        }
+        let x = sep[k];
+        for value in 0..self.enc.domain_sizes[x as usize] {
+            self.alpha[x as usize] = value;
+            if !self.falsifies_below(n, x) {
+                let l = self.lit(Lit { var: x, value });
+                lits.push(l);
+                self.instances(n, k + 1, left, right, lits, disjuncts);
+                lits.pop();
+            }
+        }
+        self.alpha[x as usize] = UNASSIGNED;
+    }
+
+    /// Does α falsify a clause below `n` that mentions the just-assigned `x`?
+    fn falsifies_below(&self, n: DtreeId, x: u32) -> bool {
+        let range = &self.dtree.nodes[n].leaves;
+        let occ = &self.occurrences[x as usize];
+        let from = occ.partition_point(|&p| p < range.start);
+        occ[from..]
+            .iter()
+            .take_while(|&&p| p < range.end)
+            .any(|&p| {
+                let clause = &self.enc.clauses[self.dtree.leaf_order[p as usize] as usize];
+                clause.iter().all(|l| {
+                    let a = self.alpha[l.var as usize];
+                    a != UNASSIGNED && a != l.value
+                })
+            })
+    }
+
+    /// `dnnf(disj, α)`.
+    fn leaf(&mut self, clause: u32) -> NodeId {
+        let mut rest = Vec::new();
+        for &l in &self.enc.clauses[clause as usize] {
+            match self.alpha[l.var as usize] {
+                UNASSIGNED => rest.push(l),
+                v if v == l.value => return DnnfBuilder::TRUE,
+                _ => {}
+            }
+        }
+        let kids: Vec<NodeId> = rest.into_iter().map(|l| self.lit(l)).collect();
+        self.builder.or(&kids)
+    }
+}

@@ -1,0 +1,629 @@
+//! The `.dom` domain language (SPEC §1): S-expressions in the paper's own notation.
+//!
+//! The paper writes its two-operator example as
+//! `(make-op :name do[a->b] :prec (at=a) :post (at=b))`; that text parses verbatim. Parsing
+//! runs in two steps: a reader turns the text into S-expressions that remember where each
+//! token began, then the forms are checked and resolved into a [`Domain`]. Declarations
+//! (`make-var`) may come after the operators that use them, so variables are resolved only
+//! once every form has been read.
+
+use crate::domain::{AgentId, Assignment, Domain, Operator, ValueId, Variable};
+use crate::error::{DomainError, Pos};
+use std::collections::HashMap;
+
+/// A token tree with the position of its first character.
+#[derive(Clone, Debug)]
+enum Sexp {
+    Symbol(String, Pos),
+    List(Vec<Sexp>, Pos),
+}
+
+impl Sexp {
+    fn pos(&self) -> Pos {
+        match self {
+            Sexp::Symbol(_, p) | Sexp::List(_, p) => *p,
+        }
+    }
+}
+
+struct Reader<'a> {
+    file: &'a str,
+    chars: std::iter::Peekable<std::str::Chars<'a>>,
+    pos: Pos,
+}
+
+impl<'a> Reader<'a> {
+    fn err(&self, pos: Pos, message: impl Into<String>) -> DomainError {
+        DomainError {
+            file: self.file.to_string(),
+            pos,
+            message: message.into(),
+        }
+    }
+
+    fn bump(&mut self) -> Option<char> {
+        let c = self.chars.next()?;
+        if c == '\n' {
+            self.pos.line += 1;
+            self.pos.col = 1;
+        } else {
+            self.pos.col += 1;
+        }
+        Some(c)
+    }
+
+    /// Skip white space and `;` comments.
+    fn skip_blank(&mut self) {
+        while let Some(&c) = self.chars.peek() {
+            if c == ';' {
+                while let Some(&c) = self.chars.peek() {
+                    if c == '\n' {
+                        break;
+                    }
+                    self.bump();
+                }
+            } else if c.is_whitespace() {
+                self.bump();
+            } else {
+                break;
+            }
+        }
+    }
+
+    /// Read every top-level expression.
+    fn read_all(&mut self) -> Result<Vec<Sexp>, DomainError> {
+        let mut forms = Vec::new();
+        // Open lists: their items so far and where they opened.
+        let mut stack: Vec<(Vec<Sexp>, Pos)> = Vec::new();
+        loop {
+            self.skip_blank();
+            let start = self.pos;
+            let Some(&c) = self.chars.peek() else {
+                break;
+            };
+            let item = match c {
+                '(' => {
+                    self.bump();
+                    stack.push((Vec::new(), start));
+                    continue;
+                }
+                ')' => {
+                    self.bump();
+                    let Some((items, open)) = stack.pop() else {
+                        return Err(self.err(start, "unexpected ')' with no matching '('"));
+                    };
+                    Sexp::List(items, open)
+                }
+                _ => {
+                    let mut s = String::new();
+                    while let Some(&c) = self.chars.peek() {
+                        if c.is_whitespace() || c == '(' || c == ')' || c == ';' {
+                            break;
+                        }
+                        s.push(c);
+                        self.bump();
+                    }
+                    Sexp::Symbol(s, start)
+                }
+            };
+            match stack.last_mut() {
+                Some((items, _)) => items.push(item),
+                None => forms.push(item),
+            }
+        }
+        if let Some((_, open)) = stack.last() {
+            return Err(self.err(*open, "unbalanced parentheses: this '(' is never closed"));
+        }
+        Ok(forms)
+    }
+}
+
+/// A literal as written, before variables are resolved.
+struct RawLit {
+    var: String,
+    value: String,
+    pos: Pos,
+}
+
+struct RawVar {
+    name: String,
+    values: Vec<(String, Pos)>,
+    agent: Option<(String, Pos)>,
+    pos: Pos,
+}
+
+struct RawOp {
+    name: String,
+    prec: Vec<RawLit>,
+    post: Vec<RawLit>,
+    post_pos: Option<Pos>,
+    cost: u64,
+    agent: Option<(String, Pos)>,
+    pos: Pos,
+}
+
+struct Parser<'a> {
+    file: &'a str,
+}
+
+impl Parser<'_> {
+    fn err(&self, pos: Pos, message: impl Into<String>) -> DomainError {
+        DomainError {
+            file: self.file.to_string(),
+            pos,
+            message: message.into(),
+        }
+    }
+
+    fn symbol<'s>(&self, s: &'s Sexp, what: &str) -> Result<&'s str, DomainError> {
+        match s {
+            Sexp::Symbol(t, _) => Ok(t),
+            Sexp::List(_, p) => Err(self.err(*p, format!("expected {what}, found a list"))),
+        }
+    }
+
+    fn list<'s>(&self, s: &'s Sexp, what: &str) -> Result<&'s [Sexp], DomainError> {
+        match s {
+            Sexp::List(items, _) => Ok(items),
+            Sexp::Symbol(t, p) => {
+                Err(self.err(*p, format!("expected {what} in parentheses, found '{t}'")))
+            }
+        }
+    }
+
+    /// Split `(:key value :key value ...)` after the head; each key at most once.
+    fn keywords<'s>(
+        &self,
+        form: &str,
+        items: &'s [Sexp],
+        allowed: &[&str],
+    ) -> Result<HashMap<&'s str, (&'s Sexp, Pos)>, DomainError> {
+        let mut out = HashMap::new();
+        let mut i = 0;
+        while i < items.len() {
+            let key = self.symbol(&items[i], "a keyword")?;
+            let kpos = items[i].pos();
+            if !key.starts_with(':') {
+                return Err(self.err(kpos, format!("expected a keyword in {form}, found '{key}'")));
+            }
+            if !allowed.contains(&key) {
+                return Err(self.err(
+                    kpos,
+                    format!(
+                        "unknown keyword '{key}' in {form} (expected one of {})",
+                        allowed.join(" ")
+                    ),
+                ));
+            }
+            let Some(value) = items.get(i + 1) else {
+                return Err(self.err(kpos, format!("keyword '{key}' has no value")));
+            };
+            if out.insert(key, (value, kpos)).is_some() {
+                return Err(self.err(kpos, format!("keyword '{key}' given twice in {form}")));
+            }
+            i += 2;
+        }
+        Ok(out)
+    }
+
+    fn name(
+        &self,
+        kw: &HashMap<&str, (&Sexp, Pos)>,
+        form: &str,
+        pos: Pos,
+    ) -> Result<String, DomainError> {
+        match kw.get(":name") {
+            Some((s, _)) => Ok(self.symbol(s, "a name")?.to_string()),
+            None => Err(self.err(pos, format!("{form} needs :name"))),
+        }
+    }
+
+    fn agent(
+        &self,
+        kw: &HashMap<&str, (&Sexp, Pos)>,
+    ) -> Result<Option<(String, Pos)>, DomainError> {
+        kw.get(":agent")
+            .map(|(s, _)| Ok((self.symbol(s, "an agent name")?.to_string(), s.pos())))
+            .transpose()
+    }
+
+    fn literals(&self, s: &Sexp, key: &str) -> Result<Vec<RawLit>, DomainError> {
+        let mut out: Vec<RawLit> = Vec::new();
+        for item in self.list(s, &format!("the literals of {key}"))? {
+            let text = self.symbol(item, "a literal V=C")?;
+            let pos = item.pos();
+            let Some((var, value)) = text.split_once('=') else {
+                return Err(self.err(pos, format!("literal '{text}' has no '=' (write V=C)")));
+            };
+            if var.is_empty() || value.is_empty() {
+                return Err(self.err(
+                    pos,
+                    format!("literal '{text}' needs a variable and a value"),
+                ));
+            }
+            if out.iter().any(|l| l.var == var) {
+                return Err(self.err(pos, format!("variable '{var}' appears twice in {key}")));
+            }
+            out.push(RawLit {
+                var: var.to_string(),
+                value: value.to_string(),
+                pos,
+            });
+        }
+        Ok(out)
+    }
+
+    fn make_var(&self, items: &[Sexp], pos: Pos) -> Result<RawVar, DomainError> {
+        let kw = self.keywords("make-var", items, &[":name", ":values", ":agent"])?;
+        let name = self.name(&kw, "make-var", pos)?;
+        let Some((vals, vpos)) = kw.get(":values") else {
+            return Err(self.err(pos, format!("make-var '{name}' needs :values")));
+        };
+        let mut values: Vec<(String, Pos)> = Vec::new();
+        for v in self.list(vals, "the values")? {
+            let c = self.symbol(v, "a value")?;
+            if values.iter().any(|(d, _)| d == c) {
+                return Err(self.err(v.pos(), format!("value '{c}' listed twice for '{name}'")));
+            }
+            if c.contains('=') {
+                return Err(self.err(v.pos(), format!("value '{c}' may not contain '='")));
+            }
+            values.push((c.to_string(), v.pos()));
+        }
+        if values.is_empty() {
+            return Err(self.err(*vpos, format!("variable '{name}' needs at least one value")));
+        }
+        if values.len() > ValueId::MAX as usize {
+            return Err(self.err(*vpos, format!("variable '{name}' has too many values")));
+        }
+        Ok(RawVar {
+            name,
+            values,
+            agent: self.agent(&kw)?,
+            pos,
+        })
+    }
+
+    fn make_op(&self, items: &[Sexp], pos: Pos) -> Result<RawOp, DomainError> {
+        let kw = self.keywords(
+            "make-op",
+            items,
+            &[":name", ":prec", ":post", ":cost", ":agent"],
+        )?;
+        let name = self.name(&kw, "make-op", pos)?;
+        let prec = match kw.get(":prec") {
+            Some((s, _)) => self.literals(s, ":prec")?,
+            None => Vec::new(),
+        };
+        let (post, post_pos) = match kw.get(":post") {
+            Some((s, p)) => (self.literals(s, ":post")?, Some(*p)),
+            None => (Vec::new(), None),
+        };
+        if post.is_empty() {
+            let at = post_pos.unwrap_or(pos);
+            return Err(self.err(at, format!("operator '{name}' needs a non-empty :post")));
+        }
+        let cost = match kw.get(":cost") {
+            Some((s, _)) => {
+                let t = self.symbol(s, "a cost")?;
+                t.parse::<u64>()
+                    .map_err(|_| self.err(s.pos(), format!("cost '{t}' is not an integer >= 0")))?
+            }
+            None => 1,
+        };
+        Ok(RawOp {
+            name,
+            prec,
+            post,
+            post_pos,
+            cost,
+            agent: self.agent(&kw)?,
+            pos,
+        })
+    }
+}
+
+/// Parse a domain file's text. `file` names it in error messages.
+pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
+    let mut reader = Reader {
+        file,
+        chars: text.chars().peekable(),
+        pos: Pos { line: 1, col: 1 },
+    };
+    let forms = reader.read_all()?;
+    let p = Parser { file };
+
+    let mut name: Option<(String, Pos)> = None;
+    let mut raw_vars: Vec<RawVar> = Vec::new();
+    let mut raw_ops: Vec<RawOp> = Vec::new();
+    for form in &forms {
+        let items = p.list(form, "a top-level form")?;
+        let Some(head) = items.first() else {
+            return Err(p.err(form.pos(), "empty form '()'"));
+        };
+        let head_name = p.symbol(head, "a form name")?;
+        let rest = &items[1..];
+        match head_name {
+            "domain" => {
+                if let Some((_, first)) = &name {
+                    return Err(p.err(
+                        form.pos(),
+                        format!("(domain ...) given twice (first at {first})"),
+                    ));
+                }
+                let [n] = rest else {
+                    return Err(p.err(form.pos(), "expected (domain NAME)"));
+                };
+                name = Some((p.symbol(n, "a domain name")?.to_string(), form.pos()));
+            }
+            "make-var" => {
+                let v = p.make_var(rest, form.pos())?;
+                if let Some(prev) = raw_vars.iter().find(|w| w.name == v.name) {
+                    return Err(p.err(
+                        v.pos,
+                        format!(
+                            "variable '{}' declared twice (first at {})",
+                            v.name, prev.pos
+                        ),
+                    ));
+                }
+                raw_vars.push(v);
+            }
+            "make-op" => {
+                let o = p.make_op(rest, form.pos())?;
+                if let Some(prev) = raw_ops.iter().find(|w| w.name == o.name) {
+                    return Err(p.err(
+                        o.pos,
+                        format!(
+                            "operator '{}' defined twice (first at {})",
+                            o.name, prev.pos
+                        ),
+                    ));
+                }
+                raw_ops.push(o);
+            }
+            other => {
+                return Err(p.err(
+                    head.pos(),
+                    format!("unknown form '{other}' (expected domain, make-var or make-op)"),
+                ))
+            }
+        }
+    }
+    resolve(&p, name.map(|(n, _)| n), raw_vars, raw_ops)
+}
+
+/// Turn the raw forms into a [`Domain`]: assign value indices, infer undeclared variables'
+/// values in order of first mention, and settle ownership.
+fn resolve(
+    p: &Parser<'_>,
+    name: Option<String>,
+    raw_vars: Vec<RawVar>,
+    raw_ops: Vec<RawOp>,
+) -> Result<Domain, DomainError> {
+    let mut agents: Vec<String> = Vec::new();
+    let mut agent_id = |a: &str| -> AgentId {
+        match agents.iter().position(|b| b == a) {
+            Some(i) => i,
+            None => {
+                agents.push(a.to_string());
+                agents.len() - 1
+            }
+        }
+    };
+
+    let mut variables: Vec<Variable> = Vec::new();
+    let mut declared: Vec<bool> = Vec::new();
+    let mut index: HashMap<String, usize> = HashMap::new();
+    for v in &raw_vars {
+        index.insert(v.name.clone(), variables.len());
+        variables.push(Variable {
+            name: v.name.clone(),
+            values: v.values.iter().map(|(c, _)| c.clone()).collect(),
+            agent: v.agent.as_ref().map(|(a, _)| agent_id(a)),
+        });
+        declared.push(true);
+    }
+    // Undeclared variables take their values from the operators, in order of first mention.
+    for o in &raw_ops {
+        for l in o.prec.iter().chain(&o.post) {
+            let id = *index.entry(l.var.clone()).or_insert_with(|| {
+                variables.push(Variable {
+                    name: l.var.clone(),
+                    values: Vec::new(),
+                    agent: None,
+                });
+                declared.push(false);
+                variables.len() - 1
+            });
+            let var = &mut variables[id];
+            if !var.values.contains(&l.value) {
+                if declared[id] {
+                    return Err(p.err(
+                        l.pos,
+                        format!(
+                            "value '{}' is not declared for variable '{}' (declared: {})",
+                            l.value,
+                            l.var,
+                            var.values.join(" ")
+                        ),
+                    ));
+                }
+                if var.values.len() == ValueId::MAX as usize {
+                    return Err(p.err(l.pos, format!("variable '{}' has too many values", l.var)));
+                }
+                var.values.push(l.value.clone());
+            }
+        }
+    }
+
+    let lit = |l: &RawLit, variables: &[Variable]| -> Assignment {
+        let var = index[&l.var];
+        let value = variables[var]
+            .values
+            .iter()
+            .position(|c| *c == l.value)
+            .unwrap();
+        Assignment {
+            var,
+            value: value as ValueId,
+        }
+    };
+    let mut operators = Vec::new();
+    for o in &raw_ops {
+        let mut prec: Vec<Assignment> = o.prec.iter().map(|l| lit(l, &variables)).collect();
+        let mut post: Vec<Assignment> = o.post.iter().map(|l| lit(l, &variables)).collect();
+        prec.sort();
+        post.sort();
+        operators.push(Operator {
+            name: o.name.clone(),
+            prec,
+            post,
+            cost: o.cost,
+            agent: o.agent.as_ref().map(|(a, _)| agent_id(a)),
+        });
+    }
+
+    // Ownership. An operator without :agent belongs to the owner of the variables it
+    // writes when they all have one (SPEC §1); a variable without :agent belongs to the
+    // agent of the operators that write it when there is exactly one.
+    let any_agent = !agents.is_empty();
+    if any_agent {
+        for (o, raw) in operators.iter_mut().zip(&raw_ops) {
+            if o.agent.is_some() {
+                continue;
+            }
+            let owners: Vec<Option<AgentId>> =
+                o.post.iter().map(|a| variables[a.var].agent).collect();
+            match owners.first() {
+                Some(Some(a)) if owners.iter().all(|b| *b == Some(*a)) => o.agent = Some(*a),
+                _ => {
+                    let at = raw.post_pos.unwrap_or(raw.pos);
+                    return Err(p.err(
+                        at,
+                        format!(
+                            "operator '{}' has no :agent and the variables it writes do not \
+                             have a single owner",
+                            o.name
+                        ),
+                    ));
+                }
+            }
+        }
+        for (id, v) in variables.iter_mut().enumerate() {
+            if v.agent.is_some() {
+                continue;
+            }
+            let mut writers = operators.iter().filter(|o| o.writes(id)).map(|o| o.agent);
+            if let Some(first) = writers.next() {
+                if writers.all(|a| a == first) {
+                    v.agent = first;
+                }
+            }
+        }
+    }
+    Ok(Domain {
+        name,
+        variables,
+        operators,
+        agents,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PAPER: &str = "(make-op :name do[a->b]\n         :prec (at=a) :post (at=b))\n\n\
+                         (make-op :name do[b->a]\n         :prec (at=b) :post (at=a))\n";
+
+    fn err(text: &str) -> DomainError {
+        parse_domain("t.dom", text).expect_err("should be rejected")
+    }
+
+    #[test]
+    fn parses_the_papers_example_verbatim() {
+        let d = parse_domain("paper.dom", PAPER).unwrap();
+        assert_eq!(d.variables.len(), 1);
+        assert_eq!(d.variables[0].name, "at");
+        assert_eq!(d.variables[0].values, vec!["a", "b"]);
+        assert_eq!(d.operators[0].name, "do[a->b]");
+        assert_eq!(d.operators[1].prec, vec![Assignment { var: 0, value: 1 }]);
+        assert_eq!(d.operators[1].cost, 1);
+    }
+
+    #[test]
+    fn declarations_may_follow_their_use_and_fix_value_order() {
+        let d = parse_domain(
+            "t.dom",
+            "(make-op :name o :post (x=b)) ; comment\n(make-var :name x :values (a b c))",
+        )
+        .unwrap();
+        assert_eq!(d.variables[0].values, vec!["a", "b", "c"]);
+        assert_eq!(d.operators[0].post[0].value, 1);
+    }
+
+    #[test]
+    fn errors_name_the_line_and_column() {
+        let e = err("(make-op :name o\n  :post (x=a)\n");
+        assert_eq!((e.pos.line, e.pos.col), (1, 1));
+        assert!(e.message.contains("never closed"), "{e}");
+        let e = err("(make-op :name o :post (x=a)))");
+        assert_eq!((e.pos.line, e.pos.col), (1, 30));
+        let e = err("(make-op :name o\n :bogus 3 :post (x=a))");
+        assert_eq!(e.to_string(), "t.dom:2:2: unknown keyword ':bogus' in make-op (expected one of :name :prec :post :cost :agent)");
+        let e = err("(make-op :name o :post (xa))");
+        assert!(e.message.contains("no '='"), "{e}");
+        assert_eq!(e.pos.col, 25);
+    }
+
+    #[test]
+    fn rejects_what_spec_forbids() {
+        assert!(
+            err("(make-var :name x :values (a b))(make-op :name o :post (x=c))")
+                .message
+                .contains("not declared")
+        );
+        assert!(
+            err("(make-op :name o :post (x=a))(make-op :name o :post (x=b))")
+                .message
+                .contains("defined twice")
+        );
+        assert!(
+            err("(make-var :name x :values (a))(make-var :name x :values (a))")
+                .message
+                .contains("declared twice")
+        );
+        assert!(err("(make-op :name o :prec (x=a) :post ())")
+            .message
+            .contains("non-empty :post"));
+        assert!(err("(make-op :name o)").message.contains("non-empty :post"));
+        assert!(err("(make-op :name o :post (x=a x=b))")
+            .message
+            .contains("twice"));
+        assert!(err("(make-op :name o :post (x=a) :cost -1)")
+            .message
+            .contains("integer"));
+        assert!(err("(frobnicate)").message.contains("unknown form"));
+        assert!(err("(domain a)(domain b)").message.contains("twice"));
+    }
+
+    #[test]
+    fn ownership_follows_written_variables() {
+        let d = parse_domain(
+            "t.dom",
+            "(make-var :name x :values (a b) :agent r1)\n\
+             (make-var :name y :values (a b) :agent r2)\n\
+             (make-op :name o :prec (y=a) :post (x=b))\n\
+             (make-op :name p :post (y=b) :agent r2)",
+        )
+        .unwrap();
+        assert_eq!(d.agents, vec!["r1", "r2"]);
+        assert_eq!(d.operators[0].agent, Some(0));
+        assert!(d.is_shared(1));
+        assert!(!d.is_shared(0));
+        assert!(!d.is_private(0));
+        let e = err("(make-var :name x :values (a) :agent r1)(make-op :name o :post (z=a))");
+        assert!(e.message.contains("single owner"), "{e}");
+    }
+}

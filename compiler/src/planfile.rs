@@ -1,0 +1,159 @@
+//! Plan files (`.unp`, SPEC §3): a universal(n) plan as CBOR.
+//!
+//! The file is one CBOR map: `magic` (the string [`MAGIC`]), `version` ([`VERSION`]),
+//! `fingerprint` (the domain's, hex) and `plan` (the [`UniversalPlan`]). Reading checks them
+//! in that order, so a file from elsewhere, from a newer uplan, cut short or altered is
+//! refused with a message that says which — before anything in it is trusted. A loaded
+//! plan is then checked as a structure: it must be the encoding of its own domain, and its
+//! DNNF must be a well-formed DAG, so evaluation cannot be led out of bounds.
+//!
+//! Writing goes to a temporary file beside the target, then renames it into place: an
+//! interrupted write never leaves a half-written plan under the user's name.
+
+use crate::encode::encode;
+use crate::error::{Error, Result};
+use crate::query::CostModel;
+use crate::universal::UniversalPlan;
+use ciborium::Value;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// The magic tag that opens every plan file.
+pub const MAGIC: &str = "uplan universal(n) plan";
+/// The newest format version this build reads and the one it writes.
+pub const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct PlanFile {
+    magic: String,
+    version: u32,
+    fingerprint: String,
+    plan: UniversalPlan,
+}
+
+/// Serialize `plan` to bytes.
+pub fn to_bytes(plan: &UniversalPlan) -> Vec<u8> {
+    let file = PlanFile {
+        magic: MAGIC.into(),
+        version: VERSION,
+        fingerprint: plan.domain_fingerprint(),
+        plan: plan.clone(),
+    };
+    let mut out = Vec::new();
+    ciborium::into_writer(&file, &mut out).expect("in-memory CBOR cannot fail");
+    out
+}
+
+/// Write `plan` to `path` atomically.
+pub fn write(path: &Path, plan: &UniversalPlan) -> Result<()> {
+    let shown = path.display().to_string();
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::Invalid(format!("{shown}: not a file name")))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&to_bytes(plan))?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(shown, e));
+    }
+    Ok(())
+}
+
+/// Read a plan file.
+pub fn read(path: &Path) -> Result<UniversalPlan> {
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
+    from_bytes(&bytes).map_err(|message| Error::PlanFile {
+        path: shown,
+        message,
+    })
+}
+
+/// Decode and check a plan file's bytes; the error says what is wrong.
+pub fn from_bytes(bytes: &[u8]) -> std::result::Result<UniversalPlan, String> {
+    if bytes.is_empty() {
+        return Err("empty file, not a uplan plan".into());
+    }
+    let mut reader = bytes;
+    let value: Value = ciborium::from_reader(&mut reader).map_err(|e| match e {
+        ciborium::de::Error::Io(_) => "truncated: the file ends inside its data".to_string(),
+        other => format!("not a uplan plan file (not valid CBOR: {other})"),
+    })?;
+    let Value::Map(fields) = &value else {
+        return Err("not a uplan plan file (no magic tag)".into());
+    };
+    let field = |k: &str| {
+        fields
+            .iter()
+            .find(|(key, _)| key.as_text() == Some(k))
+            .map(|(_, v)| v)
+    };
+    if field("magic").and_then(Value::as_text) != Some(MAGIC) {
+        return Err("not a uplan plan file (no magic tag)".into());
+    }
+    if !reader.is_empty() {
+        return Err(format!(
+            "corrupt: {} unexpected bytes after the plan",
+            reader.len()
+        ));
+    }
+    let version = field("version")
+        .and_then(Value::as_integer)
+        .and_then(|i| u32::try_from(i).ok())
+        .ok_or("corrupt: no format version")?;
+    if version > VERSION {
+        return Err(format!(
+            "written by a newer uplan (format version {version}; this build reads up to {VERSION})"
+        ));
+    }
+    if version == 0 {
+        return Err("corrupt: format version 0".into());
+    }
+    let file: PlanFile = value.deserialized().map_err(|e| format!("corrupt: {e}"))?;
+    let plan = file.plan;
+    if file.fingerprint != plan.domain_fingerprint() {
+        return Err("corrupt: the domain does not match the file's fingerprint".into());
+    }
+    check(&plan)?;
+    Ok(plan)
+}
+
+/// The structural checks a loaded plan must pass before it is evaluated.
+fn check(plan: &UniversalPlan) -> std::result::Result<(), String> {
+    let enc = &plan.encoding;
+    if enc.levels == 0 {
+        return Err("corrupt: 0 levels".into());
+    }
+    CostModel::new(&plan.domain, enc.levels).map_err(|e| format!("corrupt: {e}"))?;
+    let d = &plan.domain;
+    for o in &d.operators {
+        for a in o.prec.iter().chain(&o.post) {
+            if a.var >= d.variables.len() || a.value as usize >= d.variables[a.var].values.len() {
+                return Err(format!(
+                    "corrupt: operator '{}' names no real value",
+                    o.name
+                ));
+            }
+        }
+    }
+    if *enc != encode(d, enc.levels, enc.semantics) {
+        return Err("corrupt: the encoding is not that of the file's domain".into());
+    }
+    plan.dnnf
+        .validate(&enc.domain_sizes)
+        .map_err(|e| format!("corrupt: {e}"))
+}

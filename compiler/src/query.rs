@@ -1,0 +1,226 @@
+//! Queries to a universal(n) plan: a complete current state and a partial goal
+//! (SPEC §2), and the lexicographic cost that makes "optimal" precise.
+
+use crate::domain::{Domain, OpId, ValueId, VarId};
+use crate::error::{Error, Result};
+
+/// A current state (every variable) and a goal (any subset), by value index.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct Query {
+    pub state: Vec<ValueId>,
+    pub goal: Vec<Option<ValueId>>,
+}
+
+impl Query {
+    /// Build a query from `(variable, value)` names. The state must assign every variable
+    /// once; the goal any variables, once each.
+    pub fn from_names<'a>(
+        domain: &Domain,
+        state: impl IntoIterator<Item = (&'a str, &'a str)>,
+        goal: impl IntoIterator<Item = (&'a str, &'a str)>,
+    ) -> Result<Query> {
+        let n = domain.variables.len();
+        let fill = |what: &str, pairs: &mut dyn Iterator<Item = (&'a str, &'a str)>| {
+            let mut out: Vec<Option<ValueId>> = vec![None; n];
+            for (var, value) in pairs {
+                let v = domain
+                    .var_by_name(var)
+                    .ok_or_else(|| Error::Query(format!("{what}: unknown variable '{var}'")))?;
+                let c = domain.value_by_name(v, value).ok_or_else(|| {
+                    Error::Query(format!(
+                        "{what}: unknown value '{value}' for variable '{var}' (values: {})",
+                        domain.variables[v].values.join(" ")
+                    ))
+                })?;
+                if out[v].is_some() {
+                    return Err(Error::Query(format!(
+                        "{what}: variable '{var}' given twice"
+                    )));
+                }
+                out[v] = Some(c);
+            }
+            Ok(out)
+        };
+        let state = fill("state", &mut state.into_iter())?;
+        let goal = fill("goal", &mut goal.into_iter())?;
+        let missing: Vec<&str> = (0..n)
+            .filter(|&v| state[v].is_none())
+            .map(|v| domain.variables[v].name.as_str())
+            .collect();
+        if !missing.is_empty() {
+            return Err(Error::Query(format!(
+                "state: every variable needs a value; missing {}",
+                missing.join(", ")
+            )));
+        }
+        Ok(Query {
+            state: state.into_iter().map(Option::unwrap).collect(),
+            goal,
+        })
+    }
+
+    /// Parse the command line's `V=C,V=C,...` lists.
+    pub fn parse(domain: &Domain, state: &str, goal: &str) -> Result<Query> {
+        let pairs = |what: &str, text: &'_ str| -> Result<Vec<(String, String)>> {
+            text.split(',')
+                .map(str::trim)
+                .filter(|t| !t.is_empty())
+                .map(|t| {
+                    t.split_once('=')
+                        .map(|(a, b)| (a.to_string(), b.to_string()))
+                        .ok_or_else(|| Error::Query(format!("{what}: '{t}' is not V=C")))
+                })
+                .collect()
+        };
+        let s = pairs("state", state)?;
+        let g = pairs("goal", goal)?;
+        Query::from_names(
+            domain,
+            s.iter().map(|(a, b)| (a.as_str(), b.as_str())),
+            g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
+        )
+    }
+
+    pub fn goal_holds(&self, state: &[ValueId]) -> bool {
+        self.goal
+            .iter()
+            .zip(state)
+            .all(|(g, s)| g.is_none_or(|g| g == *s))
+    }
+}
+
+/// The cost that the evaluator and the search baseline both minimise.
+///
+/// SPEC §2 asks for the plan of least total operator cost and, among those, prefers earlier
+/// actions. Both fit in one integer: taking operator `o` at level `i` costs
+/// `cost(o) · scale + (i + 1)`, where `scale` exceeds the largest possible sum of the
+/// `(i + 1)` terms. The quotient by `scale` is the plan's cost; the remainder, the sum of
+/// the levels (from 1) of its actions, breaks ties towards early and few actions — the
+/// paper's "performing required actions earlier is preferred" (Figure 5 prices level 0 at 5
+/// and level 1 at 10).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CostModel {
+    pub scale: u64,
+    pub levels: u32,
+}
+
+/// The cost of an impossible assignment.
+pub const INFINITE: u64 = u64::MAX;
+
+impl CostModel {
+    pub fn new(domain: &Domain, levels: u32) -> Result<CostModel> {
+        let ops = domain.operators.len() as u128;
+        let n = levels as u128;
+        let scale = ops * n * (n + 1) / 2 + 1;
+        let total_op_cost: u128 = domain.operators.iter().map(|o| o.cost as u128).sum();
+        let worst = (total_op_cost * n + 1) * scale;
+        if worst >= INFINITE as u128 / 2 {
+            return Err(Error::Invalid(format!(
+                "operator costs are too large for {levels} levels (the sum of all costs \
+                 times levels must stay below 2^63 / {scale})"
+            )));
+        }
+        Ok(CostModel {
+            scale: scale as u64,
+            levels,
+        })
+    }
+
+    /// The combined cost of taking operator `op` (of cost `op_cost`) at `level`.
+    pub fn action(&self, op_cost: u64, level: u32) -> u64 {
+        op_cost * self.scale + level as u64 + 1
+    }
+
+    /// Split a combined cost into (plan cost, tie-break).
+    pub fn split(&self, combined: u64) -> (u64, u64) {
+        (combined / self.scale, combined % self.scale)
+    }
+
+    /// The combined cost of a plan given as (level, operator) pairs.
+    pub fn of_plan(&self, domain: &Domain, actions: &[(u32, OpId)]) -> u64 {
+        actions
+            .iter()
+            .map(|&(i, o)| self.action(domain.operators[o].cost, i))
+            .sum()
+    }
+}
+
+/// An n-level plan: which operators act at which level, sorted by (level, operator).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Plan {
+    /// Total operator cost (SPEC §2).
+    pub cost: u64,
+    /// The combined cost (see [`CostModel`]).
+    pub combined: u64,
+    pub actions: Vec<(u32, OpId)>,
+}
+
+impl Plan {
+    /// The operators of each of the `levels` levels.
+    pub fn levels(&self, levels: u32) -> Vec<Vec<OpId>> {
+        let mut out = vec![Vec::new(); levels as usize];
+        for &(i, o) in &self.actions {
+            out[i as usize].push(o);
+        }
+        out
+    }
+}
+
+/// What a universal(n) plan answers.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Answer {
+    Plan(Plan),
+    /// No plan of n levels reaches the goal.
+    Unreachable,
+}
+
+/// Apply one level of actions to `state` (assumed admissible).
+pub fn apply(domain: &Domain, state: &mut [ValueId], ops: impl IntoIterator<Item = OpId>) {
+    let mut writes: Vec<(VarId, ValueId)> = Vec::new();
+    for o in ops {
+        writes.extend(domain.operators[o].post.iter().map(|a| (a.var, a.value)));
+    }
+    for (v, c) in writes {
+        state[v] = c;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parse::parse_domain;
+
+    #[test]
+    fn queries_name_what_is_wrong() {
+        let d = parse_domain("t", "(make-op :name o :prec (x=a) :post (x=b y=c))").unwrap();
+        assert!(Query::parse(&d, "x=a,y=c", "x=b").is_ok());
+        let e = |s, g| Query::parse(&d, s, g).unwrap_err().to_string();
+        assert!(e("x=a", "").contains("missing y"));
+        assert!(e("x=a,y=c", "x=z").contains("unknown value 'z'"));
+        assert!(e("x=a,y=c,w=a", "").contains("unknown variable 'w'"));
+        assert!(e("x=a,y=c,x=b", "").contains("twice"));
+        assert!(e("x=a,yc", "").contains("not V=C"));
+    }
+
+    #[test]
+    fn cost_model_orders_cost_then_earliness() {
+        let d = parse_domain(
+            "t",
+            "(make-op :name a :post (x=b) :cost 2)(make-op :name b :post (y=b) :cost 0)",
+        )
+        .unwrap();
+        let m = CostModel::new(&d, 3).unwrap();
+        assert_eq!(m.scale, 2 * 6 + 1);
+        // Every zero-cost action at every level together is still cheaper than cost 1.
+        let all_free: u64 = (0..3).map(|i| m.action(0, i) * 2).sum();
+        assert!(all_free < m.action(1, 0));
+        assert!(m.action(2, 0) < m.action(2, 1));
+        assert_eq!(m.split(m.action(2, 1) + m.action(0, 2)), (2, 5));
+        let huge = parse_domain(
+            "t",
+            &format!("(make-op :name a :post (x=b) :cost {})", u64::MAX / 4),
+        )
+        .unwrap();
+        assert!(CostModel::new(&huge, 2).is_err());
+    }
+}

@@ -1,0 +1,365 @@
+//! `uplan bench`: measurements that hold on a shared, noisy machine because each one is a
+//! ratio against a baseline measured in the same run.
+//!
+//! * `bench eval` times the DNNF evaluator against the online search baseline on the same
+//!   random queries, and checks on the way that both find the same optimal cost.
+//! * `bench table1` compiles the paper's Table 1 domains for n = 1..4, with and without
+//!   leaf omission, and writes the comparison with the paper's node counts.
+
+use crate::input::{load, read_domain};
+use crate::output::peak_rss_kib;
+use crate::SourceArgs;
+use clap::Subcommand;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde_json::json;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+use uplan_compiler::compile::CompileOptions;
+use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::query::{Answer, Query};
+use uplan_compiler::universal::UniversalPlan;
+use uplan_compiler::{Error, Result};
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Time K random queries with the DNNF evaluator and with online search.
+    #[command(
+        after_help = "Example:\n  cargo run --release -p uplan -- bench eval domains/3blocks.dom -n 4"
+    )]
+    Eval {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// How many random queries.
+        #[arg(long = "queries", default_value_t = 200)]
+        count: usize,
+        /// Seed of the random queries.
+        #[arg(long, default_value_t = 1)]
+        query_seed: u64,
+        /// Seconds the search baseline may take at most (it answers a prefix of the queries).
+        #[arg(long, default_value_t = 10.0)]
+        search_budget: f64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Regenerate the comparison with the paper's Table 1.
+    Table1 {
+        /// The folder with robot.dom, refuel.dom, coffee.dom, wkshop.dom, 3blocks-star.dom
+        /// and 3blocks.dom.
+        #[arg(long, default_value = "domains")]
+        domains: PathBuf,
+        /// Where to write the Markdown table (standard output when absent).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Dtrees to try per compilation.
+        #[arg(long, default_value_t = 4)]
+        tries: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
+    match cmd {
+        BenchCommand::Eval {
+            source,
+            count,
+            query_seed,
+            search_budget,
+            json,
+        } => {
+            let plan = load(&source)?;
+            let r = bench_eval(
+                &plan,
+                count.max(1),
+                query_seed,
+                Duration::from_secs_f64(search_budget),
+            );
+            if json {
+                println!("{}", r);
+            } else {
+                print_eval(&r);
+            }
+            if r["mismatches"].as_u64() != Some(0) {
+                eprintln!("uplan: the engines disagree on some queries; this is a bug");
+                return Ok(ExitCode::from(1));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        BenchCommand::Table1 {
+            domains,
+            out,
+            tries,
+            seed,
+        } => {
+            let text = table1(&domains, tries, seed)?;
+            match out {
+                Some(path) => write_atomically(&path, &text)?,
+                None => print!("{text}"),
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+/// Random queries, uniformly: a uniform complete state, and a goal that names each
+/// variable with probability ½, with a uniform value.
+pub fn random_queries(domain: &Domain, count: usize, seed: u64) -> Vec<Query> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let value =
+        |rng: &mut StdRng, v: usize| rng.gen_range(0..domain.variables[v].values.len()) as u16;
+    (0..count)
+        .map(|_| {
+            let state = (0..domain.variables.len())
+                .map(|v| value(&mut rng, v))
+                .collect();
+            let goal = (0..domain.variables.len())
+                .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
+                .collect();
+            Query { state, goal }
+        })
+        .collect()
+}
+
+fn bench_eval(
+    plan: &UniversalPlan,
+    count: usize,
+    seed: u64,
+    budget: Duration,
+) -> serde_json::Value {
+    let queries = random_queries(&plan.domain, count, seed);
+    let mut eval = plan.evaluator();
+    // Warm up, and keep the answers for the agreement check.
+    let dnnf_answers: Vec<u64> = queries
+        .iter()
+        .map(|q| match eval.evaluate(q) {
+            Answer::Plan(p) => p.combined,
+            Answer::Unreachable => u64::MAX,
+        })
+        .collect();
+    // The measured loop allocates nothing: propagate and drill down into reused buffers.
+    let mut rounds = 0u64;
+    let start = Instant::now();
+    let mut sink = 0u64;
+    while start.elapsed() < Duration::from_millis(300) || rounds < 3 {
+        for q in &queries {
+            let c = eval.propagate(q);
+            if c != u64::MAX {
+                eval.drill_down();
+                sink = sink.wrapping_add(eval.actions().len() as u64);
+            }
+            sink = sink.wrapping_add(c);
+        }
+        rounds += 1;
+    }
+    let dnnf_ns = start.elapsed().as_nanos() as f64 / (rounds as f64 * queries.len() as f64);
+    std::hint::black_box(sink);
+
+    // Search time varies with the query, so each one is timed: a real-time executive is
+    // bounded by the slowest answer, not the mean.
+    let search = plan.search();
+    let start = Instant::now();
+    let mut searched = 0usize;
+    let mut mismatches = 0usize;
+    let mut each: Vec<f64> = Vec::new();
+    for (q, &want) in queries.iter().zip(&dnnf_answers) {
+        let t = Instant::now();
+        let answer = search.answer(q);
+        each.push(t.elapsed().as_nanos() as f64);
+        let got = match answer {
+            Answer::Plan(p) => p.combined,
+            Answer::Unreachable => u64::MAX,
+        };
+        if got != want {
+            mismatches += 1;
+        }
+        searched += 1;
+        if start.elapsed() > budget {
+            break;
+        }
+    }
+    let search_ns = start.elapsed().as_nanos() as f64 / searched as f64;
+    each.sort_by(f64::total_cmp);
+    let search_p99 = each[((each.len() as f64 * 0.99) as usize).min(each.len() - 1)];
+    let search_max = *each.last().unwrap();
+    let edges = plan.stats.edges.max(1);
+    json!({
+        "domain": plan.domain.name,
+        "levels": plan.levels(),
+        "semantics": plan.semantics().name(),
+        "nodes": plan.stats.nodes,
+        "edges": plan.stats.edges,
+        "queries": queries.len(),
+        "reachable": dnnf_answers.iter().filter(|&&c| c != u64::MAX).count(),
+        "searched": searched,
+        "dnnf_ns_per_query": dnnf_ns,
+        "search_ns_per_query": search_ns,
+        "dnnf_ns_per_edge": dnnf_ns / edges as f64,
+        "search_p99_ns": search_p99,
+        "search_max_ns": search_max,
+        "speedup": search_ns / dnnf_ns,
+        "speedup_p99": search_p99 / dnnf_ns,
+        "mismatches": mismatches,
+        "release_build": !cfg!(debug_assertions),
+        "peak_rss_kib": peak_rss_kib(),
+    })
+}
+
+fn print_eval(r: &serde_json::Value) {
+    if r["release_build"] == false {
+        println!("note: a debug build; measure with cargo run --release");
+    }
+    println!(
+        "{} n={} ({}): {} nodes, {} edges; {} queries ({} reachable)",
+        r["domain"].as_str().unwrap_or("-"),
+        r["levels"],
+        r["semantics"].as_str().unwrap_or(""),
+        r["nodes"],
+        r["edges"],
+        r["queries"],
+        r["reachable"]
+    );
+    println!(
+        "  dnnf    {:>12.0} ns/query  ({:.2} ns/edge)",
+        r["dnnf_ns_per_query"].as_f64().unwrap_or(0.0),
+        r["dnnf_ns_per_edge"].as_f64().unwrap_or(0.0)
+    );
+    println!(
+        "  search  {:>12.0} ns/query  (p99 {:.0} ns, max {:.0} ns, over {} queries)",
+        r["search_ns_per_query"].as_f64().unwrap_or(0.0),
+        r["search_p99_ns"].as_f64().unwrap_or(0.0),
+        r["search_max_ns"].as_f64().unwrap_or(0.0),
+        r["searched"]
+    );
+    println!(
+        "  speed-up {:.1}x on the mean, {:.1}x on the p99 search; engines disagree on {} queries",
+        r["speedup"].as_f64().unwrap_or(0.0),
+        r["speedup_p99"].as_f64().unwrap_or(0.0),
+        r["mismatches"]
+    );
+}
+
+/// The paper's Table 1: domain file, name, vars, ops, nodes for n = 1..4.
+const PAPER: [(&str, &str, usize, usize, [usize; 4]); 6] = [
+    ("robot.dom", "Robot", 3, 4, [40, 59, 89, 115]),
+    ("refuel.dom", "Refuel", 4, 7, [58, 82, 163, 282]),
+    ("coffee.dom", "Coffee", 4, 8, [73, 208, 568, 1102]),
+    ("wkshop.dom", "Wkshop", 5, 9, [94, 239, 428, 718]),
+    (
+        "3blocks-star.dom",
+        "3blocks*",
+        6,
+        12,
+        [226, 1156, 1960, 2799],
+    ),
+    ("3blocks.dom", "3blocks", 6, 18, [491, 1898, 3006, 4155]),
+];
+
+fn table1(dir: &Path, tries: usize, seed: u64) -> Result<String> {
+    let mut rows = String::new();
+    let mut summary = Vec::new();
+    for (file, name, vars, ops, paper) in PAPER {
+        let domain = read_domain(&dir.join(file))?;
+        if domain.variables.len() != vars || domain.operators.len() != ops {
+            return Err(Error::Invalid(format!(
+                "{file}: Table 1 needs {vars} variables and {ops} operators, found {} and {}",
+                domain.variables.len(),
+                domain.operators.len()
+            )));
+        }
+        for n in 1..=4u32 {
+            let mut cells = Vec::new();
+            for keep in [false, true] {
+                let opts = CompileOptions {
+                    keep_zero_leaves: keep,
+                    tries,
+                    seed,
+                    ..Default::default()
+                };
+                let p = UniversalPlan::compile(domain.clone(), n, Semantics::Forall, &opts)?;
+                cells.push(p.stats);
+            }
+            let (omit, keep) = (&cells[0], &cells[1]);
+            let ratio = omit.nodes as f64 / paper[n as usize - 1] as f64;
+            summary.push((name, n, ratio));
+            writeln!(
+                rows,
+                "| {name} | {vars} | {ops} | {n} | {} | **{}** | {} | {:.2} | {} | {} | {:.0}% | {} | {:.1} |",
+                paper[n as usize - 1],
+                omit.nodes,
+                omit.edges,
+                ratio,
+                keep.nodes,
+                keep.edges,
+                100.0 * (1.0 - omit.nodes as f64 / keep.nodes as f64),
+                omit.max_separator,
+                omit.compile_ms,
+            )
+            .unwrap();
+        }
+    }
+    let mut text = String::new();
+    writeln!(text, "# The paper's Table 1, measured\n").unwrap();
+    writeln!(
+        text,
+        "Generated by `uplan bench table1 --out docs/table1.md` (tries = {tries}, seed = {seed}, \
+         forall semantics, release build recommended). Do not edit by hand.\n"
+    )
+    .unwrap();
+    writeln!(
+        text,
+        "*paper* is the node count in Barrett's Table 1. *nodes* and *edges* are ours with \
+         leaf omission (the default, as in the paper); *kept* columns are with \
+         `--keep-zero-leaves`. *ratio* is ours ÷ paper. *saved* is the node saving of leaf \
+         omission. Nodes count every node of the DAG, literal leaves and constants included.\n"
+    )
+    .unwrap();
+    writeln!(text, "| domain | vars | ops | n | paper | nodes | edges | ratio | kept nodes | kept edges | saved | max sep | compile ms |").unwrap();
+    writeln!(
+        text,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    )
+    .unwrap();
+    text.push_str(&rows);
+    let at_n4: Vec<String> = summary
+        .iter()
+        .filter(|(name, n, _)| *n == 4 && name.starts_with("3blocks"))
+        .map(|(name, _, r)| format!("{name}: {r:.2}"))
+        .collect();
+    writeln!(
+        text,
+        "\nRatio to the paper at n = 4 on the block worlds — {}.\n",
+        at_n4.join(", ")
+    )
+    .unwrap();
+    text.push_str(TABLE1_NOTES);
+    Ok(text)
+}
+
+const TABLE1_NOTES: &str = "## Reading the numbers
+
+- **Only the block worlds are the paper's domains.** Robot, Refuel, Coffee and Wkshop are not
+  defined in the paper; ours are stand-ins with the same numbers of variables and operators
+  (see their files in `domains/`), so their rows compare orders of magnitude, not nodes.
+- **The encoding differs in detail.** We add SPEC §2's exclusion clauses (interfering actions
+  never share a level), which the paper's listed encoding does not have; on the block worlds,
+  where every pair of moves interferes, they prune hard. Frame clauses are the CNF expansion
+  of the paper's persistence disjunct.
+- **The dtree is randomised.** Compiled size depends strongly on the partition; we compile
+  several dtrees and keep the smallest DNNF (`--tries`), which the paper did not do.
+- **What is counted.** The paper does not say whether its count includes literal leaves and
+  constants; ours does. Node merging (the unique table) makes every literal a single node.
+";
+
+fn write_atomically(path: &Path, text: &str) -> Result<()> {
+    let shown = path.display().to_string();
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            Error::io(shown, e)
+        })
+}

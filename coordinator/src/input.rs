@@ -1,0 +1,80 @@
+//! Turning the command line's input argument into a universal(n) plan: compile a domain,
+//! or load a plan file.
+
+use crate::SourceArgs;
+use std::path::Path;
+use uplan_compiler::compile::CompileOptions;
+use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::universal::UniversalPlan;
+use uplan_compiler::{parse, planfile, Error, Result};
+
+/// What kind of file an input path names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    Domain,
+    PlanFile,
+}
+
+pub fn kind(path: &Path) -> Source {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("unp") => Source::PlanFile,
+        _ => Source::Domain,
+    }
+}
+
+/// Read and parse a domain file.
+pub fn read_domain(path: &Path) -> Result<Domain> {
+    let shown = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(&shown, e))?;
+    Ok(parse::parse_domain(&shown, &text)?)
+}
+
+pub fn semantics(s: &Option<String>) -> Result<Option<Semantics>> {
+    s.as_deref()
+        .map(|t| t.parse::<Semantics>().map_err(Error::Invalid))
+        .transpose()
+}
+
+pub fn compile_options(a: &SourceArgs) -> CompileOptions {
+    CompileOptions {
+        keep_zero_leaves: a.keep_zero_leaves,
+        tries: a.tries.max(1),
+        seed: a.seed,
+        ..Default::default()
+    }
+}
+
+/// Compile the domain, or load the plan file, that `a` names.
+pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
+    let sem = semantics(&a.semantics)?;
+    match kind(&a.input) {
+        Source::PlanFile => {
+            let plan = planfile::read(&a.input)?;
+            let shown = a.input.display();
+            if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
+                return Err(Error::Invalid(format!(
+                    "{shown} was compiled for -n {}, not -n {n}",
+                    plan.levels()
+                )));
+            }
+            if let Some(s) = sem.filter(|&s| s != plan.semantics()) {
+                return Err(Error::Invalid(format!(
+                    "{shown} was compiled with --semantics {}, not {}",
+                    plan.semantics().name(),
+                    s.name()
+                )));
+            }
+            Ok(plan)
+        }
+        Source::Domain => {
+            let Some(n) = a.levels else {
+                return Err(Error::Invalid(format!(
+                    "{}: a domain needs -n LEVELS",
+                    a.input.display()
+                )));
+            };
+            let domain = read_domain(&a.input)?;
+            UniversalPlan::compile(domain, n, sem.unwrap_or_default(), &compile_options(a))
+        }
+    }
+}

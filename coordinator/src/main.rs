@@ -1,0 +1,254 @@
+//! `uplan`: compile planning domains into universal(n) plans, query them, measure them.
+//!
+//! Exit status (SPEC §3): 0 when everything asked was answered, 2 for invalid input (a
+//! domain, a plan file, a query, a command line), 1 for anything else.
+
+mod bench;
+mod input;
+mod output;
+
+use clap::{Args, Parser, Subcommand};
+use input::{load, Source};
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use uplan_compiler::query::{Answer, Query};
+use uplan_compiler::{planfile, Error};
+
+#[derive(Parser)]
+#[command(
+    name = "uplan",
+    version,
+    about = "Compile planning domains into universal(n) plans and query them",
+    long_about = "uplan compiles a planning domain, for n levels, into a universal(n) plan: a DNNF \
+                  that yields an optimal n-level plan from any current state to any goal in \
+                  time linear in its size (Barrett, \"Domain Compilation for Embedded \
+                  Real-Time Planning\").",
+    after_help = "Examples:\n  \
+        uplan compile domains/paper.dom -n 2 -o paper.unp\n  \
+        uplan plan paper.unp --state at=a --goal at=b\n  \
+        uplan stats domains/3blocks.dom -n 4 --json\n  \
+        uplan bench eval domains/3blocks.dom -n 4"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Compile a domain into a universal(n) plan file (.unp).
+    #[command(after_help = "Example:\n  uplan compile domains/3blocks.dom -n 4 -o 3blocks-4.unp")]
+    Compile {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// Where to write the plan (default: the domain's name with -N.unp).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Print the compile statistics as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Answer queries: the optimal n-level plan from a state to a goal.
+    #[command(after_help = "Examples:\n  \
+        uplan plan domains/paper.dom -n 2 --state at=a --goal at=b\n  \
+        echo '{\"state\":{\"at\":\"a\"},\"goal\":{\"at\":\"b\"}}' | uplan plan paper.unp --queries -")]
+    Plan {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// The current state: every variable, as V=C,V=C,...
+        #[arg(long, requires = "goal", conflicts_with = "queries")]
+        state: Option<String>,
+        /// The goal: any variables, as V=C,...
+        #[arg(long, requires = "state")]
+        goal: Option<String>,
+        /// Read JSON-lines queries from FILE, or from standard input with '-'.
+        #[arg(long, value_name = "FILE")]
+        queries: Option<String>,
+        /// Print answers as JSON lines.
+        #[arg(long)]
+        json: bool,
+        /// Evaluate the compiled DNNF (default) or search online (the baseline).
+        #[arg(long, default_value = "dnnf", value_parser = ["dnnf", "search"])]
+        engine: String,
+    },
+    /// Print a plan's size and compile statistics.
+    Stats {
+        #[command(flatten)]
+        source: SourceArgs,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Measure: evaluation speed, or the paper's Table 1.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// A domain with compile options, or a compiled plan file.
+#[derive(Args, Clone, Debug)]
+pub struct SourceArgs {
+    /// A domain file (.dom), or a compiled plan (.unp).
+    pub input: PathBuf,
+    /// Levels of the plan (required for a domain).
+    #[arg(short = 'n', long = "levels")]
+    pub levels: Option<u32>,
+    /// forall (default): any non-interfering actions per level; sequential: at most one.
+    #[arg(long, value_name = "forall|sequential")]
+    pub semantics: Option<String>,
+    /// Seed of the randomised partitioning.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Dtrees to try; the smallest compiled DNNF is kept.
+    #[arg(long, default_value_t = 4)]
+    pub tries: usize,
+    /// Keep the always-zero leaves (false actions, intermediate states).
+    #[arg(long)]
+    pub keep_zero_leaves: bool,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("uplan: {e}");
+            if e.is_invalid_input() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode, Error> {
+    match cli.command {
+        Command::Compile {
+            source,
+            output,
+            json,
+        } => {
+            let plan = load(&source)?;
+            let out = match (output, &source_kind(&source)) {
+                (Some(o), _) => o,
+                (None, Source::Domain) => {
+                    let stem = source
+                        .input
+                        .file_stem()
+                        .unwrap_or_default()
+                        .to_string_lossy();
+                    PathBuf::from(format!("{stem}-{}.unp", plan.levels()))
+                }
+                (None, Source::PlanFile) => {
+                    return Err(Error::Invalid(
+                        "compile needs a domain file, not a .unp".into(),
+                    ))
+                }
+            };
+            planfile::write(&out, &plan)?;
+            if json {
+                println!("{}", output::stats_json(&plan));
+            } else {
+                println!(
+                    "wrote {} ({} nodes, {} edges, {:.1} ms)",
+                    out.display(),
+                    plan.stats.nodes,
+                    plan.stats.edges,
+                    plan.stats.compile_ms
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Stats { source, json } => {
+            let plan = load(&source)?;
+            if json {
+                println!("{}", output::stats_json(&plan));
+            } else {
+                print!("{}", output::stats_text(&plan));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plan {
+            source,
+            state,
+            goal,
+            queries,
+            json,
+            engine,
+        } => {
+            let plan = load(&source)?;
+            let mut answer = answerer(&plan, &engine);
+            if let (Some(s), Some(g)) = (state, goal) {
+                let q = Query::parse(&plan.domain, &s, &g)?;
+                let a = answer(&q);
+                if json {
+                    println!("{}", output::answer_json(&plan, &a));
+                } else {
+                    print!("{}", output::answer_text(&plan, &a));
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            let Some(path) = queries else {
+                return Err(Error::Invalid(
+                    "plan needs --state and --goal, or --queries FILE".into(),
+                ));
+            };
+            let reader: Box<dyn BufRead> = if path == "-" {
+                Box::new(std::io::stdin().lock())
+            } else {
+                let f = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
+                Box::new(std::io::BufReader::new(f))
+            };
+            let stdout = std::io::stdout();
+            let mut out = std::io::BufWriter::new(stdout.lock());
+            let mut bad = 0usize;
+            for (i, line) in reader.lines().enumerate() {
+                let line = line.map_err(|e| Error::io(&path, e))?;
+                if line.trim().is_empty() {
+                    continue;
+                }
+                let text = match output::parse_query_line(&plan.domain, &line) {
+                    Ok(q) => output::answer_json(&plan, &answer(&q)),
+                    Err(e) => {
+                        bad += 1;
+                        eprintln!("uplan: {path}:{}: {e}", i + 1);
+                        output::error_json(&e)
+                    }
+                };
+                writeln!(out, "{text}").map_err(|e| Error::io("standard output", e))?;
+            }
+            out.flush().map_err(|e| Error::io("standard output", e))?;
+            Ok(if bad == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(2)
+            })
+        }
+        Command::Bench(cmd) => bench::run(cmd),
+    }
+}
+
+fn source_kind(s: &SourceArgs) -> Source {
+    input::kind(&s.input)
+}
+
+/// The chosen engine as a closure from query to answer.
+fn answerer<'p>(
+    plan: &'p uplan_compiler::universal::UniversalPlan,
+    engine: &str,
+) -> Box<dyn FnMut(&Query) -> Answer + 'p> {
+    if engine == "search" {
+        let search = plan.search();
+        Box::new(move |q| search.answer(q))
+    } else {
+        let mut eval = plan.evaluator();
+        Box::new(move |q| eval.evaluate(q))
+    }
+}

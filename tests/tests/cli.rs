@@ -1,0 +1,292 @@
+//! The `uplan` command line as a user meets it: the paper's worked example, JSON output,
+//! query batches, and bad input of every kind the issue lists — each a clear message and
+//! the documented exit status (SPEC §3), never a panic.
+
+use serde_json::Value;
+use std::process::Output;
+use uplan_tests::{domain, uplan, Scratch};
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Assert exit status 2 and a message containing every one of `needles`.
+fn invalid(o: Output, needles: &[&str]) {
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "stdout: {out}\nstderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr lacks {n:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+const PAPER: &str = "(make-op :name do[a->b] :prec (at=a) :post (at=b))\n\
+                     (make-op :name do[b->a] :prec (at=b) :post (at=a))\n";
+
+#[test]
+fn papers_worked_example() {
+    let d = domain("paper.dom");
+    let d = d.to_str().unwrap();
+    let o = uplan(
+        &[
+            "plan", d, "-n", "2", "--state", "at=a", "--goal", "at=b", "--json",
+        ],
+        "",
+    );
+    assert!(o.status.success(), "{:?}", text(&o));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["status"], "plan");
+    assert_eq!(v["cost"], 1);
+    assert_eq!(v["levels"], serde_json::json!([["do[a->b]"], []]));
+    // Human-readable form says the same.
+    let o = uplan(
+        &["plan", d, "-n", "2", "--state", "at=a", "--goal", "at=b"],
+        "",
+    );
+    assert!(text(&o).0.contains("level 0: do[a->b]"));
+    // Both engines agree.
+    let o = uplan(
+        &[
+            "plan", d, "-n", "2", "--state", "at=a", "--goal", "at=b", "--json", "--engine",
+            "search",
+        ],
+        "",
+    );
+    let w: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v, w);
+}
+
+#[test]
+fn compile_then_plan_from_the_file() {
+    let s = Scratch::new("cli-compile");
+    let dom = s.file("paper.dom", PAPER);
+    let unp = s.path("paper.unp");
+    let unp = unp.to_str().unwrap();
+    let o = uplan(&["compile", &dom, "-n", "3", "-o", unp], "");
+    assert!(o.status.success(), "{:?}", text(&o));
+    let o = uplan(&["stats", unp, "--json"], "");
+    let st: Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in ["nodes", "edges", "clauses", "max_separator", "compile_ms"] {
+        assert!(st[k].is_number(), "stats lacks {k}: {st}");
+    }
+    assert_eq!(st["levels"], 3);
+    let queries = "{\"state\": {\"at\": \"b\"}, \"goal\": {\"at\": \"a\"}}\n\
+                   {\"state\": {\"at\": \"b\"}, \"goal\": {\"at\": \"q\"}}\n\
+                   not json\n\
+                   {\"state\": {}, \"goal\": {}}\n\
+                   {\"state\": {\"at\": \"a\"}, \"goal\": {}}\n";
+    let o = uplan(&["plan", unp, "--queries", "-"], queries);
+    // Some lines were malformed: exit 2, but every line got its answer, in order.
+    assert_eq!(o.status.code(), Some(2));
+    let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 5);
+    assert_eq!(lines[0]["status"], "plan");
+    assert_eq!(lines[0]["levels"].as_array().unwrap().len(), 3);
+    assert_eq!(lines[1]["status"], "error");
+    assert!(lines[1]["error"]
+        .as_str()
+        .unwrap()
+        .contains("unknown value 'q'"));
+    assert_eq!(lines[2]["status"], "error");
+    assert_eq!(lines[3]["status"], "error");
+    assert!(lines[3]["error"].as_str().unwrap().contains("missing at"));
+    assert_eq!(lines[4]["cost"], 0);
+    // A wrong -n for a compiled file is refused.
+    invalid(
+        uplan(&["stats", unp, "-n", "2"], ""),
+        &["compiled for -n 3"],
+    );
+}
+
+#[test]
+fn unreachable_goals_are_answers_not_errors() {
+    let s = Scratch::new("cli-unreach");
+    let dom = s.file("one-way.dom", "(make-op :name go :prec (x=a) :post (x=b))");
+    let o = uplan(
+        &[
+            "plan", &dom, "-n", "2", "--state", "x=b", "--goal", "x=a", "--json",
+        ],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(0));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v, serde_json::json!({"status": "unreachable"}));
+}
+
+#[test]
+fn bad_domains_name_file_line_and_column() {
+    let s = Scratch::new("cli-bad-domain");
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "unbalanced.dom",
+            "(make-op :name o\n  :post (x=a)\n",
+            &["unbalanced.dom:1:1:", "never closed"],
+        ),
+        (
+            "extra.dom",
+            "(make-op :name o :post (x=a)))\n",
+            &["extra.dom:1:30:", "unexpected ')'"],
+        ),
+        (
+            "keyword.dom",
+            "(make-op :name o\n :effect (x=a))",
+            &["keyword.dom:2:2:", "unknown keyword ':effect'"],
+        ),
+        (
+            "noeq.dom",
+            "(make-op :name o :post (xa))",
+            &["noeq.dom:1:25:", "no '='"],
+        ),
+        (
+            "undeclared.dom",
+            "(make-var :name x :values (a b))\n(make-op :name o :post (x=c))",
+            &[
+                "undeclared.dom:2:25:",
+                "value 'c' is not declared for variable 'x'",
+            ],
+        ),
+        (
+            "dupop.dom",
+            "(make-op :name o :post (x=a))\n(make-op :name o :post (x=b))",
+            &["dupop.dom:2:1:", "operator 'o' defined twice"],
+        ),
+        (
+            "dupvar.dom",
+            "(make-var :name x :values (a))\n(make-var :name x :values (b))",
+            &["dupvar.dom:2:1:", "variable 'x' declared twice"],
+        ),
+        (
+            "emptypost.dom",
+            "(make-op :name o :prec (x=a) :post ())",
+            &["emptypost.dom:1:30:", "non-empty :post"],
+        ),
+    ];
+    for (name, body, needles) in cases {
+        let path = s.file(name, body);
+        invalid(
+            uplan(
+                &[
+                    "compile",
+                    &path,
+                    "-n",
+                    "1",
+                    "-o",
+                    &s.path("x.unp").to_string_lossy(),
+                ],
+                "",
+            ),
+            needles,
+        );
+        assert!(
+            !s.path("x.unp").exists(),
+            "{name}: a plan was written for a bad domain"
+        );
+    }
+    invalid(
+        uplan(&["stats", domain("paper.dom").to_str().unwrap()], ""),
+        &["needs -n"],
+    );
+    invalid(
+        uplan(
+            &["stats", domain("paper.dom").to_str().unwrap(), "-n", "0"],
+            "",
+        ),
+        &["at least 1"],
+    );
+}
+
+#[test]
+fn bad_queries_on_the_command_line() {
+    let d = domain("paper.dom");
+    let d = d.to_str().unwrap();
+    let s = Scratch::new("cli-bad-query");
+    let two = s.file("two.dom", "(make-op :name o :prec (x=a) :post (y=b))");
+    invalid(
+        uplan(
+            &["plan", &two, "-n", "1", "--state", "x=a", "--goal", "y=b"],
+            "",
+        ),
+        &["state", "missing y"],
+    );
+    invalid(
+        uplan(
+            &["plan", d, "-n", "1", "--state", "at=a", "--goal", "at=zz"],
+            "",
+        ),
+        &["goal", "unknown value 'zz'"],
+    );
+    invalid(
+        uplan(
+            &["plan", d, "-n", "1", "--state", "at=a", "--goal", "where=b"],
+            "",
+        ),
+        &["unknown variable 'where'"],
+    );
+}
+
+#[test]
+fn corrupt_truncated_and_foreign_plan_files() {
+    let s = Scratch::new("cli-bad-unp");
+    let dom = s.file("paper.dom", PAPER);
+    let good = s.path("good.unp");
+    let o = uplan(
+        &["compile", &dom, "-n", "2", "-o", good.to_str().unwrap()],
+        "",
+    );
+    assert!(o.status.success());
+    let bytes = std::fs::read(&good).unwrap();
+
+    let truncated = s.file("truncated.unp", &bytes[..bytes.len() / 2]);
+    invalid(
+        uplan(&["stats", &truncated], ""),
+        &["truncated.unp", "truncated"],
+    );
+
+    let foreign = s.file("foreign.unp", b"PK\x03\x04 this is a zip file, not a plan");
+    invalid(
+        uplan(&["stats", &foreign], ""),
+        &["foreign.unp", "not a uplan plan file"],
+    );
+
+    let empty = s.file("empty.unp", b"");
+    invalid(uplan(&["stats", &empty], ""), &["empty file"]);
+
+    // Flip the domain inside: the fingerprint no longer matches.
+    let needle = b"do[a->b]";
+    let at = bytes
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .unwrap();
+    let mut altered = bytes.clone();
+    altered[at + 3] = b'x';
+    let altered = s.file("altered.unp", &altered);
+    invalid(uplan(&["stats", &altered], ""), &["corrupt", "fingerprint"]);
+
+    // A newer format version is refused by name.
+    let value: ciborium::Value = ciborium::from_reader(bytes.as_slice()).unwrap();
+    let newer = s.file("newer.unp", encode_with_version(value, 99));
+    invalid(
+        uplan(&["stats", &newer], ""),
+        &["newer uplan", "version 99"],
+    );
+}
+
+/// Re-encode a plan file with another format version.
+fn encode_with_version(mut v: ciborium::Value, version: u64) -> Vec<u8> {
+    if let ciborium::Value::Map(fields) = &mut v {
+        for (k, val) in fields.iter_mut() {
+            if k.as_text() == Some("version") {
+                *val = ciborium::Value::Integer(version.into());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    ciborium::into_writer(&v, &mut out).unwrap();
+    out
+}
