@@ -189,11 +189,29 @@ pub fn compile_dtree(
         c.node(dtree.root)
     };
     let entries = c.cache.iter().map(|m| m.len()).sum();
-    let made = c.builder.made();
-    (c.builder.finish(root), entries, made)
+    let builder = c.builders.pop().expect("one builder");
+    let made = builder.made();
+    (builder.finish(root), entries, made)
+}
+
+/// The entry points of one part: the compiled results of its top dtree node, one per
+/// context instance, which the parent part refers to by index.
+#[derive(Default)]
+pub(crate) struct Entries {
+    index: HashMap<Box<[u16]>, u16>,
+    /// The part's DNNF node of each entry, in its own builder.
+    pub(crate) roots: Vec<NodeId>,
+    /// The context values of each entry.
+    pub(crate) keys: Vec<Box<[u16]>>,
 }
 
 /// The recursive conditioning state of one compilation.
+///
+/// A compilation may be cut into *parts* (for the distributed action selector): every
+/// dtree node belongs to one part, each part has its own [`DnnfBuilder`], and where a
+/// part's subtree hangs below another part, the parent sees the child's result for the
+/// current context as a literal `entry(child) = k` — the k-th entry point of the child.
+/// Its cost, at evaluation time, is the k-th entry of the child's table.
 pub(crate) struct Conditioner<'a> {
     enc: &'a Encoding,
     dtree: &'a Dtree,
@@ -202,14 +220,34 @@ pub(crate) struct Conditioner<'a> {
     alpha: Vec<u16>,
     /// For every variable, the leaf positions of the clauses that mention it, ascending.
     occurrences: Vec<Vec<u32>>,
-    pub(crate) builder: DnnfBuilder,
+    pub(crate) builders: Vec<DnnfBuilder>,
     pub(crate) cache: Vec<HashMap<Box<[u16]>, NodeId>>,
+    /// The part of every dtree node (empty: everything in part 0).
+    part_of: Vec<u32>,
+    /// For the top node of every part but the root's, that part.
+    part_top: Vec<Option<u32>>,
+    pub(crate) entries: Vec<Entries>,
+    /// Set when a part needs more entries than a literal value can name.
+    pub(crate) overflow: bool,
     /// Scratch for cache keys, so a lookup allocates only on a miss.
     key: Vec<u16>,
 }
 
 impl<'a> Conditioner<'a> {
     pub(crate) fn new(enc: &'a Encoding, dtree: &'a Dtree, keep_zero_leaves: bool) -> Self {
+        Self::with_parts(enc, dtree, keep_zero_leaves, Vec::new(), Vec::new(), 1)
+    }
+
+    /// A conditioner that compiles `parts` parts: `part_of[n]` for every dtree node and
+    /// `part_top[n]` for the top node of each non-root part.
+    pub(crate) fn with_parts(
+        enc: &'a Encoding,
+        dtree: &'a Dtree,
+        keep_zero_leaves: bool,
+        part_of: Vec<u32>,
+        part_top: Vec<Option<u32>>,
+        parts: usize,
+    ) -> Self {
         let mut occurrences = vec![Vec::new(); enc.num_vars()];
         for (pos, &c) in dtree.leaf_order.iter().enumerate() {
             for l in &enc.clauses[c as usize] {
@@ -225,25 +263,33 @@ impl<'a> Conditioner<'a> {
             keep_zero_leaves,
             alpha: vec![UNASSIGNED; enc.num_vars()],
             occurrences,
-            builder: DnnfBuilder::new(),
+            builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
             cache: vec![HashMap::default(); dtree.nodes.len()],
+            part_of,
+            part_top,
+            entries: (0..parts).map(|_| Entries::default()).collect(),
+            overflow: false,
             key: Vec::new(),
         }
     }
 
-    fn lit(&mut self, l: Lit) -> NodeId {
+    fn part(&self, n: DtreeId) -> usize {
+        self.part_of.get(n).map_or(0, |&p| p as usize)
+    }
+
+    fn lit(&mut self, part: usize, l: Lit) -> NodeId {
         if !self.keep_zero_leaves && omitted(self.enc, l) {
             DnnfBuilder::TRUE
         } else {
-            self.builder.lit(l)
+            self.builders[part].lit(l)
         }
     }
 
-    /// `dnnf(N, α)`.
+    /// `dnnf(N, α)`, in the builder of N's part.
     pub(crate) fn node(&mut self, n: DtreeId) -> NodeId {
         let node = &self.dtree.nodes[n];
         match node.kind {
-            DtreeKind::Leaf { clause } => self.leaf(clause),
+            DtreeKind::Leaf { clause } => self.leaf(clause, self.part(n)),
             DtreeKind::Internal { left, right } => {
                 self.key.clear();
                 self.key
@@ -255,11 +301,46 @@ impl<'a> Conditioner<'a> {
                 let mut lits = Vec::with_capacity(node.separator.len() + 2);
                 let mut disjuncts = Vec::new();
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
-                let result = self.builder.or(&disjuncts);
+                let part = self.part(n);
+                let result = self.builders[part].or(&disjuncts);
                 self.cache[n].insert(key, result);
                 result
             }
         }
+    }
+
+    /// `dnnf(c, α)` for a child `c` of a node in part `parent_part`: the node itself, or,
+    /// when `c` is the top of another part, the entry literal that stands for it.
+    fn child(&mut self, c: DtreeId, parent_part: usize) -> NodeId {
+        let r = self.node(c);
+        let Some(p) = self.part_top.get(c).copied().flatten() else {
+            return r;
+        };
+        if r == DnnfBuilder::FALSE || r == DnnfBuilder::TRUE {
+            return r;
+        }
+        let key: Box<[u16]> = self.dtree.nodes[c]
+            .context
+            .iter()
+            .map(|&x| self.alpha[x as usize])
+            .collect();
+        let e = &mut self.entries[p as usize];
+        let k = match e.index.get(&key) {
+            Some(&k) => k,
+            None => {
+                if e.roots.len() >= u16::MAX as usize {
+                    self.overflow = true;
+                    return DnnfBuilder::FALSE;
+                }
+                let k = e.roots.len() as u16;
+                e.roots.push(r);
+                e.keys.push(key.clone());
+                e.index.insert(key, k);
+                k
+            }
+        };
+        let var = self.enc.num_vars() as u32 + p;
+        self.builders[parent_part].lit(Lit { var, value: k })
     }
 
     /// Enumerate the separator instances of node `n` from its `k`-th variable on.
@@ -273,19 +354,20 @@ impl<'a> Conditioner<'a> {
         disjuncts: &mut Vec<NodeId>,
     ) {
         let sep = &self.dtree.nodes[n].separator;
+        let part = self.part(n);
         if k == sep.len() {
-            let l = self.node(left);
+            let l = self.child(left, part);
             if l == DnnfBuilder::FALSE {
                 return;
             }
-            let r = self.node(right);
+            let r = self.child(right, part);
             if r == DnnfBuilder::FALSE {
                 return;
             }
             let mark = lits.len();
             lits.push(l);
             lits.push(r);
-            disjuncts.push(self.builder.and(lits));
+            disjuncts.push(self.builders[part].and(lits));
             lits.truncate(mark);
             return;
         }
@@ -293,7 +375,7 @@ impl<'a> Conditioner<'a> {
         for value in 0..self.enc.domain_sizes[x as usize] {
             self.alpha[x as usize] = value;
             if !self.falsifies_below(n, x) {
-                let l = self.lit(Lit { var: x, value });
+                let l = self.lit(part, Lit { var: x, value });
                 lits.push(l);
                 self.instances(n, k + 1, left, right, lits, disjuncts);
                 lits.pop();
@@ -320,7 +402,7 @@ impl<'a> Conditioner<'a> {
     }
 
     /// `dnnf(disj, α)`.
-    fn leaf(&mut self, clause: u32) -> NodeId {
+    fn leaf(&mut self, clause: u32, part: usize) -> NodeId {
         let mut rest = Vec::new();
         for &l in &self.enc.clauses[clause as usize] {
             match self.alpha[l.var as usize] {
@@ -329,7 +411,7 @@ impl<'a> Conditioner<'a> {
                 _ => {}
             }
         }
-        let kids: Vec<NodeId> = rest.into_iter().map(|l| self.lit(l)).collect();
-        self.builder.or(&kids)
+        let kids: Vec<NodeId> = rest.into_iter().map(|l| self.lit(part, l)).collect();
+        self.builders[part].or(&kids)
     }
 }

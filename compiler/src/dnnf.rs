@@ -218,8 +218,16 @@ impl DnnfBuilder {
 
     /// Keep only what `root` reaches, renumbered in topological order.
     pub fn finish(self, root: NodeId) -> Dnnf {
+        self.finish_many(&[root]).0
+    }
+
+    /// Keep only what `roots` reach, renumbered in topological order; returns the DNNF
+    /// (rooted at the first of them) and every root's new index.
+    pub fn finish_many(self, roots: &[NodeId]) -> (Dnnf, Vec<NodeId>) {
         let mut reach = vec![false; self.nodes.len()];
-        reach[root as usize] = true;
+        for &r in roots {
+            reach[r as usize] = true;
+        }
         // Creation order is topological, so one backward sweep marks everything reachable.
         for i in (0..self.nodes.len()).rev() {
             if !reach[i] {
@@ -253,8 +261,9 @@ impl DnnfBuilder {
                 other => other,
             });
         }
-        out.root = new_id[root as usize];
-        out
+        let roots: Vec<NodeId> = roots.iter().map(|&r| new_id[r as usize]).collect();
+        out.root = roots.first().copied().unwrap_or(0);
+        (out, roots)
     }
 }
 

@@ -43,6 +43,11 @@ pub struct Evaluator<'a> {
     goal_lits: Vec<(NodeId, VarId, ValueId)>,
     /// Taken-action literals: node → (level, operator).
     action_of: Vec<Option<(u32, OpId)>>,
+    /// Entry literals of a distributed part: (node, child part, entry). Their costs come
+    /// from the child's table ([`Self::set_table`]).
+    entry_lits: Vec<(NodeId, u32, u16)>,
+    /// Entry literals met by the last drill-down: (child part, entry).
+    chosen_entries: Vec<(u32, u16)>,
     cost: Vec<u64>,
     stack: Vec<NodeId>,
     actions: Vec<(u32, OpId)>,
@@ -59,6 +64,8 @@ impl<'a> Evaluator<'a> {
             state_lits: Vec::new(),
             goal_lits: Vec::new(),
             action_of: vec![None; dnnf.nodes.len()],
+            entry_lits: Vec::new(),
+            chosen_entries: Vec::new(),
             cost: vec![0; dnnf.nodes.len()],
             stack: Vec::new(),
             actions: Vec::new(),
@@ -67,6 +74,11 @@ impl<'a> Evaluator<'a> {
             match *n {
                 Node::False => e.cost[i] = INFINITE,
                 Node::True => e.cost[i] = 0,
+                Node::Lit(l) if l.var as usize >= enc.num_vars() => {
+                    let part = l.var - enc.num_vars() as u32;
+                    e.entry_lits.push((i as NodeId, part, l.value));
+                    e.cost[i] = INFINITE;
+                }
                 Node::Lit(l) => match enc.kind(l.var) {
                     VarKind::Action { op, level } => {
                         if l.value == TRUE {
@@ -136,12 +148,29 @@ impl<'a> Evaluator<'a> {
         cost[self.dnnf.root as usize]
     }
 
+    /// A distributed part: price the entry literals of child part `part` by its `table`
+    /// (entries beyond the table are infinite). Call before [`Self::propagate`].
+    pub fn set_table(&mut self, part: u32, table: &[u64]) {
+        for &(n, p, k) in &self.entry_lits {
+            if p == part {
+                self.cost[n as usize] = table.get(k as usize).copied().unwrap_or(INFINITE);
+            }
+        }
+    }
+
     /// Step 3 after [`Self::propagate`]: the actions of a cheapest model, sorted, in
     /// [`Self::actions`].
     pub fn drill_down(&mut self) {
+        self.drill_down_from(self.dnnf.root);
+    }
+
+    /// Step 3 from any node (a part's entry point): its cheapest model's actions in
+    /// [`Self::actions`] and the child entries it chose in [`Self::chosen_entries`].
+    pub fn drill_down_from(&mut self, from: NodeId) {
         self.actions.clear();
+        self.chosen_entries.clear();
         self.stack.clear();
-        self.stack.push(self.dnnf.root);
+        self.stack.push(from);
         while let Some(n) = self.stack.pop() {
             match self.dnnf.nodes[n as usize] {
                 Node::And { start, len } => {
@@ -155,9 +184,14 @@ impl<'a> Evaluator<'a> {
                     let k = ks.iter().find(|&&k| self.cost[k as usize] == want).unwrap();
                     self.stack.push(*k);
                 }
-                Node::Lit(_) => {
+                Node::Lit(l) => {
                     if let Some(a) = self.action_of[n as usize] {
                         self.actions.push(a);
+                    } else if let Some(&(_, p, k)) =
+                        self.entry_lits.iter().find(|&&(m, _, _)| m == n)
+                    {
+                        debug_assert_eq!(l.value, k);
+                        self.chosen_entries.push((p, k));
                     }
                 }
                 Node::True | Node::False => {}
@@ -169,6 +203,11 @@ impl<'a> Evaluator<'a> {
     /// The actions found by the last [`Self::drill_down`].
     pub fn actions(&self) -> &[(u32, OpId)] {
         &self.actions
+    }
+
+    /// The child entries chosen by the last drill-down: (child part, entry).
+    pub fn chosen_entries(&self) -> &[(u32, u16)] {
+        &self.chosen_entries
     }
 
     /// Propagated cost of every node from the last query (for pictures and parts).

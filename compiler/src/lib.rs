@@ -20,6 +20,7 @@
 //! | the product | [`universal`] | Definition 1 |
 //! | plan files | [`planfile`] | — |
 //! | search baseline | [`search`] | what compilation replaces |
+//! | one part per agent | [`distribute`] | *Future Work*: distributed execution |
 //!
 //! ```
 //! use uplan_compiler::{parse::parse_domain, universal::UniversalPlan, query::{Query, Answer}};
@@ -33,6 +34,7 @@
 //! ```
 
 pub mod compile;
+pub mod distribute;
 pub mod dnnf;
 pub mod domain;
 pub mod dtree;

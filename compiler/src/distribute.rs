@@ -1,0 +1,589 @@
+//! Distribution: one universal(n) plan cut into one part per agent (paper, *Future Work*:
+//! "the compiler [must] find acceptably small DNNF structures that group state reasoning
+//! and action selection components by agent in order to reduce cross agent
+//! communication").
+//!
+//! **Agent-aligned partitioning.** Every clause belongs to an agent: a precondition or
+//! effect clause to its operator's agent, a frame clause to its variable's owner, an
+//! exclusion clause to the agent of its first operator. The dtree is then built with those
+//! groups ([`DtreeOptions::groups`]): while a node holds clauses of several agents, its
+//! cut keeps each agent's clauses whole — the bisection runs on the hypergraph of agents —
+//! and below the first node with a single agent, the clauses split freely. So the top of
+//! the dtree is a tree over agents, and each agent's clauses form one subtree.
+//!
+//! **The agent tree.** A dtree node above the agents' subtrees is held by the *head* of its
+//! larger child (the head of an agent's own subtree is that agent). An agent's part is
+//! its own subtree plus the nodes it heads: a chain from its top node down to its subtree.
+//! Where that chain's other child is headed by another agent, that agent is a child in
+//! the agent tree, and the edge between them carries the child's top *context*: the
+//! separator variables already fixed above it.
+//!
+//! **Parts and entry points.** Compiling, the conditioner keeps one DNNF per part. When a
+//! parent reaches a child's top node under context values α, the child's DNNF for α
+//! becomes one of the child's *entries*, and the parent's DNNF holds a literal
+//! `entry(child) = k` in its place. Evaluation is then DPOP's two sweeps (Petcu and
+//! Faltings 2005): each part computes the cost of all its entries from its own leaves and
+//! its children's tables and sends the table up; the root picks its cheapest model and
+//! sends each child the entry it chose; each child drills down from that entry. Costs are
+//! exactly those of evaluating the whole DNNF, since every entry literal costs exactly
+//! what the node it replaces would have.
+
+use crate::compile::{CompileOptions, Conditioner};
+use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
+use crate::domain::{AgentId, Domain, OpId, Semantics};
+use crate::dtree::{Dtree, DtreeKind, DtreeOptions};
+use crate::encode::{encode, CnfVar, Encoding, VarKind, TRUE};
+use crate::error::{Error, Result};
+use crate::eval::Evaluator;
+use crate::query::{CostModel, Query, INFINITE};
+use crate::universal::UniversalPlan;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A part is identified by its agent.
+pub type PartId = usize;
+
+/// One agent's piece of a distributed universal(n) plan.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Part {
+    pub agent: AgentId,
+    pub name: String,
+    pub parent: Option<PartId>,
+    pub children: Vec<PartId>,
+    /// The distribution's fingerprint; every message carries it.
+    pub fingerprint: String,
+    pub domain: Domain,
+    pub encoding: Encoding,
+    /// The part's DNNF; entry literals name child parts by variable
+    /// `encoding.num_vars() + child`.
+    pub dnnf: Dnnf,
+    /// The DNNF node of every entry.
+    pub entries: Vec<NodeId>,
+    /// The variables of the tree edge to the parent: the top node's context.
+    pub separator: Vec<CnfVar>,
+    /// The separator values of every entry.
+    pub entry_values: Vec<Vec<u16>>,
+}
+
+/// What [`PartEvaluator::decide`] returns.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PartDecision {
+    /// Every action the part's share of the model takes, at every level, sorted.
+    pub actions: Vec<(u32, OpId)>,
+    /// The level-0 operators of this part's agent that the joint model takes — the
+    /// actions to execute now. Some are fixed by the separator values received.
+    pub own_level0: Vec<OpId>,
+    /// The entry chosen for each child; `None` leaves the child idle.
+    pub children: Vec<(PartId, Option<u32>)>,
+    /// The combined cost of the chosen entry ([`INFINITE`] when idle or unreachable).
+    pub cost: u64,
+}
+
+const MAGIC: &str = "uplan agent part";
+const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct PartFile {
+    magic: String,
+    version: u32,
+    part: Part,
+}
+
+impl Part {
+    /// Size of the table this part sends to its parent.
+    pub fn entries(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn cost_model(&self) -> Result<CostModel> {
+        CostModel::new(&self.domain, self.encoding.levels)
+    }
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        let file = PartFile {
+            magic: MAGIC.into(),
+            version: VERSION,
+            part: self.clone(),
+        };
+        ciborium::into_writer(&file, &mut out).expect("in-memory CBOR");
+        out
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let tmp = path.with_extension("part.tmp");
+        std::fs::write(&tmp, self.to_bytes())
+            .and_then(|_| std::fs::rename(&tmp, path))
+            .map_err(|e| Error::io(path.display().to_string(), e))
+    }
+
+    pub fn read(path: &Path) -> Result<Part> {
+        let shown = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
+        Part::from_bytes(&bytes).map_err(|message| Error::PlanFile {
+            path: shown,
+            message,
+        })
+    }
+
+    /// Decode and check a part file; the error says what is wrong.
+    pub fn from_bytes(bytes: &[u8]) -> std::result::Result<Part, String> {
+        let file: PartFile = ciborium::from_reader(bytes).map_err(|e| match e {
+            ciborium::de::Error::Io(_) => "truncated part file".to_string(),
+            other => format!("not a uplan part file ({other})"),
+        })?;
+        if file.magic != MAGIC {
+            return Err("not a uplan part file (no magic tag)".into());
+        }
+        if file.version != VERSION {
+            return Err(format!(
+                "part file version {} (this build reads {VERSION})",
+                file.version
+            ));
+        }
+        let p = file.part;
+        let mut sizes = p.encoding.domain_sizes.clone();
+        sizes.extend(std::iter::repeat_n(u16::MAX, p.domain.agents.len()));
+        p.dnnf
+            .validate(&sizes)
+            .map_err(|e| format!("corrupt part: {e}"))?;
+        let n = p.dnnf.nodes.len() as u32;
+        if p.entries.is_empty()
+            || p.entries.iter().any(|&e| e >= n)
+            || p.entry_values.len() != p.entries.len()
+            || p.entry_values.iter().any(|v| v.len() != p.separator.len())
+        {
+            return Err("corrupt part: bad entries".into());
+        }
+        CostModel::new(&p.domain, p.encoding.levels).map_err(|e| format!("corrupt part: {e}"))?;
+        Ok(p)
+    }
+}
+
+/// A universal(n) plan cut into parts, one per agent.
+#[derive(Clone, Debug)]
+pub struct Distribution {
+    pub parts: Vec<Part>,
+    pub root: PartId,
+    /// The whole plan, compiled from the same agent-aligned dtree: the centralized
+    /// evaluation that a fault-free distributed tick must match.
+    pub plan: UniversalPlan,
+    pub dtree: Dtree,
+}
+
+/// The agent of every clause (see the module docs).
+pub fn clause_groups(domain: &Domain, enc: &Encoding) -> Vec<u32> {
+    let owner_of_var = |v: usize| -> AgentId {
+        domain.variables[v]
+            .agent
+            .or_else(|| {
+                domain
+                    .operators
+                    .iter()
+                    .find(|o| o.mentions(v))
+                    .and_then(|o| o.agent)
+            })
+            .unwrap_or(0)
+    };
+    enc.clauses
+        .iter()
+        .map(|clause| {
+            let mut prec_effect_op = None;
+            let mut first_op = None;
+            let mut state_var = None;
+            for l in clause {
+                match enc.kind(l.var) {
+                    VarKind::Action { op, .. } => {
+                        first_op = first_op.or(Some(op));
+                        if l.value != TRUE {
+                            prec_effect_op = prec_effect_op.or(Some(op));
+                        }
+                    }
+                    VarKind::State { var, .. } => state_var = state_var.or(Some(var)),
+                }
+            }
+            let agent = match (prec_effect_op, state_var, first_op) {
+                // o_i=f ∨ V=c: a precondition or effect of o (or an exclusion).
+                (Some(o), _, _) => domain.operators[o].agent.unwrap_or(0),
+                // A frame clause: some writer acts, or V persists.
+                (None, Some(v), _) => owner_of_var(v),
+                (None, None, Some(o)) => domain.operators[o].agent.unwrap_or(0),
+                (None, None, None) => 0,
+            };
+            agent as u32
+        })
+        .collect()
+}
+
+impl Distribution {
+    /// Compile `domain` for `levels` levels into one part per agent.
+    pub fn compile(
+        domain: Domain,
+        levels: u32,
+        semantics: Semantics,
+        opts: &CompileOptions,
+    ) -> Result<Distribution> {
+        if domain.agents.is_empty() {
+            return Err(Error::Invalid(
+                "a distributed run needs a domain with :agent declarations".into(),
+            ));
+        }
+        if levels == 0 {
+            return Err(Error::Invalid("-n must be at least 1".into()));
+        }
+        CostModel::new(&domain, levels)?;
+        let enc = encode(&domain, levels, semantics);
+        let groups = clause_groups(&domain, &enc);
+        let dtree_opts = DtreeOptions {
+            groups: Some(groups.clone()),
+            ..opts.dtree.clone()
+        };
+        // Keep the smallest of several agent-aligned dtrees, as the monolithic compiler does.
+        let mut rng = StdRng::seed_from_u64(opts.seed);
+        let mut best: Option<(usize, Dtree, Vec<Part>, Dnnf)> = None;
+        for _ in 0..opts.tries.max(1) {
+            let dtree = Dtree::build(&enc, &dtree_opts, &mut rng);
+            let (parts, whole) =
+                compile_parts(&domain, &enc, &dtree, &groups, opts.keep_zero_leaves)?;
+            let size: usize = parts
+                .iter()
+                .map(|p| p.dnnf.node_count() + p.dnnf.edge_count())
+                .sum();
+            if best.as_ref().is_none_or(|(s, ..)| size < *s) {
+                best = Some((size, dtree, parts, whole));
+            }
+        }
+        let (_, dtree, mut parts, whole) = best.expect("at least one try");
+        let mut plan = UniversalPlan {
+            domain,
+            encoding: enc,
+            dnnf: whole,
+            keep_zero_leaves: opts.keep_zero_leaves,
+            seed: opts.seed,
+            stats: Default::default(),
+        };
+        plan.stats.nodes = plan.dnnf.node_count();
+        plan.stats.edges = plan.dnnf.edge_count();
+        plan.stats.clauses = plan.encoding.clauses.len();
+        let fingerprint = plan.fingerprint();
+        for p in &mut parts {
+            p.fingerprint = fingerprint.clone();
+        }
+        let root = parts
+            .iter()
+            .position(|p| p.parent.is_none())
+            .expect("a root part");
+        Ok(Distribution {
+            parts,
+            root,
+            plan,
+            dtree,
+        })
+    }
+
+    pub fn fingerprint(&self) -> String {
+        self.parts[self.root].fingerprint.clone()
+    }
+
+    /// Depth of the agent tree (a single agent: 1).
+    pub fn depth(&self) -> usize {
+        fn d(parts: &[Part], p: PartId) -> usize {
+            1 + parts[p]
+                .children
+                .iter()
+                .map(|&c| d(parts, c))
+                .max()
+                .unwrap_or(0)
+        }
+        d(&self.parts, self.root)
+    }
+
+    /// Evaluate all parts in this process, as the agents would over the network with no
+    /// faults: tables up in post-order, choices down. Returns each part's decision.
+    pub fn evaluate(&self, q: &Query) -> Vec<PartDecision> {
+        let mut evals: Vec<PartEvaluator> = self.parts.iter().map(PartEvaluator::new).collect();
+        let mut tables: Vec<Vec<u64>> = vec![Vec::new(); self.parts.len()];
+        let mut order = Vec::new();
+        post_order(&self.parts, self.root, &mut order);
+        for &p in &order {
+            let kids: Vec<(PartId, &[u64])> = self.parts[p]
+                .children
+                .iter()
+                .map(|&c| (c, tables[c].as_slice()))
+                .collect();
+            let t = evals[p].table(&q.state, &q.goal, &kids);
+            tables[p] = t;
+        }
+        let mut decisions = vec![PartDecision::default(); self.parts.len()];
+        let root_entry = (tables[self.root][0] != INFINITE).then_some(0);
+        let mut stack = vec![(self.root, root_entry)];
+        while let Some((p, entry)) = stack.pop() {
+            let d = evals[p].decide(entry);
+            stack.extend(d.children.iter().copied());
+            decisions[p] = d;
+        }
+        decisions
+    }
+}
+
+fn post_order(parts: &[Part], p: PartId, out: &mut Vec<PartId>) {
+    for &c in &parts[p].children {
+        post_order(parts, c, out);
+    }
+    out.push(p);
+}
+
+/// Assign dtree nodes to parts, compile, and cut the result into parts. Also returns the
+/// whole DNNF compiled from the same dtree.
+fn compile_parts(
+    domain: &Domain,
+    enc: &Encoding,
+    dtree: &Dtree,
+    groups: &[u32],
+    keep_zero_leaves: bool,
+) -> Result<(Vec<Part>, Dnnf)> {
+    let agents = domain.agents.len();
+    let nodes = dtree.nodes.len();
+    // The head of every subtree: its agent for an agent's own subtree, above those the
+    // head of the larger child.
+    let mut head: Vec<u32> = vec![0; nodes];
+    let mut size: Vec<u32> = vec![0; nodes];
+    let mut parent: Vec<Option<usize>> = vec![None; nodes];
+    // Children precede parents in the dtree's node order.
+    for n in 0..nodes {
+        let node = &dtree.nodes[n];
+        match node.kind {
+            DtreeKind::Leaf { clause } => {
+                head[n] = groups[clause as usize];
+                size[n] = 1;
+            }
+            DtreeKind::Internal { left, right } => {
+                if dtree.is_empty() {
+                    break;
+                }
+                parent[left] = Some(n);
+                parent[right] = Some(n);
+                size[n] = size[left] + size[right];
+                head[n] = if size[left] >= size[right] {
+                    head[left]
+                } else {
+                    head[right]
+                };
+            }
+        }
+    }
+    let part_of: Vec<u32> = head.clone();
+    let mut part_top: Vec<Option<u32>> = vec![None; nodes];
+    let mut tops: Vec<Option<usize>> = vec![None; agents];
+    let root_part = if dtree.is_empty() {
+        0
+    } else {
+        head[dtree.root] as usize
+    };
+    if !dtree.is_empty() {
+        for n in 0..nodes {
+            let p = part_of[n];
+            let is_top = match parent[n] {
+                None => true,
+                Some(up) => part_of[up] != p,
+            };
+            if is_top {
+                if tops[p as usize].is_some() {
+                    return Err(Error::Invalid(format!(
+                        "agent '{}' would hold two separate parts of the plan",
+                        domain.agents[p as usize]
+                    )));
+                }
+                tops[p as usize] = Some(n);
+                if parent[n].is_some() {
+                    part_top[n] = Some(p);
+                }
+            }
+        }
+    }
+    let mut c = Conditioner::with_parts(
+        enc,
+        dtree,
+        keep_zero_leaves,
+        part_of.clone(),
+        part_top,
+        agents,
+    );
+    let root_node = if dtree.is_empty() {
+        DnnfBuilder::TRUE
+    } else {
+        c.node(dtree.root)
+    };
+    if c.overflow {
+        return Err(Error::Invalid(
+            "a part needs more than 65535 entry points; use fewer levels or agents".into(),
+        ));
+    }
+    let whole = crate::compile::compile_dtree(enc, dtree, keep_zero_leaves).0;
+
+    let mut parts = Vec::with_capacity(agents);
+    let builders = std::mem::take(&mut c.builders);
+    let entries = std::mem::take(&mut c.entries);
+    for (a, (builder, e)) in builders.into_iter().zip(entries).enumerate() {
+        let (roots, values, separator, parent_part) = match tops[a] {
+            Some(_) if a == root_part => (vec![root_node], vec![Vec::new()], Vec::new(), None),
+            Some(t) => {
+                let up = part_of[parent[t].expect("a non-root top has a parent")] as usize;
+                (
+                    e.roots.clone(),
+                    e.keys.iter().map(|k| k.to_vec()).collect(),
+                    dtree.nodes[t].context.clone(),
+                    Some(up),
+                )
+            }
+            // An agent without clauses holds an empty part under the root: always idle.
+            None => (
+                vec![DnnfBuilder::TRUE],
+                vec![Vec::new()],
+                Vec::new(),
+                Some(root_part),
+            ),
+        };
+        // A part none of whose entries was ever reached still sends a one-entry table.
+        let (roots, values) = if roots.is_empty() {
+            (vec![DnnfBuilder::FALSE], vec![vec![0; separator.len()]])
+        } else {
+            (roots, values)
+        };
+        let (dnnf, entries) = builder.finish_many(&roots);
+        parts.push(Part {
+            agent: a,
+            name: domain.agents[a].clone(),
+            parent: if a == root_part { None } else { parent_part },
+            children: Vec::new(),
+            fingerprint: String::new(),
+            domain: domain.clone(),
+            encoding: enc.clone(),
+            dnnf,
+            entries,
+            separator,
+            entry_values: values,
+        });
+    }
+    for a in 0..agents {
+        if let Some(p) = parts[a].parent {
+            parts[p].children.push(a);
+        }
+    }
+    Ok((parts, whole))
+}
+
+/// Evaluates one part: the agent's share of the DPOP sweeps.
+pub struct PartEvaluator<'a> {
+    part: &'a Part,
+    eval: Evaluator<'a>,
+    table: Vec<u64>,
+}
+
+impl<'a> PartEvaluator<'a> {
+    pub fn new(part: &'a Part) -> Self {
+        let costs: Vec<u64> = part.domain.operators.iter().map(|o| o.cost).collect();
+        let model = part
+            .cost_model()
+            .expect("checked when the part was made or read");
+        PartEvaluator {
+            part,
+            eval: Evaluator::new(&part.dnnf, &part.encoding, &costs, model),
+            table: Vec::new(),
+        }
+    }
+
+    /// The bottom-up sweep: the cost of every entry given the current state, the goal and
+    /// each child's table. A child missing from `child_tables` is priced infinite.
+    pub fn table(
+        &mut self,
+        state: &[u16],
+        goal: &[Option<u16>],
+        child_tables: &[(PartId, &[u64])],
+    ) -> Vec<u64> {
+        for &c in &self.part.children {
+            let t = child_tables
+                .iter()
+                .find(|(p, _)| *p == c)
+                .map_or(&[][..], |(_, t)| t);
+            self.eval.set_table(c as u32, t);
+        }
+        let q = Query {
+            state: state.to_vec(),
+            goal: goal.to_vec(),
+        };
+        self.eval.propagate(&q);
+        let costs = self.eval.costs();
+        self.table = self
+            .part
+            .entries
+            .iter()
+            .map(|&e| costs[e as usize])
+            .collect();
+        self.table.clone()
+    }
+
+    /// The top-down sweep from `entry` (after [`Self::table`] for the same tick).
+    pub fn decide(&mut self, entry: Option<u32>) -> PartDecision {
+        let idle = PartDecision {
+            children: self.part.children.iter().map(|&c| (c, None)).collect(),
+            cost: INFINITE,
+            ..Default::default()
+        };
+        let Some(k) = entry.filter(|&k| (k as usize) < self.part.entries.len()) else {
+            return idle;
+        };
+        let cost = self.table.get(k as usize).copied().unwrap_or(INFINITE);
+        if cost == INFINITE {
+            return idle;
+        }
+        self.eval.drill_down_from(self.part.entries[k as usize]);
+        let actions = self.eval.actions().to_vec();
+        let mut children: Vec<(PartId, Option<u32>)> =
+            self.part.children.iter().map(|&c| (c, None)).collect();
+        for &(p, e) in self.eval.chosen_entries() {
+            if let Some(slot) = children.iter_mut().find(|(c, _)| *c == p as usize) {
+                slot.1 = Some(e as u32);
+            }
+        }
+        // The agent's own level-0 actions: those its drill-down takes, and those fixed to
+        // true by the separator values it was sent.
+        let enc = &self.part.encoding;
+        let mine = |o: OpId| self.part.domain.operators[o].agent == Some(self.part.agent);
+        let mut own: Vec<OpId> = actions
+            .iter()
+            .filter(|&&(level, o)| level == 0 && mine(o))
+            .map(|&(_, o)| o)
+            .collect();
+        for (&x, &v) in self
+            .part
+            .separator
+            .iter()
+            .zip(&self.part.entry_values[k as usize])
+        {
+            if let VarKind::Action { op, level: 0 } = enc.kind(x) {
+                if v == TRUE && mine(op) {
+                    own.push(op);
+                }
+            }
+        }
+        own.sort_unstable();
+        own.dedup();
+        PartDecision {
+            actions,
+            own_level0: own,
+            children,
+            cost,
+        }
+    }
+
+    /// The last table computed.
+    pub fn last_table(&self) -> &[u64] {
+        &self.table
+    }
+}
+
+#[cfg(test)]
+mod tests;
