@@ -222,6 +222,9 @@ pub(crate) struct Conditioner<'a> {
     occurrences: Vec<Vec<u32>>,
     pub(crate) builders: Vec<DnnfBuilder>,
     pub(crate) cache: Vec<HashMap<Box<[u16]>, NodeId>>,
+    /// When set, the distinct context values each leaf was compiled under (leaves are not
+    /// cached; this only serves to measure what a cut through a leaf would exchange).
+    pub(crate) leaf_contexts: Option<Vec<rustc_hash::FxHashSet<Box<[u16]>>>>,
     /// The part of every dtree node (empty: everything in part 0).
     part_of: Vec<u32>,
     /// For the top node of every part but the root's, that part.
@@ -265,6 +268,7 @@ impl<'a> Conditioner<'a> {
             occurrences,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
             cache: vec![HashMap::default(); dtree.nodes.len()],
+            leaf_contexts: None,
             part_of,
             part_top,
             entries: (0..parts).map(|_| Entries::default()).collect(),
@@ -289,7 +293,17 @@ impl<'a> Conditioner<'a> {
     pub(crate) fn node(&mut self, n: DtreeId) -> NodeId {
         let node = &self.dtree.nodes[n];
         match node.kind {
-            DtreeKind::Leaf { clause } => self.leaf(clause, self.part(n)),
+            DtreeKind::Leaf { clause } => {
+                if let Some(seen) = &mut self.leaf_contexts {
+                    let key: Box<[u16]> = node
+                        .context
+                        .iter()
+                        .map(|&x| self.alpha[x as usize])
+                        .collect();
+                    seen[n].insert(key);
+                }
+                self.leaf(clause, self.part(n))
+            }
             DtreeKind::Internal { left, right } => {
                 self.key.clear();
                 self.key

@@ -328,6 +328,110 @@ impl Distribution {
     }
 }
 
+/// What crossing agent boundaries costs for one dtree and one assignment of its nodes
+/// to agents: the DPOP message volume of a tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CrossAgentVolume {
+    /// Dtree edges whose two ends belong to different agents.
+    pub cut_edges: usize,
+    /// Table entries sent over those edges per tick: for each, the number of distinct
+    /// context instances its lower end is compiled under.
+    pub table_entries: usize,
+    /// Separator variables on those edges (the sum of the lower ends' context sizes).
+    pub separator_vars: usize,
+}
+
+/// The volume of a dtree when each node goes to an agent: with `by_majority`, to the
+/// agent owning most of its clauses (how an unaligned dtree would have to be shared out);
+/// otherwise by the heads of [`Distribution`].
+pub fn cross_agent_volume(
+    enc: &Encoding,
+    dtree: &Dtree,
+    groups: &[u32],
+    agents: usize,
+    by_majority: bool,
+) -> CrossAgentVolume {
+    if dtree.is_empty() {
+        return CrossAgentVolume::default();
+    }
+    let nodes = dtree.nodes.len();
+    let mut counts: Vec<Vec<u32>> = vec![Vec::new(); nodes];
+    let mut head = vec![0u32; nodes];
+    let mut size = vec![0u32; nodes];
+    let mut parent = vec![None; nodes];
+    for n in 0..nodes {
+        match dtree.nodes[n].kind {
+            DtreeKind::Leaf { clause } => {
+                let mut c = vec![0; agents.max(1)];
+                c[groups[clause as usize] as usize] = 1;
+                counts[n] = c;
+                head[n] = groups[clause as usize];
+                size[n] = 1;
+            }
+            DtreeKind::Internal { left, right } => {
+                parent[left] = Some(n);
+                parent[right] = Some(n);
+                counts[n] = counts[left]
+                    .iter()
+                    .zip(&counts[right])
+                    .map(|(a, b)| a + b)
+                    .collect();
+                size[n] = size[left] + size[right];
+                head[n] = if size[left] >= size[right] {
+                    head[left]
+                } else {
+                    head[right]
+                };
+            }
+        }
+    }
+    let agent: Vec<u32> = (0..nodes)
+        .map(|n| {
+            if by_majority {
+                // The most clauses; ties to the lower agent.
+                let c = &counts[n];
+                (0..c.len())
+                    .max_by_key(|&a| (c[a], std::cmp::Reverse(a)))
+                    .unwrap() as u32
+            } else {
+                head[n]
+            }
+        })
+        .collect();
+    let mut c = Conditioner::new(enc, dtree, false);
+    c.leaf_contexts = Some(vec![Default::default(); nodes]);
+    c.node(dtree.root);
+    let seen = c.leaf_contexts.take().unwrap();
+    let mut v = CrossAgentVolume::default();
+    for n in 0..nodes {
+        let Some(up) = parent[n] else { continue };
+        if agent[n] != agent[up] {
+            v.cut_edges += 1;
+            v.separator_vars += dtree.nodes[n].context.len();
+            v.table_entries += match dtree.nodes[n].kind {
+                DtreeKind::Leaf { .. } => seen[n].len(),
+                DtreeKind::Internal { .. } => c.cache[n].len(),
+            };
+        }
+    }
+    v
+}
+
+/// The cross-agent volume of `domain` at `levels` with the agent-aligned dtree that
+/// [`Distribution::compile`] keeps, and with the monolithic compiler's unaligned dtree.
+pub fn compare_alignment(
+    dist: &Distribution,
+    unaligned: &Dtree,
+) -> (CrossAgentVolume, CrossAgentVolume) {
+    let enc = &dist.plan.encoding;
+    let groups = clause_groups(&dist.plan.domain, enc);
+    let agents = dist.parts.len();
+    (
+        cross_agent_volume(enc, &dist.dtree, &groups, agents, false),
+        cross_agent_volume(enc, unaligned, &groups, agents, true),
+    )
+}
+
 fn post_order(parts: &[Part], p: PartId, out: &mut Vec<PartId>) {
     for &c in &parts[p].children {
         post_order(parts, c, out);

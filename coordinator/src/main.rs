@@ -3,7 +3,9 @@
 //! Exit status (SPEC §3): 0 when everything asked was answered, 2 for invalid input (a
 //! domain, a plan file, a query, a command line), 1 for anything else.
 
+mod alignment;
 mod bench;
+mod gen;
 mod input;
 mod output;
 
@@ -73,12 +75,21 @@ enum Command {
         engine: String,
     },
     /// Print a plan's size and compile statistics.
+    #[command(after_help = "Example:\n  uplan stats domains/satellites.dom -n 2 --agents")]
     Stats {
         #[command(flatten)]
         source: SourceArgs,
         #[arg(long)]
         json: bool,
+        /// Compile per agent (SPEC §5) and report each agent's part.
+        #[arg(long)]
+        agents: bool,
     },
+    /// Write a domain family for K agents.
+    #[command(
+        after_help = "Example:\n  uplan gen rovers --agents 8 --coupling chain -o rovers-8.dom"
+    )]
+    Gen(gen::GenArgs),
     /// Measure: evaluation speed, or the paper's Table 1.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -166,7 +177,19 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Stats { source, json } => {
+        Command::Stats {
+            source,
+            json,
+            agents: true,
+        } => {
+            alignment::stats(&source, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Gen(args) => {
+            gen::run(&args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Stats { source, json, .. } => {
             let plan = load(&source)?;
             if json {
                 println!("{}", output::stats_json(&plan));
