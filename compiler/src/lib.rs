@@ -19,6 +19,7 @@
 //! | evaluation | [`eval`] | *Evaluating DNNF* |
 //! | the product | [`universal`] | Definition 1 |
 //! | plan files | [`planfile`] | — |
+//! | DIMACS, c2d `.nnf`, Graphviz | [`export`] | Figure 5 as a picture |
 //! | search baseline | [`search`] | what compilation replaces |
 //! | one part per agent | [`distribute`] | *Future Work*: distributed execution |
 //!
@@ -41,6 +42,7 @@ pub mod dtree;
 pub mod encode;
 pub mod error;
 pub mod eval;
+pub mod export;
 pub mod parse;
 pub mod partition;
 pub mod planfile;

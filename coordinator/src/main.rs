@@ -5,6 +5,7 @@
 
 mod alignment;
 mod bench;
+mod exports;
 mod gen;
 mod input;
 mod output;
@@ -85,6 +86,8 @@ enum Command {
         #[arg(long)]
         agents: bool,
     },
+    /// Export the CNF (DIMACS), the DNNF (c2d .nnf) or a picture of it (Graphviz).
+    Export(exports::ExportArgs),
     /// Write a domain family for K agents.
     #[command(
         after_help = "Example:\n  uplan gen rovers --agents 8 --coupling chain -o rovers-8.dom"
@@ -183,6 +186,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             agents: true,
         } => {
             alignment::stats(&source, json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Export(args) => {
+            exports::run(&args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Gen(args) => {

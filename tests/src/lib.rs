@@ -100,3 +100,27 @@ impl Drop for Scratch {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// The Python environment with the outside tools (`tests/python/setup.sh` makes it), or
+/// `None` outside CI when it is missing. On CI (`CI` set) a missing environment fails the
+/// test: a check against an outside tool must not pass by being skipped.
+pub fn python_env() -> Option<PathBuf> {
+    let venv = std::env::var_os("UPLAN_PYENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target/pyenv"));
+    let python = venv.join("bin/python");
+    if python.exists() {
+        return Some(python);
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!(
+            "no Python environment at {}: run tests/python/setup.sh",
+            venv.display()
+        );
+    }
+    eprintln!(
+        "skipping: no Python environment at {} (run tests/python/setup.sh)",
+        venv.display()
+    );
+    None
+}

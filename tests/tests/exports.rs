@@ -1,0 +1,159 @@
+//! `uplan export` checked by outside tools: the c2d `.nnf` export loads in the `nnf`
+//! package from PyPI, is decomposable there, and its min-cost answers (computed by that
+//! package's algebraic model counting) equal `uplan plan`'s on random queries.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::process::Command;
+use uplan_compiler::parse::parse_domain;
+use uplan_tests::{domain, python_env, root, uplan, Scratch};
+
+/// Random JSON-lines queries for a domain file.
+fn queries(dom: &std::path::Path, count: usize, seed: u64) -> String {
+    let d = parse_domain("q", &std::fs::read_to_string(dom).unwrap()).unwrap();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut out = String::new();
+    for _ in 0..count {
+        let mut state = serde_json::Map::new();
+        let mut goal = serde_json::Map::new();
+        for v in &d.variables {
+            let c = &v.values[rng.gen_range(0..v.values.len())];
+            state.insert(v.name.clone(), c.clone().into());
+            if rng.gen_bool(0.4) {
+                let g = &v.values[rng.gen_range(0..v.values.len())];
+                goal.insert(v.name.clone(), g.clone().into());
+            }
+        }
+        out.push_str(&serde_json::json!({"state": state, "goal": goal}).to_string());
+        out.push('\n');
+    }
+    out
+}
+
+#[test]
+fn nnf_export_passes_the_nnf_package() {
+    let Some(python) = python_env() else { return };
+    let s = Scratch::new("export-nnf");
+    for (name, n, keep) in [
+        ("paper.dom", 2, false),
+        ("robot.dom", 3, false),
+        ("coffee.dom", 2, true),
+        ("3blocks.dom", 2, false),
+    ] {
+        let dom = domain(name);
+        let d = dom.to_str().unwrap();
+        let nnf = s.path("x.nnf");
+        let labels = s.path("x.json");
+        let n = n.to_string();
+        let mut args = vec![
+            "export",
+            "nnf",
+            d,
+            "-n",
+            &n,
+            "-o",
+            nnf.to_str().unwrap(),
+            "--labels",
+            labels.to_str().unwrap(),
+        ];
+        if keep {
+            args.push("--keep-zero-leaves");
+        }
+        let o = uplan(&args, "");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let qs = queries(&dom, 40, 7);
+        let qfile = s.file("q.jsonl", &qs);
+        let mut args = vec!["plan", d, "-n", &n, "--queries", &qfile];
+        if keep {
+            args.push("--keep-zero-leaves");
+        }
+        let o = uplan(&args, "");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let afile = s.file("a.jsonl", &o.stdout);
+        let out = Command::new(&python)
+            .arg(root().join("tests/python/check_nnf.py"))
+            .args([
+                nnf.to_str().unwrap(),
+                labels.to_str().unwrap(),
+                &qfile,
+                &afile,
+            ])
+            .output()
+            .expect("run python");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{name}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(text.contains("40 passed, 0 failed"), "{name}: {text}");
+    }
+}
+
+#[test]
+fn dimacs_export_is_well_formed() {
+    let o = uplan(
+        &[
+            "export",
+            "cnf",
+            domain("3blocks.dom").to_str().unwrap(),
+            "-n",
+            "2",
+        ],
+        "",
+    );
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let header: Vec<usize> = text
+        .lines()
+        .find(|l| l.starts_with("p cnf "))
+        .unwrap()
+        .split_whitespace()
+        .skip(2)
+        .map(|t| t.parse().unwrap())
+        .collect();
+    let named = text.lines().filter(|l| l.starts_with("c var ")).count();
+    assert_eq!(named, header[0], "every boolean variable is named");
+    let clauses: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.starts_with('c') && !l.starts_with('p'))
+        .collect();
+    assert_eq!(clauses.len(), header[1]);
+    for c in clauses {
+        let lits: Vec<i64> = c.split_whitespace().map(|t| t.parse().unwrap()).collect();
+        assert_eq!(lits.last(), Some(&0));
+        assert!(lits[..lits.len() - 1]
+            .iter()
+            .all(|&l| l != 0 && l.unsigned_abs() as usize <= header[0]));
+    }
+}
+
+#[test]
+fn dot_export_draws_the_chosen_branch() {
+    let o = uplan(
+        &[
+            "export",
+            "dot",
+            domain("paper.dom").to_str().unwrap(),
+            "-n",
+            "2",
+            "--state",
+            "at=a",
+            "--goal",
+            "at=b",
+        ],
+        "",
+    );
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.starts_with("digraph"));
+    // The taken action is on the bold path with cost 1 (+ tie-break 1 for level 0).
+    assert!(
+        text.lines()
+            .any(|l| l.contains("do[a->b]@0=t\\n1+1") && l.contains("penwidth")),
+        "{text}"
+    );
+    assert!(!text
+        .lines()
+        .any(|l| l.contains("do[b->a]@0=t") && l.contains("penwidth")));
+}
