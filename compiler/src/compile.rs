@@ -154,6 +154,9 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
             .flat_map(|h| h.join().expect("compile thread"))
             .collect()
     });
+    for (i, d, cache, _) in &results {
+        tracing::debug!(try_ = i, nodes = d.node_count(), edges = d.edge_count(), cache, "compiled a dtree");
+    }
     results.sort_by_key(|(i, d, _, _)| (d.node_count() + d.edge_count(), *i));
     let best = results.into_iter().next();
     let (chosen, dnnf, cache_entries, nodes_made) = best.unwrap();
@@ -173,6 +176,14 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
         chosen_try: chosen,
         compile_ms: start.elapsed().as_secs_f64() * 1e3,
     };
+    tracing::info!(
+        nodes = stats.nodes,
+        edges = stats.edges,
+        clauses = stats.clauses,
+        chosen = stats.chosen_try,
+        ms = stats.compile_ms,
+        "compiled a universal(n) plan"
+    );
     Compiled { dnnf, dtree, stats }
 }
 

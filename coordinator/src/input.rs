@@ -74,7 +74,43 @@ pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
                 )));
             };
             let domain = read_domain(&a.input)?;
+            let _spinner = Spinner::start(format!("compiling {} for n = {n}", a.input.display()));
             UniversalPlan::compile(domain, n, sem.unwrap_or_default(), &compile_options(a))
         }
+    }
+}
+
+/// A spinner on standard error for work that takes more than a moment: it appears only
+/// after half a second (and only on a terminal), and clears itself when dropped.
+pub struct Spinner {
+    bar: indicatif::ProgressBar,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl Spinner {
+    pub fn start(message: String) -> Spinner {
+        let bar = indicatif::ProgressBar::hidden();
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg} ({elapsed})")
+                .expect("static template"),
+        );
+        bar.set_message(message);
+        let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (b, d) = (bar.clone(), done.clone());
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            if !d.load(std::sync::atomic::Ordering::Relaxed) {
+                b.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+                b.enable_steady_tick(std::time::Duration::from_millis(120));
+            }
+        });
+        Spinner { bar, done }
+    }
+}
+
+impl Drop for Spinner {
+    fn drop(&mut self) {
+        self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.bar.finish_and_clear();
     }
 }
