@@ -155,7 +155,13 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
             .collect()
     });
     for (i, d, cache, _) in &results {
-        tracing::debug!(try_ = i, nodes = d.node_count(), edges = d.edge_count(), cache, "compiled a dtree");
+        tracing::debug!(
+            try_ = i,
+            nodes = d.node_count(),
+            edges = d.edge_count(),
+            cache,
+            "compiled a dtree"
+        );
     }
     results.sort_by_key(|(i, d, _, _)| (d.node_count() + d.edge_count(), *i));
     let best = results.into_iter().next();

@@ -113,10 +113,7 @@ impl Part {
     }
 
     pub fn write(&self, path: &Path) -> Result<()> {
-        let tmp = path.with_extension("part.tmp");
-        std::fs::write(&tmp, self.to_bytes())
-            .and_then(|_| std::fs::rename(&tmp, path))
-            .map_err(|e| Error::io(path.display().to_string(), e))
+        crate::planfile::write_atomically(path, &self.to_bytes())
     }
 
     pub fn read(path: &Path) -> Result<Part> {

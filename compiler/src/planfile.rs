@@ -47,6 +47,12 @@ pub fn to_bytes(plan: &UniversalPlan) -> Vec<u8> {
 
 /// Write `plan` to `path` atomically.
 pub fn write(path: &Path, plan: &UniversalPlan) -> Result<()> {
+    write_atomically(path, &to_bytes(plan))
+}
+
+/// Write `bytes` to a temporary file beside `path`, sync it, then rename it into place: a
+/// reader never sees half a file, and a failed write leaves what was there alone.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let shown = path.display().to_string();
     let dir = path
         .parent()
@@ -62,7 +68,7 @@ pub fn write(path: &Path, plan: &UniversalPlan) -> Result<()> {
     ));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(&to_bytes(plan))?;
+        f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)
     })();

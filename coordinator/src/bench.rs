@@ -118,10 +118,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             search_budget,
         } => {
             let text = report(&domains, count, Duration::from_secs_f64(search_budget))?;
-            match out {
-                Some(path) => write_atomically(&path, &text)?,
-                None => print!("{text}"),
-            }
+            emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
         }
         BenchCommand::Agents {
@@ -132,10 +129,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
         } => {
             let names = ["rovers.dom", "workshop2.dom", "satellites.dom"];
             let text = crate::alignment::report(&domains, &names, tries, seed)?;
-            match out {
-                Some(path) => write_atomically(&path, &text)?,
-                None => print!("{text}"),
-            }
+            emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
         }
         BenchCommand::Table1 {
@@ -145,10 +139,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             seed,
         } => {
             let text = table1(&domains, tries, seed)?;
-            match out {
-                Some(path) => write_atomically(&path, &text)?,
-                None => print!("{text}"),
-            }
+            emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -457,12 +448,16 @@ const TABLE1_NOTES: &str = "## Reading the numbers
 ";
 
 pub fn write_atomically(path: &Path, text: &str) -> Result<()> {
-    let shown = path.display().to_string();
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            Error::io(shown, e)
-        })
+    uplan_compiler::planfile::write_atomically(path, text.as_bytes())
+}
+
+/// Write a report to `out`, or to standard output.
+fn emit(out: Option<PathBuf>, text: &str) -> Result<()> {
+    match out {
+        Some(path) => write_atomically(&path, text),
+        None => {
+            print!("{text}");
+            Ok(())
+        }
+    }
 }

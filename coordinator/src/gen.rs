@@ -31,7 +31,6 @@
 use std::collections::{BTreeSet, HashMap};
 use std::fmt::Write as _;
 use std::io::Write as _;
-use std::path::Path;
 use uplan_compiler::Error;
 
 /// The families `uplan gen` knows.
@@ -108,7 +107,7 @@ pub fn run(args: &GenArgs) -> Result<(), Error> {
     let coupling: Coupling = args.coupling.parse().map_err(Error::Invalid)?;
     let text = generate(&args.name, args.agents, coupling, args.seed).map_err(Error::Invalid)?;
     match &args.output {
-        Some(path) => write_atomic(path, &text),
+        Some(path) => uplan_compiler::planfile::write_atomically(path, text.as_bytes()),
         None => {
             let stdout = std::io::stdout();
             let mut out = stdout.lock();
@@ -120,35 +119,6 @@ pub fn run(args: &GenArgs) -> Result<(), Error> {
             }
         }
     }
-}
-
-/// Write `text` to a temporary file beside `path`, then rename it into place: a reader
-/// never sees half a domain, and a failed write leaves the old file alone.
-fn write_atomic(path: &Path, text: &str) -> Result<(), Error> {
-    let shown = path.display().to_string();
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::Invalid(format!("{shown}: not a file name")))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(shown, e));
-    }
-    Ok(())
 }
 
 /// The `.dom` text of family `name` with `agents` agents and the given coupling.
