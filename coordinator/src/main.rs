@@ -8,6 +8,7 @@ mod bench;
 mod exports;
 mod gen;
 mod input;
+mod launch;
 mod output;
 
 use clap::{Args, Parser, Subcommand};
@@ -86,6 +87,12 @@ enum Command {
         #[arg(long)]
         agents: bool,
     },
+    /// Run a multi-agent domain distributed: one agent process per agent over Zenoh,
+    /// and a simulated world.
+    #[command(after_help = "Example:\n  \
+        uplan launch domains/rovers.dom -n 5 --goal sent-r1=t,sent-r2=t --ticks 7 \\\n    \
+        --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free")]
+    Launch(Box<launch::LaunchArgs>),
     /// Export the CNF (DIMACS), the DNNF (c2d .nnf) or a picture of it (Graphviz).
     Export(exports::ExportArgs),
     /// Write a domain family for K agents.
@@ -262,6 +269,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             })
         }
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Launch(args) => launch::run(*args),
     }
 }
 

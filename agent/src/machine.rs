@@ -1,0 +1,449 @@
+//! The agent's protocol state machine, free of any transport: messages and timer events in,
+//! messages out. [`crate::run`] drives it over Zenoh; tests drive it directly.
+//!
+//! Per tick (see the crate docs for the whole protocol):
+//!
+//! 1. `Tick` from the world: a new tick starts; the observed state and goal are stored and
+//!    the deadline is set `deadline_ms` after *receipt* (agents share no clock).
+//! 2. Once every child has sent its `Table` for this tick — or is gone (its liveliness
+//!    token was deleted) and sent one earlier, which stands in for it — the agent computes
+//!    its own table and sends it to its parent. A leaf does this at once.
+//! 3. The root then decides from its single entry; any other agent decides when its
+//!    parent's `Choice` arrives. Deciding drills down in the part, sends each child its
+//!    `Choice`, and reports a `Coordinated` decision.
+//! 4. At the deadline, an agent that has not decided falls back (SPEC §5): it evaluates its
+//!    part — with the best tables it has — from the last entry its parent chose, or its
+//!    cheapest one, and executes only private operators whose precondition holds in the
+//!    observed state and that do not interfere with each other.
+//!
+//! Messages for the next tick may overtake that tick's `Tick` (ordering holds per link,
+//! not across them), so a few are kept until it arrives. Everything else that does not fit
+//! — wrong sender, old tick, second copy, out-of-range content — is dropped and counted.
+
+use crate::wire::{Body, Counters, Decision, Envelope, Mode, Peer, Reject};
+use std::time::{Duration, Instant};
+use uplan_compiler::distribute::{Part, PartDecision, PartEvaluator, PartId};
+use uplan_compiler::domain::OpId;
+use uplan_compiler::query::INFINITE;
+
+/// The subscription a message arrived on; a body must match its channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    /// `uplan/<run>/tick`: `Tick` and `Stop` from the world.
+    Tick,
+    /// `uplan/<run>/table/<me>`: tables from children.
+    Table,
+    /// `uplan/<run>/choice/<me>`: the choice from the parent.
+    Choice,
+}
+
+/// What the agent wants sent.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Out {
+    Table {
+        to: PartId,
+        tick: u64,
+        costs: Vec<u64>,
+    },
+    Choice {
+        to: PartId,
+        tick: u64,
+        entry: Option<u32>,
+    },
+    /// For the world; the runtime fills in the counters just before sending.
+    Decision { tick: u64, decision: Decision },
+    /// The world said `Stop`.
+    Exit,
+}
+
+struct Child {
+    id: PartId,
+    alive: bool,
+    /// Learned from the first table; later tables of another length are malformed.
+    entries: Option<usize>,
+    /// The last table received, of any tick: the stand-in when the child is gone.
+    last: Option<Vec<u64>>,
+    /// This tick's table.
+    now: Option<Vec<u64>>,
+}
+
+struct Current {
+    tick: u64,
+    start: Instant,
+    deadline: Instant,
+    state: Vec<u16>,
+    goal: Vec<Option<u16>>,
+    table: Option<Vec<u64>>,
+    stale_children: Vec<u32>,
+    /// The parent's choice; it can only arrive after our table went up, but is kept
+    /// rather than assumed.
+    choice: Option<Option<u32>>,
+    decided: bool,
+}
+
+/// How many early messages are kept: a table from each child and a choice, for two ticks.
+fn early_limit(children: usize) -> usize {
+    2 * (children + 1) + 2
+}
+
+pub struct Agent<'p> {
+    part: &'p Part,
+    eval: PartEvaluator<'p>,
+    children: Vec<Child>,
+    cur: Option<Current>,
+    early: Vec<Envelope>,
+    /// The last entry the parent chose (SPEC §5's "last known separator values").
+    last_entry: Option<u32>,
+    pub counters: Counters,
+}
+
+impl<'p> Agent<'p> {
+    pub fn new(part: &'p Part) -> Self {
+        Agent {
+            part,
+            eval: PartEvaluator::new(part),
+            // Assumed alive until their liveliness token says otherwise: the coordinator
+            // starts the first tick only once every agent has joined.
+            children: part
+                .children
+                .iter()
+                .map(|&id| Child {
+                    id,
+                    alive: true,
+                    entries: None,
+                    last: None,
+                    now: None,
+                })
+                .collect(),
+            cur: None,
+            early: Vec::new(),
+            last_entry: None,
+            counters: Counters::default(),
+        }
+    }
+
+    pub fn part(&self) -> &Part {
+        self.part
+    }
+
+    /// The deadline of the current tick while it is undecided.
+    pub fn deadline(&self) -> Option<Instant> {
+        self.cur.as_ref().filter(|c| !c.decided).map(|c| c.deadline)
+    }
+
+    pub fn current_tick(&self) -> Option<u64> {
+        self.cur.as_ref().map(|c| c.tick)
+    }
+
+    fn reject(&mut self, why: Reject) -> Vec<Out> {
+        self.counters.count(why);
+        Vec::new()
+    }
+
+    /// A decoded envelope of this run and plan, received on `channel`.
+    pub fn handle(&mut self, e: Envelope, channel: Channel, now: Instant) -> Vec<Out> {
+        // A message and the deadline may be ready together; the deadline wins, so that no
+        // coordinated decision is ever made late.
+        let mut out = self.on_deadline(now);
+        out.extend(self.route(e, channel, now));
+        out
+    }
+
+    fn route(&mut self, e: Envelope, channel: Channel, now: Instant) -> Vec<Out> {
+        match (channel, &e.body, e.sender) {
+            (Channel::Tick, Body::Stop, Peer::World) => vec![Out::Exit],
+            (Channel::Tick, Body::Tick { .. }, Peer::World) => self.on_tick(e, now),
+            (Channel::Table, Body::Table { .. }, Peer::Agent(c))
+                if self.part.children.contains(&(c as usize)) =>
+            {
+                self.on_early_or(e, now, Self::on_table)
+            }
+            (Channel::Choice, Body::Choice { .. }, Peer::Agent(p))
+                if self.part.parent == Some(p as usize) =>
+            {
+                self.on_early_or(e, now, Self::on_choice)
+            }
+            _ => self.reject(Reject::Foreign),
+        }
+    }
+
+    /// Route a table or choice: keep it if its tick has not started yet, drop it if its
+    /// tick is over, else hand it to `f`.
+    fn on_early_or(
+        &mut self,
+        e: Envelope,
+        now: Instant,
+        f: fn(&mut Self, Envelope, Instant) -> Vec<Out>,
+    ) -> Vec<Out> {
+        let cur = self.cur.as_ref().map(|c| c.tick);
+        match cur {
+            Some(t) if e.tick < t => self.reject(Reject::Stale),
+            Some(t) if e.tick == t => f(self, e, now),
+            // A tick not started here yet. Far-future ticks cannot be honest.
+            Some(t) if e.tick > t + 2 => self.reject(Reject::Foreign),
+            _ => {
+                if self.early.len() >= early_limit(self.children.len()) {
+                    return self.reject(Reject::Stale);
+                }
+                self.early.push(e);
+                Vec::new()
+            }
+        }
+    }
+
+    fn on_tick(&mut self, e: Envelope, now: Instant) -> Vec<Out> {
+        let Body::Tick {
+            deadline_ms,
+            state,
+            goal,
+        } = e.body
+        else {
+            unreachable!("routed by handle")
+        };
+        if self.cur.as_ref().is_some_and(|c| e.tick <= c.tick) {
+            return self.reject(Reject::Stale);
+        }
+        let vars = &self.part.domain.variables;
+        let in_range = |v: usize, x: u16| (x as usize) < vars[v].values.len();
+        if deadline_ms == 0
+            || state.len() != vars.len()
+            || goal.len() != vars.len()
+            || !state.iter().enumerate().all(|(v, &x)| in_range(v, x))
+            || !goal
+                .iter()
+                .enumerate()
+                .all(|(v, g)| g.is_none_or(|x| in_range(v, x)))
+        {
+            return self.reject(Reject::Malformed);
+        }
+        // A previous tick still undecided is abandoned: the world has moved on.
+        self.cur = Some(Current {
+            tick: e.tick,
+            start: now,
+            deadline: now + Duration::from_millis(deadline_ms as u64),
+            state,
+            goal,
+            table: None,
+            stale_children: Vec::new(),
+            choice: None,
+            decided: false,
+        });
+        for c in &mut self.children {
+            c.now = None;
+        }
+        let mut out = Vec::new();
+        for e in std::mem::take(&mut self.early) {
+            match e.tick.cmp(&self.cur.as_ref().unwrap().tick) {
+                std::cmp::Ordering::Less => self.counters.count(Reject::Stale),
+                std::cmp::Ordering::Equal => {
+                    let ch = if matches!(e.body, Body::Table { .. }) {
+                        Channel::Table
+                    } else {
+                        Channel::Choice
+                    };
+                    out.extend(self.handle(e, ch, now));
+                }
+                // Kept only while plausibly honest (see on_early_or), so that junk cannot
+                // hold the buffer's places.
+                std::cmp::Ordering::Greater if e.tick <= self.cur.as_ref().unwrap().tick + 2 => {
+                    self.early.push(e)
+                }
+                std::cmp::Ordering::Greater => self.counters.count(Reject::Foreign),
+            }
+        }
+        out.extend(self.progress(now));
+        out
+    }
+
+    fn on_table(&mut self, e: Envelope, now: Instant) -> Vec<Out> {
+        let (Body::Table { costs }, Peer::Agent(from)) = (e.body, e.sender) else {
+            unreachable!("routed by handle")
+        };
+        let cur = self.cur.as_ref().expect("tick checked");
+        let late = cur.table.is_some() || cur.decided;
+        let Some(i) = self.children.iter().position(|c| c.id == from as usize) else {
+            return self.reject(Reject::Foreign);
+        };
+        let child = &self.children[i];
+        if costs.is_empty() || costs.len() > u16::MAX as usize + 1 {
+            return self.reject(Reject::Malformed);
+        }
+        if child.entries.is_some_and(|n| n != costs.len()) {
+            return self.reject(Reject::Malformed);
+        }
+        if child.now.is_some() || late {
+            return self.reject(Reject::Stale);
+        }
+        let child = &mut self.children[i];
+        child.entries = Some(costs.len());
+        child.last = Some(costs.clone());
+        child.now = Some(costs);
+        self.progress(now)
+    }
+
+    fn on_choice(&mut self, e: Envelope, now: Instant) -> Vec<Out> {
+        let Body::Choice { entry } = e.body else {
+            unreachable!("routed by handle")
+        };
+        if entry.is_some_and(|k| k as usize >= self.part.entries()) {
+            return self.reject(Reject::Malformed);
+        }
+        let cur = self.cur.as_mut().expect("tick checked");
+        if cur.decided || cur.choice.is_some() {
+            return self.reject(Reject::Stale);
+        }
+        cur.choice = Some(entry);
+        self.progress(now)
+    }
+
+    /// A child's liveliness token appeared or went away.
+    pub fn child_liveliness(&mut self, child: PartId, alive: bool, now: Instant) -> Vec<Out> {
+        let mut out = self.on_deadline(now);
+        if let Some(c) = self.children.iter_mut().find(|c| c.id == child) {
+            if c.alive != alive {
+                c.alive = alive;
+                out.extend(self.progress(now));
+            }
+        }
+        out
+    }
+
+    /// Compute this tick's table from each child's current table or, where `stand_in`
+    /// allows it, its last one. A child with neither is left out (priced infinite).
+    fn compute_table(&mut self, stand_in: impl Fn(&Child) -> bool) -> Vec<u64> {
+        let cur = self.cur.as_mut().expect("a tick");
+        let mut stale = Vec::new();
+        let tables: Vec<(PartId, &[u64])> = self
+            .children
+            .iter()
+            .filter_map(|c| match (&c.now, &c.last) {
+                (Some(t), _) => Some((c.id, t.as_slice())),
+                (None, Some(t)) if stand_in(c) => {
+                    stale.push(c.id as u32);
+                    Some((c.id, t.as_slice()))
+                }
+                _ => None,
+            })
+            .collect();
+        let table = self.eval.table(&cur.state, &cur.goal, &tables);
+        cur.stale_children = stale;
+        cur.table = Some(table.clone());
+        table
+    }
+
+    /// Move the current tick on as far as the messages received allow.
+    fn progress(&mut self, now: Instant) -> Vec<Out> {
+        let Some(cur) = self.cur.as_ref().filter(|c| !c.decided) else {
+            return Vec::new();
+        };
+        let tick = cur.tick;
+        let mut out = Vec::new();
+        if cur.table.is_none() {
+            let ready = self
+                .children
+                .iter()
+                .all(|c| c.now.is_some() || (!c.alive && c.last.is_some()));
+            if !ready {
+                return out;
+            }
+            let costs = self.compute_table(|c| !c.alive);
+            if let Some(to) = self.part.parent {
+                out.push(Out::Table { to, tick, costs });
+            }
+        }
+        let cur = self.cur.as_ref().unwrap();
+        let entry = match self.part.parent {
+            None => Some(cur.table.as_ref().unwrap()[0] != INFINITE).map(|ok| ok.then_some(0)),
+            Some(_) => cur.choice,
+        };
+        if let Some(entry) = entry {
+            if entry.is_some() {
+                self.last_entry = entry;
+            }
+            let d = self.eval.decide(entry);
+            out.extend(self.finish(d, entry, Mode::Coordinated, now));
+        }
+        out
+    }
+
+    /// The deadline timer fired.
+    pub fn on_deadline(&mut self, now: Instant) -> Vec<Out> {
+        let Some(cur) = self.cur.as_ref().filter(|c| !c.decided) else {
+            return Vec::new();
+        };
+        if now < cur.deadline {
+            return Vec::new();
+        }
+        let table = match &cur.table {
+            Some(t) => t.clone(),
+            // Every child that sent anything stands in with its latest table.
+            None => self.compute_table(|_| true),
+        };
+        let finite = |k: u32| table.get(k as usize).is_some_and(|&c| c != INFINITE);
+        let entry = match self.part.parent {
+            None => Some(0),
+            Some(_) => self.last_entry.filter(|&k| finite(k)).or_else(|| {
+                (0..table.len() as u32)
+                    .filter(|&k| finite(k))
+                    .min_by_key(|&k| table[k as usize])
+            }),
+        }
+        .filter(|&k| finite(k));
+        let d = self.eval.decide(entry);
+        self.finish(d, entry, Mode::Fallback, now)
+    }
+
+    /// Report a decision; in a coordinated one, send the children their choices first.
+    fn finish(
+        &mut self,
+        d: PartDecision,
+        entry: Option<u32>,
+        mode: Mode,
+        now: Instant,
+    ) -> Vec<Out> {
+        let cur = self.cur.as_mut().expect("a tick");
+        cur.decided = true;
+        let tick = cur.tick;
+        let mut out = Vec::new();
+        let ops: Vec<OpId> = match mode {
+            Mode::Coordinated => {
+                for &(to, entry) in &d.children {
+                    out.push(Out::Choice { to, tick, entry });
+                }
+                d.own_level0.clone()
+            }
+            Mode::Fallback => {
+                // SPEC §5: private operators only, applicable in what we observe, and
+                // pairwise compatible under the plan's semantics.
+                let dom = &self.part.domain;
+                let sem = self.part.encoding.semantics;
+                let mut ops: Vec<OpId> = Vec::new();
+                for &o in &d.own_level0 {
+                    let op = &dom.operators[o];
+                    if dom.is_private(o)
+                        && op.applicable(&cur.state)
+                        && ops.iter().all(|&k| sem.compatible(op, &dom.operators[k]))
+                    {
+                        ops.push(o);
+                    }
+                }
+                ops
+            }
+        };
+        let decision = Decision {
+            mode,
+            ops: ops.iter().map(|&o| o as u32).collect(),
+            actions: d.actions.iter().map(|&(l, o)| (l, o as u32)).collect(),
+            entry,
+            cost: (d.cost != INFINITE).then_some(d.cost),
+            latency_us: now.saturating_duration_since(cur.start).as_micros() as u64,
+            stale_children: cur.stale_children.clone(),
+            counters: Counters::default(),
+        };
+        out.push(Out::Decision { tick, decision });
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,318 @@
+//! The state machines of all agents of a distribution, wired together in memory.
+
+use super::*;
+use crate::wire::PROTOCOL;
+use uplan_compiler::compile::CompileOptions;
+use uplan_compiler::distribute::Distribution;
+use uplan_compiler::domain::Semantics;
+use uplan_compiler::parse::parse_domain;
+use uplan_compiler::query::{Answer, Query};
+
+fn dist(name: &str, levels: u32) -> Distribution {
+    let path = format!("{}/../domains/{name}", env!("CARGO_MANIFEST_DIR"));
+    let d = parse_domain(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+    let opts = CompileOptions {
+        tries: 1,
+        ..Default::default()
+    };
+    Distribution::compile(d, levels, Semantics::Forall, &opts).unwrap()
+}
+
+fn env(tick: u64, sender: Peer, body: Body) -> Envelope {
+    Envelope {
+        protocol: PROTOCOL,
+        run: "r".into(),
+        fp: "f".into(),
+        tick,
+        sender,
+        body,
+    }
+}
+
+fn tick_msg(tick: u64, q: &Query) -> Envelope {
+    env(
+        tick,
+        Peer::World,
+        Body::Tick {
+            deadline_ms: 50,
+            state: q.state.clone(),
+            goal: q.goal.clone(),
+        },
+    )
+}
+
+/// Deliver everything until quiet, dropping messages that `drop` selects. Returns the
+/// decisions by agent.
+fn run_tick(
+    agents: &mut [Agent],
+    tick: u64,
+    q: &Query,
+    now: Instant,
+    drop: impl Fn(usize, &Out) -> bool,
+) -> Vec<Option<Decision>> {
+    let mut queue: Vec<(usize, Out)> = Vec::new();
+    for (i, a) in agents.iter_mut().enumerate() {
+        queue.extend(
+            a.handle(tick_msg(tick, q), Channel::Tick, now)
+                .into_iter()
+                .map(|o| (i, o)),
+        );
+    }
+    let mut decisions = vec![None; agents.len()];
+    while let Some((from, out)) = queue.pop() {
+        if drop(from, &out) {
+            continue;
+        }
+        let sender = Peer::Agent(from as u32);
+        let (to, msg, ch) = match out {
+            Out::Table { to, tick, costs } => {
+                (to, env(tick, sender, Body::Table { costs }), Channel::Table)
+            }
+            Out::Choice { to, tick, entry } => (
+                to,
+                env(tick, sender, Body::Choice { entry }),
+                Channel::Choice,
+            ),
+            Out::Decision { decision, .. } => {
+                decisions[from] = Some(decision);
+                continue;
+            }
+            Out::Exit => unreachable!(),
+        };
+        queue.extend(agents[to].handle(msg, ch, now).into_iter().map(|o| (to, o)));
+    }
+    decisions
+}
+
+fn queries(d: &Distribution) -> Vec<Query> {
+    let dom = &d.plan.domain;
+    let mut out = Vec::new();
+    // A deterministic sweep of states and goals, small but varied.
+    for s in 0..12u16 {
+        let state: Vec<u16> = dom
+            .variables
+            .iter()
+            .enumerate()
+            .map(|(v, x)| ((s as usize * 7 + v * 3) % x.values.len()) as u16)
+            .collect();
+        let goal: Vec<Option<u16>> = dom
+            .variables
+            .iter()
+            .enumerate()
+            .map(|(v, x)| {
+                ((v + s as usize) % 3 == 0).then(|| ((s as usize + v) % x.values.len()) as u16)
+            })
+            .collect();
+        out.push(Query { state, goal });
+    }
+    out
+}
+
+#[test]
+fn coordinated_ticks_match_the_centralized_evaluation() {
+    for (name, n) in [
+        ("rovers.dom", 3),
+        ("workshop2.dom", 3),
+        ("satellites.dom", 2),
+    ] {
+        let d = dist(name, n);
+        let mut agents: Vec<Agent> = d.parts.iter().map(Agent::new).collect();
+        let mut central = d.plan.evaluator();
+        let t0 = Instant::now();
+        for (tick, q) in queries(&d).iter().enumerate() {
+            let decisions = run_tick(&mut agents, tick as u64, q, t0, |_, _| false);
+            for dec in &decisions {
+                assert_eq!(dec.as_ref().unwrap().mode, Mode::Coordinated, "{name}");
+            }
+            let root = decisions[d.root].as_ref().unwrap();
+            match central.evaluate(q) {
+                Answer::Plan(p) => assert_eq!(root.cost, Some(p.combined), "{name} {q:?}"),
+                Answer::Unreachable => assert_eq!(root.cost, None, "{name} {q:?}"),
+            }
+            // The executed operators are each agent's own.
+            for (a, dec) in decisions.iter().enumerate() {
+                for &o in &dec.as_ref().unwrap().ops {
+                    assert_eq!(d.plan.domain.operators[o as usize].agent, Some(a));
+                }
+            }
+        }
+        assert_eq!(
+            agents
+                .iter()
+                .map(|a| a.counters)
+                .fold(Counters::default(), |mut x, c| {
+                    x.add(&c);
+                    x
+                }),
+            Counters::default()
+        );
+    }
+}
+
+#[test]
+fn a_lost_choice_means_fallback_with_private_applicable_operators_only() {
+    let d = dist("rovers.dom", 3);
+    let dom = &d.plan.domain;
+    let mut agents: Vec<Agent> = d.parts.iter().map(Agent::new).collect();
+    let t0 = Instant::now();
+    let qs = queries(&d);
+    // One good tick, so the children know a last entry.
+    run_tick(&mut agents, 0, &qs[0], t0, |_, _| false);
+    for (tick, q) in qs.iter().enumerate().skip(1) {
+        let now = t0 + Duration::from_secs(tick as u64);
+        let decisions = run_tick(&mut agents, tick as u64, q, now, |_, o| {
+            matches!(o, Out::Choice { .. })
+        });
+        for (a, agent) in agents.iter_mut().enumerate() {
+            if a == d.root {
+                assert_eq!(decisions[a].as_ref().unwrap().mode, Mode::Coordinated);
+                continue;
+            }
+            assert!(decisions[a].is_none(), "decided without a choice");
+            assert!(
+                agent
+                    .on_deadline(now + Duration::from_millis(10))
+                    .is_empty(),
+                "before the deadline"
+            );
+            let out = agent.on_deadline(now + Duration::from_millis(50));
+            let [Out::Decision { decision, .. }] = out.as_slice() else {
+                panic!("{out:?}")
+            };
+            assert_eq!(decision.mode, Mode::Fallback);
+            let mut seen: Vec<usize> = Vec::new();
+            for &o in &decision.ops {
+                let o = o as usize;
+                assert!(dom.is_private(o), "{} is shared", dom.operators[o].name);
+                assert!(dom.operators[o].applicable(&q.state));
+                assert!(seen
+                    .iter()
+                    .all(|&k| !dom.operators[o].interferes(&dom.operators[k])));
+                seen.push(o);
+            }
+            // Decided once: the timer does nothing more.
+            assert!(agent.on_deadline(now + Duration::from_secs(1)).is_empty());
+        }
+    }
+}
+
+#[test]
+fn a_dead_child_does_not_hold_up_its_parent() {
+    let d = dist("satellites.dom", 2);
+    let mut agents: Vec<Agent> = d.parts.iter().map(Agent::new).collect();
+    let t0 = Instant::now();
+    let qs = queries(&d);
+    run_tick(&mut agents, 0, &qs[0], t0, |_, _| false);
+    let root = d.root;
+    let child = d.parts[root].children[0];
+    agents[root].child_liveliness(child, false, t0);
+    // The dead child's table is lost; the root decides anyway, standing in its old table.
+    let from_child = |from: usize, o: &Out| from == child && matches!(o, Out::Table { .. });
+    let decisions = run_tick(&mut agents, 1, &qs[1], t0, from_child);
+    let r = decisions[root].as_ref().unwrap();
+    assert_eq!(r.mode, Mode::Coordinated);
+    assert_eq!(r.stale_children, vec![child as u32]);
+    // A live child that stays silent holds its parent up to the deadline, then the
+    // parent falls back.
+    agents[root].child_liveliness(child, true, t0);
+    let decisions = run_tick(&mut agents, 2, &qs[2], t0, from_child);
+    assert!(decisions[root].is_none());
+    assert!(agents[root]
+        .on_deadline(t0 + Duration::from_millis(49))
+        .is_empty());
+    let out = agents[root].on_deadline(t0 + Duration::from_millis(50));
+    let [Out::Decision { decision, .. }] = out.as_slice() else {
+        panic!("{out:?}")
+    };
+    assert_eq!(decision.mode, Mode::Fallback);
+}
+
+#[test]
+fn a_choice_after_the_deadline_comes_too_late() {
+    let d = dist("rovers.dom", 3);
+    let leaf = d.parts.iter().position(|p| p.parent.is_some()).unwrap();
+    let parent = d.parts[leaf].parent.unwrap();
+    let mut a = Agent::new(&d.parts[leaf]);
+    let t0 = Instant::now();
+    a.handle(tick_msg(0, &queries(&d)[0]), Channel::Tick, t0);
+    let choice = env(
+        0,
+        Peer::Agent(parent as u32),
+        Body::Choice { entry: Some(0) },
+    );
+    // The timer has not fired yet, but the deadline (50 ms) is past: fallback, not a late
+    // coordinated decision; the choice itself is then stale.
+    let out = a.handle(choice, Channel::Choice, t0 + Duration::from_millis(51));
+    let [Out::Decision { decision, .. }] = out.as_slice() else {
+        panic!("{out:?}")
+    };
+    assert_eq!(decision.mode, Mode::Fallback);
+    assert_eq!(a.counters.stale, 1);
+}
+
+#[test]
+fn hostile_and_stale_messages_are_counted_not_trusted() {
+    let d = dist("workshop2.dom", 2);
+    let root = d.root;
+    let leaf = d.parts.iter().position(|p| p.parent.is_some()).unwrap();
+    let mut a = Agent::new(&d.parts[leaf]);
+    let q = &queries(&d)[0];
+    let t0 = Instant::now();
+    let out = a.handle(tick_msg(5, q), Channel::Tick, t0);
+    assert!(
+        matches!(out.as_slice(), [Out::Table { tick: 5, .. }]),
+        "{out:?}"
+    );
+    // The same tick again, an older one: stale.
+    assert!(a.handle(tick_msg(5, q), Channel::Tick, t0).is_empty());
+    assert!(a.handle(tick_msg(4, q), Channel::Tick, t0).is_empty());
+    assert_eq!(a.counters.stale, 2);
+    // A tick from an agent, a choice from a non-parent, a table on the choice channel.
+    let fake_world = env(6, Peer::Agent(root as u32), Body::Stop);
+    assert!(a.handle(fake_world, Channel::Tick, t0).is_empty());
+    let not_parent = env(5, Peer::Agent(leaf as u32), Body::Choice { entry: Some(0) });
+    assert!(a.handle(not_parent, Channel::Choice, t0).is_empty());
+    let wrong_channel = env(5, Peer::Agent(root as u32), Body::Table { costs: vec![1] });
+    assert!(a.handle(wrong_channel, Channel::Choice, t0).is_empty());
+    assert_eq!(a.counters.foreign, 3);
+    // Out-of-range content: malformed.
+    let bad_entry = env(
+        5,
+        Peer::Agent(root as u32),
+        Body::Choice {
+            entry: Some(u32::MAX),
+        },
+    );
+    assert!(a.handle(bad_entry, Channel::Choice, t0).is_empty());
+    let mut bad_state = tick_msg(6, q);
+    if let Body::Tick { state, .. } = &mut bad_state.body {
+        state[0] = u16::MAX;
+    }
+    assert!(a.handle(bad_state, Channel::Tick, t0).is_empty());
+    assert_eq!(a.counters.malformed, 2);
+    // The real choice still works, once.
+    let ok = env(5, Peer::Agent(root as u32), Body::Choice { entry: Some(0) });
+    let out = a.handle(ok.clone(), Channel::Choice, t0);
+    assert!(
+        matches!(out.last(), Some(Out::Decision { tick: 5, .. })),
+        "{out:?}"
+    );
+    assert!(a.handle(ok, Channel::Choice, t0).is_empty());
+    assert_eq!(a.counters.stale, 3);
+    // A choice for the next tick arriving before its tick is kept, then used.
+    let early = env(7, Peer::Agent(root as u32), Body::Choice { entry: Some(0) });
+    assert!(a.handle(early, Channel::Choice, t0).is_empty());
+    let out = a.handle(tick_msg(7, q), Channel::Tick, t0);
+    assert!(
+        matches!(out.last(), Some(Out::Decision { tick: 7, .. })),
+        "{out:?}"
+    );
+    // Far-future ticks are not kept.
+    let future = env(
+        100,
+        Peer::Agent(root as u32),
+        Body::Choice { entry: Some(0) },
+    );
+    assert!(a.handle(future, Channel::Choice, t0).is_empty());
+    assert_eq!(a.counters.foreign, 4);
+}

@@ -1,0 +1,80 @@
+//! `uplan-agent`: one agent of a distributed run. `uplan launch` starts one per agent; it
+//! can also be started by hand against a running coordinator.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+use uplan_agent::run::{run, Options};
+
+#[derive(Parser)]
+#[command(
+    name = "uplan-agent",
+    version,
+    about = "One agent of a distributed uplan run: evaluates its part of the plan with the \
+             other agents over Zenoh and executes its own operators"
+)]
+struct Cli {
+    /// The agent's part of the distributed plan (written by `uplan launch`).
+    #[arg(long)]
+    part: PathBuf,
+    /// The run id: only messages of this run are accepted.
+    #[arg(long)]
+    run: String,
+    /// Refuse a part that is not of this plan fingerprint.
+    #[arg(long)]
+    fingerprint: Option<String>,
+    /// Zenoh endpoint of the router (repeatable).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    connect: Vec<String>,
+    /// A JSON5 Zenoh configuration to start from (mode and connect are set from the flags).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// Leave when standard input reaches its end (used by `uplan launch`).
+    #[arg(long)]
+    exit_on_stdin_eof: bool,
+    /// Leave if the coordinator is not seen within this many milliseconds.
+    #[arg(long, default_value_t = 10_000)]
+    world_timeout_ms: u64,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+        )
+        .with_writer(std::io::stderr)
+        // Under `uplan launch` standard error is a log file: no colour codes there.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let cli = Cli::parse();
+    let opts = Options {
+        part: cli.part,
+        run: cli.run,
+        fingerprint: cli.fingerprint,
+        connect: cli.connect,
+        zenoh_config: cli.zenoh_config,
+        exit_on_stdin_eof: cli.exit_on_stdin_eof,
+        world_timeout: Duration::from_millis(cli.world_timeout_ms),
+    };
+    // Zenoh runs its own runtimes; two workers keep ours from starving on a busy host.
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("uplan-agent: cannot start the runtime: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    match rt.block_on(run(opts)) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("uplan-agent: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,518 @@
+//! `uplan launch`: a distributed run on one host (SPEC §5).
+//!
+//! The coordinator compiles the domain into one part per agent, starts an embedded Zenoh
+//! router on 127.0.0.1 ([`router`]), starts one `uplan-agent` process per agent
+//! ([`supervise`]), waits until every agent's liveliness token is up, and then runs the
+//! simulated world ([`world`]) for `--ticks` ticks, writing what happened ([`output`]).
+//! The protocol between world and agents is documented in the `uplan_agent` crate.
+//!
+//! A `.unp` input is a monolithic plan; a distribution needs the agent-aligned partition,
+//! so the parts are compiled anew from the domain the file holds, for its levels,
+//! semantics and seed. The centralized check uses the whole plan of that same compile.
+//!
+//! Every exit path — the end of the run, an error, SIGINT or SIGTERM — stops every agent
+//! process that was started; see [`supervise`] for how.
+
+mod output;
+mod router;
+mod supervise;
+mod world;
+
+use crate::input;
+use clap::Args;
+use output::{Outputs, Stats};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use serde_json::{json, Map, Value};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+use supervise::{Agents, Spawn};
+use tokio::sync::{mpsc, watch};
+use uplan_agent::keys;
+use uplan_agent::wire::Body;
+use uplan_compiler::compile::CompileOptions;
+use uplan_compiler::distribute::Distribution;
+use uplan_compiler::domain::Domain;
+use uplan_compiler::planfile;
+use uplan_compiler::query::Query;
+use uplan_compiler::{Error, Result};
+use world::World;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
+
+/// `uplan launch`.
+#[derive(Args, Debug)]
+pub struct LaunchArgs {
+    /// A domain with :agent declarations (.dom), or a compiled plan (.unp) whose domain is
+    /// distributed anew.
+    pub input: PathBuf,
+    /// Levels of the plan (required for a domain).
+    #[arg(short = 'n', long = "levels")]
+    pub levels: Option<u32>,
+    /// forall (default) or sequential.
+    #[arg(long, value_name = "forall|sequential")]
+    pub semantics: Option<String>,
+    /// The initial true state, every variable, as V=C,... (default: random, from --seed).
+    #[arg(long)]
+    pub state: Option<String>,
+    /// The goal, any variables, as V=C,...
+    #[arg(long)]
+    pub goal: String,
+    /// How many ticks to run.
+    #[arg(long, default_value_t = 10)]
+    pub ticks: u64,
+    /// The tick period in ms: the world waits this long for the decisions of a tick.
+    #[arg(long, default_value_t = 200)]
+    pub tick_ms: u64,
+    /// Each agent's deadline for a coordinated decision, in ms after it receives the tick
+    /// (default: half the tick period).
+    #[arg(long)]
+    pub deadline_ms: Option<u64>,
+    /// Seeds the random initial state, the disturbances and the partitioning.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Each tick, each variable takes a random value with this probability.
+    #[arg(long, default_value_t = 0.0, value_name = "P")]
+    pub disturb: f64,
+    /// Output directory (default: runs/<run-id>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// A JSON5 Zenoh configuration for the router and the agents; mode, listen and connect
+    /// endpoints and scouting are set by uplan.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// The router's TCP port on 127.0.0.1 (default: a free one).
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// How long to wait for every agent to join, in ms.
+    #[arg(long, default_value_t = 10_000)]
+    pub join_timeout_ms: u64,
+    /// Dtrees to try when compiling; the smallest distribution is kept.
+    #[arg(long, default_value_t = 4)]
+    pub tries: usize,
+}
+
+/// What the Zenoh callbacks hand to the launch loop.
+pub enum Event {
+    Decision(Vec<u8>),
+    Alive(usize, bool),
+}
+
+fn failure(msg: impl Into<String>) -> Error {
+    Error::io("launch", std::io::Error::other(msg.into()))
+}
+
+/// A run id: unique enough on one host, and valid as a key chunk and a file name.
+fn run_id() -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    let mix = (now.subsec_nanos() as u64) ^ ((std::process::id() as u64) << 20);
+    format!("{}-{:06x}", now.as_secs(), mix & 0xff_ffff)
+}
+
+/// The distribution to run, from a domain or from the domain inside a `.unp`.
+fn distribution(a: &LaunchArgs) -> Result<Distribution> {
+    let sem = input::semantics(&a.semantics)?;
+    let (domain, levels, semantics, opts) = match input::kind(&a.input) {
+        input::Source::PlanFile => {
+            let plan = planfile::read(&a.input)?;
+            if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
+                return Err(Error::Invalid(format!(
+                    "{} was compiled for -n {}, not -n {n}",
+                    a.input.display(),
+                    plan.levels()
+                )));
+            }
+            let opts = CompileOptions {
+                keep_zero_leaves: plan.keep_zero_leaves,
+                seed: plan.seed,
+                tries: a.tries.max(1),
+                ..Default::default()
+            };
+            let sem = sem.unwrap_or(plan.semantics());
+            (plan.domain, plan.encoding.levels, sem, opts)
+        }
+        input::Source::Domain => {
+            let Some(n) = a.levels else {
+                return Err(Error::Invalid(format!(
+                    "{}: a domain needs -n LEVELS",
+                    a.input.display()
+                )));
+            };
+            let opts = CompileOptions {
+                seed: a.seed,
+                tries: a.tries.max(1),
+                ..Default::default()
+            };
+            (
+                input::read_domain(&a.input)?,
+                n,
+                sem.unwrap_or_default(),
+                opts,
+            )
+        }
+    };
+    if domain.agents.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: launch needs a domain whose variables or operators have :agent owners",
+            a.input.display()
+        )));
+    }
+    Distribution::compile(domain, levels, semantics, &opts)
+}
+
+/// The initial state and goal; a missing state is drawn at random from `seed`.
+fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query> {
+    let random;
+    let state = match state {
+        Some(s) => s,
+        None => {
+            let mut rng = StdRng::seed_from_u64(seed);
+            random = d
+                .variables
+                .iter()
+                .map(|v| format!("{}={}", v.name, v.values[rng.gen_range(0..v.values.len())]))
+                .collect::<Vec<_>>()
+                .join(",");
+            &random
+        }
+    };
+    Query::parse(d, state, goal)
+}
+
+pub fn run(a: LaunchArgs) -> Result<ExitCode> {
+    if a.ticks == 0 || a.tick_ms == 0 {
+        return Err(Error::Invalid(
+            "--ticks and --tick-ms must be at least 1".into(),
+        ));
+    }
+    let deadline_ms = a.deadline_ms.unwrap_or(a.tick_ms.div_ceil(2));
+    if deadline_ms == 0 || deadline_ms >= a.tick_ms || deadline_ms > u32::MAX as u64 {
+        return Err(Error::Invalid(format!(
+            "--deadline-ms must be between 1 and --tick-ms - 1 ({})",
+            a.tick_ms - 1
+        )));
+    }
+    if !(0.0..=1.0).contains(&a.disturb) {
+        return Err(Error::Invalid(
+            "--disturb must be a probability in [0, 1]".into(),
+        ));
+    }
+    // A bad Zenoh configuration is invalid input, found before anything is started.
+    if let Some(p) = &a.zenoh_config {
+        zenoh::Config::from_file(p).map_err(|e| {
+            Error::Invalid(format!("{}: bad Zenoh configuration: {e}", p.display()))
+        })?;
+    }
+    let dist = distribution(&a)?;
+    let q = query(&dist.plan.domain, a.state.as_deref(), &a.goal, a.seed)?;
+    let run = run_id();
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&run));
+    for sub in ["parts", "logs"] {
+        let p = dir.join(sub);
+        std::fs::create_dir_all(&p).map_err(|e| Error::io(p.display().to_string(), e))?;
+    }
+    let mut part_files = Vec::new();
+    for p in &dist.parts {
+        let f = dir.join("parts").join(format!("{}.part", p.agent));
+        p.write(&f)?;
+        part_files.push(f);
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| failure(format!("cannot start the runtime: {e}")))?;
+    let ctx = Ctx {
+        a: &a,
+        dist: &dist,
+        run,
+        dir,
+        part_files,
+        deadline_ms,
+    };
+    rt.block_on(ctx.launch(q)).map_err(failure)
+}
+
+struct Ctx<'a> {
+    a: &'a LaunchArgs,
+    dist: &'a Distribution,
+    run: String,
+    dir: PathBuf,
+    part_files: Vec<PathBuf>,
+    deadline_ms: u64,
+}
+
+/// How waiting for the agents ended, when it did not fail.
+enum Joined {
+    All,
+    Interrupted(i32),
+}
+
+impl Ctx<'_> {
+    async fn launch(&self, q: Query) -> std::result::Result<ExitCode, String> {
+        let (a, dist, run) = (self.a, self.dist, self.run.as_str());
+        let n = dist.parts.len();
+        // Signals first: from here on, SIGINT and SIGTERM end the run in order.
+        let (sd_tx, mut shutdown) = watch::channel(None::<i32>);
+        let mut sigint = signal(tokio::signal::unix::SignalKind::interrupt())?;
+        let mut sigterm = signal(tokio::signal::unix::SignalKind::terminate())?;
+        tokio::spawn(async move {
+            let code = tokio::select! {
+                _ = sigint.recv() => 130,
+                _ = sigterm.recv() => 143,
+            };
+            let _ = sd_tx.send(Some(code));
+        });
+
+        let router = router::open(a.zenoh_config.as_deref(), a.port).await?;
+        let session = &router.session;
+        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh {what}: {e}");
+        let world_token = session
+            .liveliness()
+            .declare_token(keys::world(run))
+            .await
+            .map_err(|e| zerr("liveliness token", e))?;
+        let (tx, mut events) = mpsc::unbounded_channel::<Event>();
+        let decisions_sub = {
+            let tx = tx.clone();
+            session
+                .declare_subscriber(keys::decision(run))
+                .callback(move |s| {
+                    let _ = tx.send(Event::Decision(s.payload().to_bytes().into_owned()));
+                })
+                .await
+                .map_err(|e| zerr("subscriber", e))?
+        };
+        let alive_sub = {
+            let run = run.to_string();
+            session
+                .liveliness()
+                .declare_subscriber(keys::alive_all(&run))
+                .history(true)
+                .callback(move |s| {
+                    if let Some(i) = keys::alive_agent(&run, s.key_expr().as_str()) {
+                        let _ = tx.send(Event::Alive(i, s.kind() == SampleKind::Put));
+                    }
+                })
+                .await
+                .map_err(|e| zerr("liveliness subscriber", e))?
+        };
+        let tick_pub = session
+            .declare_publisher(keys::tick(run))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::InteractiveHigh)
+            .express(true)
+            .await
+            .map_err(|e| zerr("publisher", e))?;
+
+        let mut agents = Agents::new();
+        let bin = supervise::agent_binary();
+        let mut args = vec![
+            "--run".to_string(),
+            run.to_string(),
+            "--fingerprint".into(),
+            dist.fingerprint(),
+            "--connect".into(),
+            router.endpoint.clone(),
+            "--world-timeout-ms".into(),
+            a.join_timeout_ms.to_string(),
+        ];
+        if let Some(c) = &a.zenoh_config {
+            args.push("--zenoh-config".into());
+            args.push(c.display().to_string());
+        }
+        for (p, f) in dist.parts.iter().zip(&self.part_files) {
+            let log = self.dir.join("logs").join(format!("{}.log", p.agent));
+            agents.spawn(
+                &bin,
+                Spawn {
+                    name: &p.name,
+                    part: f,
+                    log: &log,
+                },
+                &args,
+            )?;
+        }
+        let pids: Map<String, Value> = agents
+            .pids()
+            .into_iter()
+            .map(|(n, p)| (n, Value::from(p)))
+            .collect();
+        write_json(&self.dir.join("agents.json"), &Value::Object(pids))?;
+        output::say(&self.header(&router.endpoint));
+
+        let joined = self
+            .wait_joined(&mut agents, &mut events, &mut shutdown)
+            .await?;
+        let mut world = World::new(
+            dist,
+            run.to_string(),
+            q,
+            a.tick_ms,
+            self.deadline_ms,
+            a.disturb,
+            a.seed,
+            tick_pub,
+        );
+        let mut out = Outputs::create(&self.dir)?;
+        let mut stats = Stats::default();
+        let mut interrupted = match joined {
+            Joined::All => None,
+            Joined::Interrupted(c) => Some(c),
+        };
+        let mut t = 0;
+        while interrupted.is_none() && t < a.ticks {
+            // The signal may have been seen inside the last tick, so look at the value,
+            // not only for a change.
+            interrupted = *shutdown.borrow();
+            if interrupted.is_some() {
+                break;
+            }
+            match world
+                .tick(t, &mut events, &mut shutdown, &mut agents)
+                .await?
+            {
+                Some(report) => out.tick(&world, &report, &mut stats)?,
+                None => interrupted = *shutdown.borrow(),
+            }
+            t += 1;
+        }
+        if interrupted.is_none() {
+            interrupted = *shutdown.borrow();
+        }
+        // The orderly end: Stop, then give the agents a moment before killing them.
+        world.publish(t, Body::Stop).await;
+        agents.stop(Duration::from_secs(1)).await;
+
+        let mut extra = Map::new();
+        extra.insert("run".into(), json!(run));
+        extra.insert("fingerprint".into(), json!(dist.fingerprint()));
+        extra.insert("agents".into(), json!(dist.plan.domain.agents));
+        extra.insert("root".into(), json!(dist.parts[dist.root].name));
+        extra.insert("levels".into(), json!(dist.plan.levels()));
+        extra.insert("tick_ms".into(), json!(a.tick_ms));
+        extra.insert("deadline_ms".into(), json!(self.deadline_ms));
+        extra.insert("disturb".into(), json!(a.disturb));
+        extra.insert("router".into(), json!(router.endpoint));
+        extra.insert("interrupted".into(), json!(interrupted.is_some()));
+        let summary = stats.summary(&world, extra);
+        write_json(&self.dir.join("summary.json"), &summary)?;
+        output::say(&final_line(&summary, n, &self.dir));
+
+        drop((decisions_sub, alive_sub, world_token, world));
+        let _ = tokio::time::timeout(Duration::from_secs(2), router.session.close()).await;
+        Ok(match interrupted {
+            Some(code) => ExitCode::from(code as u8),
+            None => ExitCode::SUCCESS,
+        })
+    }
+
+    /// Wait until every agent's liveliness token is up. An agent that exits first, or is
+    /// not up in time, ends the run (the caller's [`Agents`] guard kills the rest).
+    async fn wait_joined(
+        &self,
+        agents: &mut Agents,
+        events: &mut mpsc::UnboundedReceiver<Event>,
+        shutdown: &mut watch::Receiver<Option<i32>>,
+    ) -> std::result::Result<Joined, String> {
+        let n = self.dist.parts.len();
+        let mut joined = vec![false; n];
+        let until = tokio::time::Instant::now() + Duration::from_millis(self.a.join_timeout_ms);
+        let mut poll = tokio::time::interval(Duration::from_millis(20));
+        while joined.iter().any(|j| !j) {
+            tokio::select! {
+                ev = events.recv() => match ev {
+                    Some(Event::Alive(i, up)) if i < n => joined[i] = up,
+                    Some(_) => {}
+                    None => return Err("the event channel closed".into()),
+                },
+                _ = poll.tick() => {
+                    if let Some((i, name, st)) = agents.newly_exited().into_iter().next() {
+                        return Err(format!(
+                            "agent '{name}' exited ({st}) before joining the run: {}",
+                            agents.last_words(i)
+                        ));
+                    }
+                }
+                _ = tokio::time::sleep_until(until) => {
+                    let missing: Vec<usize> = (0..n).filter(|&i| !joined[i]).collect();
+                    let names: Vec<String> = missing.iter().map(|&i| format!("'{}'", self.dist.parts[i].name)).collect();
+                    return Err(format!(
+                        "agent {} did not join within {} ms (log: {})",
+                        names.join(", "),
+                        self.a.join_timeout_ms,
+                        agents.log(missing[0]).display()
+                    ));
+                }
+                _ = shutdown.changed() => {
+                    return Ok(Joined::Interrupted(shutdown.borrow().unwrap_or(130)));
+                }
+            }
+        }
+        Ok(Joined::All)
+    }
+
+    fn header(&self, endpoint: &str) -> String {
+        let tree: Vec<String> = self
+            .dist
+            .parts
+            .iter()
+            .map(|p| match p.parent {
+                None => format!("{} (root)", p.name),
+                Some(up) => format!("{} < {}", p.name, self.dist.parts[up].name),
+            })
+            .collect();
+        format!(
+            "run {}: {} agents [{}], {} levels, goal {}, router {endpoint}, output {}",
+            self.run,
+            self.dist.parts.len(),
+            tree.join(", "),
+            self.dist.plan.levels(),
+            self.a.goal,
+            self.dir.display()
+        )
+    }
+}
+
+fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
+    let g = |k: &str| s[k].to_string();
+    let reached = match s["goal_reached_at"].as_u64() {
+        Some(t) => format!("goal reached at tick {t}"),
+        None if s["goal_reached"].as_bool() == Some(true) => {
+            "goal reached after the last tick".into()
+        }
+        None => "goal not reached".into(),
+    };
+    format!(
+        "{}: {} ticks x {agents} agents: {} coordinated, {} fallback, {} missing, {} unsafe; {reached}; \
+         decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
+        if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
+        g("ticks"),
+        g("coordinated"),
+        g("fallback"),
+        g("missing"),
+        g("unsafe_actions"),
+        g("latency_us_p50"),
+        g("latency_us_p99"),
+        g("messages_sent"),
+        g("bytes_sent"),
+        dir.display()
+    )
+}
+
+fn write_json(path: &Path, v: &Value) -> std::result::Result<(), String> {
+    let text = serde_json::to_string_pretty(v).expect("JSON of plain values");
+    std::fs::write(path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn signal(
+    kind: tokio::signal::unix::SignalKind,
+) -> std::result::Result<tokio::signal::unix::Signal, String> {
+    tokio::signal::unix::signal(kind).map_err(|e| format!("signal handler: {e}"))
+}

@@ -1,0 +1,286 @@
+//! What a run leaves in its output directory, and the line per tick on stdout.
+//!
+//! - `world.jsonl`: per tick, the true state before acting, the goal, what was executed
+//!   (and refused as unsafe), the joint plan and its cost next to the centralized
+//!   evaluation's, and the disturbances.
+//! - `decisions.jsonl`: per agent per tick, its operators, mode, cost and latency.
+//! - `summary.json`: the totals (see [`Stats::summary`]).
+//!
+//! Lines are flushed every tick, so an interrupted run leaves whole lines.
+
+use super::world::{TickReport, World};
+use serde_json::{json, Map, Value};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use uplan_agent::wire::Mode;
+use uplan_compiler::domain::{Domain, OpId};
+use uplan_compiler::query::{Answer, CostModel};
+
+pub struct Outputs {
+    pub dir: PathBuf,
+    world: BufWriter<File>,
+    decisions: BufWriter<File>,
+}
+
+fn create(path: &Path) -> Result<BufWriter<File>, String> {
+    File::create(path)
+        .map(BufWriter::new)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+pub fn assignment(d: &Domain, values: impl IntoIterator<Item = (usize, u16)>) -> Value {
+    let mut m = Map::new();
+    for (v, x) in values {
+        let var = &d.variables[v];
+        m.insert(
+            var.name.clone(),
+            Value::from(var.values[x as usize].as_str()),
+        );
+    }
+    Value::Object(m)
+}
+
+pub fn state_value(d: &Domain, s: &[u16]) -> Value {
+    assignment(d, s.iter().copied().enumerate())
+}
+
+pub fn goal_value(d: &Domain, g: &[Option<u16>]) -> Value {
+    assignment(
+        d,
+        g.iter().enumerate().filter_map(|(v, x)| x.map(|x| (v, x))),
+    )
+}
+
+fn names(d: &Domain, ops: impl IntoIterator<Item = OpId>) -> Vec<&str> {
+    ops.into_iter()
+        .map(|o| d.operators[o].name.as_str())
+        .collect()
+}
+
+/// A line on stdout. A closed stdout (`uplan launch ... | head`) must not abort the run
+/// half-way, so write errors are ignored: the files hold the record.
+pub fn say(line: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{line}");
+    let _ = out.flush();
+}
+
+/// Running totals over the ticks.
+#[derive(Default)]
+pub struct Stats {
+    pub ticks: u64,
+    pub coordinated: u64,
+    pub fallback: u64,
+    pub missing: u64,
+    pub unsafe_actions: u64,
+    pub latencies: Vec<u64>,
+    pub tick_latencies: Vec<u64>,
+    /// Coordinated ticks whose joint cost differs from the centralized evaluation.
+    pub cost_mismatches: u64,
+    pub goal_reached_at: Option<u64>,
+}
+
+/// The nearest-rank percentile.
+pub fn percentile(v: &[u64], p: u32) -> Option<u64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    let rank = (p as usize * s.len()).div_ceil(100).max(1);
+    Some(s[rank - 1])
+}
+
+impl Stats {
+    fn add(&mut self, r: &TickReport, central: Option<u64>) {
+        self.ticks += 1;
+        for d in &r.decisions {
+            match d {
+                Some(d) => {
+                    match d.decision.mode {
+                        Mode::Coordinated => self.coordinated += 1,
+                        Mode::Fallback => self.fallback += 1,
+                    }
+                    self.latencies.push(d.decision.latency_us);
+                }
+                None => self.missing += 1,
+            }
+        }
+        self.unsafe_actions += r.unsafe_ops.len() as u64;
+        self.tick_latencies.extend(r.latency_us);
+        if r.coordinated && r.cost != central {
+            self.cost_mismatches += 1;
+        }
+    }
+
+    /// `summary.json`.
+    pub fn summary(&self, w: &World, extra: Map<String, Value>) -> Value {
+        let c = w.totals();
+        let d = w.domain();
+        let mut v = json!({
+            "ticks": self.ticks,
+            "coordinated": self.coordinated,
+            "fallback": self.fallback,
+            "missing": self.missing,
+            // Agent-ticks without a coordinated decision in time: fallbacks, plus decisions
+            // that never reached the world before the tick's end.
+            "deadline_misses": self.fallback + self.missing,
+            "unsafe_actions": self.unsafe_actions,
+            "latency_us_p50": percentile(&self.latencies, 50),
+            "latency_us_p99": percentile(&self.latencies, 99),
+            "latency_us_max": self.latencies.iter().max(),
+            "tick_latency_us_p50": percentile(&self.tick_latencies, 50),
+            "tick_latency_us_p99": percentile(&self.tick_latencies, 99),
+            "messages_sent": c.sent_messages,
+            "bytes_sent": c.sent_bytes,
+            "dropped_malformed": c.malformed,
+            "dropped_foreign": c.foreign,
+            "dropped_stale": c.stale,
+            "cost_mismatches": self.cost_mismatches,
+            "goal_reached_at": self.goal_reached_at,
+            "goal_reached": w.goal.iter().zip(&w.state).all(|(g, s)| g.is_none_or(|g| g == *s)),
+            "final_state": state_value(d, &w.state),
+            "goal": goal_value(d, &w.goal),
+        });
+        v.as_object_mut().unwrap().extend(extra);
+        v
+    }
+}
+
+impl Outputs {
+    pub fn create(dir: &Path) -> Result<Outputs, String> {
+        Ok(Outputs {
+            dir: dir.to_path_buf(),
+            world: create(&dir.join("world.jsonl"))?,
+            decisions: create(&dir.join("decisions.jsonl"))?,
+        })
+    }
+
+    /// Write one tick's lines, print its line on stdout, and count it in `stats`.
+    pub fn tick(&mut self, w: &World, r: &TickReport, stats: &mut Stats) -> Result<(), String> {
+        let d = w.domain();
+        let model: CostModel = w.cost_model();
+        let split = |c: Option<u64>| c.map(|c| model.split(c).0);
+        let (central_status, central) = match &r.central {
+            Answer::Plan(p) => ("plan", Some(p.cost)),
+            Answer::Unreachable => ("unreachable", None),
+        };
+        let goal_holds = w
+            .goal
+            .iter()
+            .zip(&r.state)
+            .all(|(g, s)| g.is_none_or(|g| g == *s));
+        if goal_holds && stats.goal_reached_at.is_none() {
+            stats.goal_reached_at = Some(r.tick);
+        }
+        stats.add(r, central);
+        let status = match (r.coordinated, r.cost) {
+            (true, Some(_)) => "plan",
+            (true, None) => "unreachable",
+            (false, _) => "degraded",
+        };
+        let line = json!({
+            "tick": r.tick,
+            "state": state_value(d, &r.state),
+            "goal": goal_value(d, &w.goal),
+            "goal_holds": goal_holds,
+            "executed": names(d, r.executed.iter().copied()),
+            "unsafe": r.unsafe_ops.iter().map(|u| json!({
+                "agent": d.agents[u.agent], "op": d.operators[u.op].name, "why": u.why,
+            })).collect::<Vec<_>>(),
+            "status": status,
+            "coordinated": r.coordinated,
+            "cost": r.cost,
+            "centralized_status": central_status,
+            "centralized_cost": central,
+            "plan": r.plan.as_ref().map(|ls| ls.iter().map(|l| names(d, l.iter().copied())).collect::<Vec<_>>()),
+            "disturbed": assignment(d, r.disturbed.iter().copied()),
+            "latency_us": r.latency_us,
+        });
+        let io = |e: std::io::Error| format!("{}: {e}", self.dir.display());
+        writeln!(self.world, "{line}").map_err(io)?;
+        for (a, got) in r.decisions.iter().enumerate() {
+            let line = match got {
+                Some(g) => json!({
+                    "tick": r.tick,
+                    "agent": d.agents[a],
+                    "ops": names(d, g.decision.ops.iter().map(|&o| o as usize)),
+                    "mode": g.decision.mode.name(),
+                    "cost": split(g.decision.cost),
+                    "entry": g.decision.entry,
+                    "latency_us": g.decision.latency_us,
+                    "stale_children": g.decision.stale_children.iter().map(|&c| d.agents[c as usize].as_str()).collect::<Vec<_>>(),
+                }),
+                None => json!({
+                    "tick": r.tick, "agent": d.agents[a], "ops": [], "mode": "missing",
+                    "cost": null, "entry": null, "latency_us": null,
+                }),
+            };
+            writeln!(self.decisions, "{line}").map_err(io)?;
+        }
+        self.world.flush().map_err(io)?;
+        self.decisions.flush().map_err(io)?;
+        say(&tick_line(w, r, central));
+        Ok(())
+    }
+}
+
+/// `tick   3  cost 7 (centralized 7)  r1: drive[r1,base,ridge]  r2 [fallback]: -`
+fn tick_line(w: &World, r: &TickReport, central: Option<u64>) -> String {
+    let d = w.domain();
+    let show = |c: Option<u64>| c.map_or("-".to_string(), |c| c.to_string());
+    let mut s = format!("tick {:>3}  ", r.tick);
+    if r.coordinated {
+        s += &format!("cost {} (centralized {})", show(r.cost), show(central));
+    } else {
+        s += &format!("degraded (centralized {})", show(central));
+    }
+    for (a, got) in r.decisions.iter().enumerate() {
+        let tag = match got {
+            None => " [missing]",
+            Some(g) if g.decision.mode == Mode::Fallback => " [fallback]",
+            Some(_) => "",
+        };
+        let ops: Vec<String> = got
+            .iter()
+            .flat_map(|g| g.decision.ops.iter())
+            .map(|&o| {
+                let o = o as usize;
+                let refused = r.unsafe_ops.iter().any(|u| u.agent == a && u.op == o);
+                format!("{}{}", if refused { "!" } else { "" }, d.operators[o].name)
+            })
+            .collect();
+        let ops = if ops.is_empty() {
+            "-".to_string()
+        } else {
+            ops.join(" ")
+        };
+        s += &format!("  {}{tag}: {ops}", d.agents[a]);
+    }
+    if !r.disturbed.is_empty() {
+        let dist: Vec<String> = r
+            .disturbed
+            .iter()
+            .map(|&(v, x)| d.show(uplan_compiler::domain::Assignment { var: v, value: x }))
+            .collect();
+        s += &format!("  ~ {}", dist.join(" "));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::percentile;
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        assert_eq!(percentile(&[], 50), None);
+        assert_eq!(percentile(&[5], 99), Some(5));
+        let v: Vec<u64> = (1..=100).collect();
+        assert_eq!(percentile(&v, 50), Some(50));
+        assert_eq!(percentile(&v, 99), Some(99));
+        assert_eq!(percentile(&[3, 1, 2], 50), Some(2));
+    }
+}

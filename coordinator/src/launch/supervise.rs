@@ -1,0 +1,187 @@
+//! Supervision of the agent processes: start them, watch them, and make sure that none
+//! outlives the run.
+//!
+//! Three layers, so that no exit path leaves an agent behind:
+//! - the normal end: the world publishes `Stop`, closes the agents' standard input, waits
+//!   a moment, then kills whatever is left ([`Agents::stop`]);
+//! - every other exit of the coordinator — an error, a panic, a signal handled by the
+//!   launch loop — drops [`Agents`], which kills each child by its pid and reaps it;
+//! - if the coordinator itself dies without unwinding (SIGKILL), each agent sees its
+//!   standard input close and the coordinator's liveliness token go, and leaves.
+//!
+//! Agents run in their own process group, so a Ctrl-C in the terminal reaches only the
+//! coordinator, which then stops them in order instead of all dying at once.
+
+use std::fs::File;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+struct Supervised {
+    name: String,
+    child: Child,
+    /// Held open: the agent leaves when it closes.
+    stdin: Option<ChildStdin>,
+    log: PathBuf,
+    exited: Option<ExitStatus>,
+}
+
+/// The agent processes of a run.
+pub struct Agents {
+    list: Vec<Supervised>,
+}
+
+/// How to start one agent.
+pub struct Spawn<'a> {
+    pub name: &'a str,
+    pub part: &'a Path,
+    pub log: &'a Path,
+}
+
+/// Where the agent binary is: `$UPLAN_AGENT`, else next to this executable (cargo puts
+/// workspace binaries side by side), else on the PATH.
+pub fn agent_binary() -> PathBuf {
+    if let Some(p) = std::env::var_os("UPLAN_AGENT") {
+        return PathBuf::from(p);
+    }
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
+        let p = dir.join("uplan-agent");
+        if p.exists() {
+            return p;
+        }
+    }
+    PathBuf::from("uplan-agent")
+}
+
+impl Agents {
+    pub fn new() -> Agents {
+        Agents { list: Vec::new() }
+    }
+
+    /// Start one agent with `args` after its own. Its standard error goes to its log.
+    pub fn spawn(&mut self, bin: &Path, s: Spawn, args: &[String]) -> Result<u32, String> {
+        let log = File::create(s.log).map_err(|e| format!("{}: {e}", s.log.display()))?;
+        let mut child = Command::new(bin)
+            .arg("--part")
+            .arg(s.part)
+            .args(args)
+            .arg("--exit-on-stdin-eof")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(log)
+            .process_group(0)
+            .spawn()
+            .map_err(|e| {
+                let hint = if e.kind() == std::io::ErrorKind::NotFound {
+                    "; build it with `cargo build --release -p uplan-agent` (it is looked for \
+                     next to uplan, then on the PATH), or name it with UPLAN_AGENT=PATH"
+                } else {
+                    ""
+                };
+                format!(
+                    "cannot start agent '{}' ({}): {e}{hint}",
+                    s.name,
+                    bin.display()
+                )
+            })?;
+        let pid = child.id();
+        self.list.push(Supervised {
+            name: s.name.to_string(),
+            stdin: child.stdin.take(),
+            child,
+            log: s.log.to_path_buf(),
+            exited: None,
+        });
+        Ok(pid)
+    }
+
+    pub fn pids(&self) -> Vec<(String, u32)> {
+        self.list
+            .iter()
+            .map(|s| (s.name.clone(), s.child.id()))
+            .collect()
+    }
+
+    /// Agents that exited since the last call: (index, name, status).
+    pub fn newly_exited(&mut self) -> Vec<(usize, String, ExitStatus)> {
+        let mut out = Vec::new();
+        for (i, s) in self.list.iter_mut().enumerate() {
+            if s.exited.is_none() {
+                if let Ok(Some(st)) = s.child.try_wait() {
+                    s.exited = Some(st);
+                    out.push((i, s.name.clone(), st));
+                }
+            }
+        }
+        out
+    }
+
+    /// The last non-empty line of an agent's log: usually why it failed.
+    pub fn last_words(&self, i: usize) -> String {
+        let log = &self.list[i].log;
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let line = text
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        format!("{} (log: {})", line.trim(), log.display())
+    }
+
+    pub fn log(&self, i: usize) -> &Path {
+        &self.list[i].log
+    }
+
+    /// The orderly end, after the world has published `Stop`: give the agents `grace` to
+    /// leave on their own, then close their standard input and give them `grace` again,
+    /// then kill whatever is left.
+    pub async fn stop(&mut self, grace: Duration) {
+        if !self.wait_all(grace).await {
+            for s in &mut self.list {
+                s.stdin = None;
+            }
+            if !self.wait_all(grace).await {
+                self.kill_all();
+            }
+        }
+    }
+
+    /// Did every agent exit within `grace`?
+    async fn wait_all(&mut self, grace: Duration) -> bool {
+        let until = Instant::now() + grace;
+        loop {
+            self.newly_exited();
+            if self.list.iter().all(|s| s.exited.is_some()) {
+                return true;
+            }
+            if Instant::now() >= until {
+                return false;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    }
+
+    /// Kill (SIGKILL, by pid) and reap every agent still running.
+    pub fn kill_all(&mut self) {
+        for s in &mut self.list {
+            if s.exited.is_none() {
+                if let Ok(Some(st)) = s.child.try_wait() {
+                    s.exited = Some(st);
+                    continue;
+                }
+                let _ = s.child.kill();
+                s.exited = s.child.wait().ok();
+            }
+        }
+    }
+}
+
+impl Drop for Agents {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}

@@ -1,0 +1,419 @@
+//! The simulated world: the true state, one tick at a time.
+//!
+//! Each tick the world publishes the state and goal, collects every agent's decision until
+//! all are in or the tick's hard end (its period, `--tick-ms`) passes, checks what the
+//! agents want to execute against the true state, applies what is safe, and then, with
+//! probability `--disturb` per variable, sets a variable to a random value — the
+//! exogenous events that make a universal plan worth having.
+//!
+//! Safety is judged here, not trusted: an operator runs only if it is the deciding agent's
+//! own, its precondition holds in the true state, it does not interfere with an operator
+//! already accepted this tick, and — when it mentions a shared variable — it comes from a
+//! coordinated decision (SPEC §5). Anything else is counted as unsafe and not applied.
+
+use super::supervise::Agents;
+use super::Event;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+use uplan_agent::wire::{self, Body, Counters, Decision, Envelope, Mode, Peer, Reject, PROTOCOL};
+use uplan_compiler::distribute::Distribution;
+use uplan_compiler::domain::{Domain, OpId, VarId};
+use uplan_compiler::eval::Evaluator;
+use uplan_compiler::query::{apply, Answer, CostModel, Query};
+use zenoh::pubsub::Publisher;
+
+/// A decision as the world received it.
+#[derive(Clone, Debug)]
+pub struct Received {
+    pub decision: Decision,
+    /// From publishing the tick to receiving this, µs.
+    pub arrival_us: u64,
+}
+
+/// An operator that was not applied, and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unsafe {
+    pub agent: usize,
+    pub op: OpId,
+    pub why: &'static str,
+}
+
+/// Everything that happened in one tick.
+pub struct TickReport {
+    pub tick: u64,
+    /// The true state before acting.
+    pub state: Vec<u16>,
+    pub decisions: Vec<Option<Received>>,
+    pub executed: Vec<OpId>,
+    pub unsafe_ops: Vec<Unsafe>,
+    /// Every agent decided, coordinated, with every child's table of this tick.
+    pub coordinated: bool,
+    /// The joint plan's cost (SPEC §2 units) when coordinated and reachable.
+    pub cost: Option<u64>,
+    /// The joint plan: the union of the parts' actions, by level, when coordinated.
+    pub plan: Option<Vec<Vec<OpId>>>,
+    pub central: Answer,
+    pub disturbed: Vec<(VarId, u16)>,
+    /// From publishing the tick to the last decision in, µs (`None`: some never came).
+    pub latency_us: Option<u64>,
+}
+
+/// Which of the agents' operators may run in `state`; the rest are unsafe.
+pub fn check(
+    domain: &Domain,
+    state: &[u16],
+    decisions: &[Option<&Decision>],
+) -> (Vec<OpId>, Vec<Unsafe>) {
+    let mut ok: Vec<OpId> = Vec::new();
+    let mut bad = Vec::new();
+    for (agent, d) in decisions.iter().enumerate() {
+        let Some(d) = d else { continue };
+        for &o in &d.ops {
+            let o = o as usize;
+            let op = &domain.operators[o];
+            let why = if op.agent != Some(agent) {
+                Some("not the agent's own operator")
+            } else if !op.applicable(state) {
+                Some("precondition false in the true state")
+            } else if d.mode != Mode::Coordinated && !domain.is_private(o) {
+                Some("shared operator outside a coordinated decision")
+            } else if ok.contains(&o) {
+                Some("executed twice")
+            } else if ok.iter().any(|&k| op.interferes(&domain.operators[k])) {
+                Some("interferes with another operator of this tick")
+            } else {
+                None
+            };
+            match why {
+                None => ok.push(o),
+                Some(why) => bad.push(Unsafe { agent, op: o, why }),
+            }
+        }
+    }
+    (ok, bad)
+}
+
+pub struct World<'a> {
+    pub dist: &'a Distribution,
+    pub run: String,
+    pub fp: String,
+    pub state: Vec<u16>,
+    pub goal: Vec<Option<u16>>,
+    pub tick_ms: u64,
+    pub deadline_ms: u64,
+    pub disturb: f64,
+    /// The world's own sends and drops.
+    pub counters: Counters,
+    /// Per agent: the counters of its last decision, and that message's size.
+    pub reported: Vec<Option<(Counters, u64)>>,
+    /// Agents whose liveliness token is present.
+    pub alive: Vec<bool>,
+    pub tick_pub: Publisher<'static>,
+    central: Evaluator<'a>,
+    model: CostModel,
+    rng: StdRng,
+}
+
+impl<'a> World<'a> {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        dist: &'a Distribution,
+        run: String,
+        query: Query,
+        tick_ms: u64,
+        deadline_ms: u64,
+        disturb: f64,
+        seed: u64,
+        tick_pub: Publisher<'static>,
+    ) -> World<'a> {
+        let n = dist.parts.len();
+        World {
+            fp: dist.fingerprint(),
+            dist,
+            run,
+            state: query.state,
+            goal: query.goal,
+            tick_ms,
+            deadline_ms,
+            disturb,
+            counters: Counters::default(),
+            reported: vec![None; n],
+            alive: vec![true; n],
+            tick_pub,
+            central: dist.plan.evaluator(),
+            model: dist.plan.cost_model(),
+            // Its own stream, so that --disturb does not change the random initial state.
+            rng: StdRng::seed_from_u64(seed ^ 0x5eed_d157_0b5e_u64),
+        }
+    }
+
+    pub fn domain(&self) -> &Domain {
+        &self.dist.plan.domain
+    }
+
+    pub fn cost_model(&self) -> CostModel {
+        self.model
+    }
+
+    pub async fn publish(&mut self, tick: u64, body: Body) {
+        let bytes = wire::encode(&Envelope {
+            protocol: PROTOCOL,
+            run: self.run.clone(),
+            fp: self.fp.clone(),
+            tick,
+            sender: Peer::World,
+            body,
+        });
+        let len = bytes.len() as u64;
+        match self.tick_pub.put(bytes).await {
+            Ok(()) => {
+                self.counters.sent_messages += 1;
+                self.counters.sent_bytes += len;
+            }
+            Err(e) => tracing::warn!("publishing tick {tick}: {e}"),
+        }
+    }
+
+    /// Run tick `t`. `None` when interrupted by `shutdown`.
+    pub async fn tick(
+        &mut self,
+        t: u64,
+        events: &mut mpsc::UnboundedReceiver<Event>,
+        shutdown: &mut watch::Receiver<Option<i32>>,
+        agents: &mut Agents,
+    ) -> Result<Option<TickReport>, String> {
+        let n = self.dist.parts.len();
+        let query = Query {
+            state: self.state.clone(),
+            goal: self.goal.clone(),
+        };
+        let central = self.central.evaluate(&query);
+        let start = Instant::now();
+        let hard_end = tokio::time::Instant::from_std(start + Duration::from_millis(self.tick_ms));
+        self.publish(
+            t,
+            Body::Tick {
+                deadline_ms: self.deadline_ms as u32,
+                state: self.state.clone(),
+                goal: self.goal.clone(),
+            },
+        )
+        .await;
+        let mut got: Vec<Option<Received>> = vec![None; n];
+        let mut poll = tokio::time::interval(Duration::from_millis(50));
+        poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        while got.iter().any(Option::is_none) {
+            tokio::select! {
+                ev = events.recv() => match ev {
+                    Some(Event::Decision(bytes)) => self.on_decision(t, &bytes, start, &mut got),
+                    Some(Event::Alive(a, up)) => {
+                        if a < n && self.alive[a] != up {
+                            self.alive[a] = up;
+                            let name = &self.dist.parts[a].name;
+                            eprintln!("uplan: launch: agent '{name}' {} (tick {t})", if up { "joined again" } else { "left the run" });
+                        }
+                    }
+                    None => return Err("the event channel closed".into()),
+                },
+                _ = tokio::time::sleep_until(hard_end) => break,
+                _ = shutdown.changed() => return Ok(None),
+                _ = poll.tick() => report_exits(agents, t),
+            }
+        }
+        let latency_us = got
+            .iter()
+            .map(|r| r.as_ref().map(|r| r.arrival_us))
+            .collect::<Option<Vec<u64>>>()
+            .map(|v| v.into_iter().max().unwrap_or(0));
+
+        let decisions: Vec<Option<&Decision>> = got
+            .iter()
+            .map(|r| r.as_ref().map(|r| &r.decision))
+            .collect();
+        let (executed, unsafe_ops) = check(self.domain(), &self.state, &decisions);
+        let coordinated = decisions
+            .iter()
+            .all(|d| d.is_some_and(|d| d.mode == Mode::Coordinated && d.stale_children.is_empty()));
+        let root = decisions[self.dist.root];
+        let cost = root
+            .filter(|_| coordinated)
+            .and_then(|d| d.cost)
+            .map(|c| self.model.split(c).0);
+        let plan = coordinated.then(|| {
+            let mut levels = vec![Vec::new(); self.dist.plan.levels() as usize];
+            for d in decisions.iter().flatten() {
+                for &(l, o) in &d.actions {
+                    levels[l as usize].push(o as usize);
+                }
+            }
+            for l in &mut levels {
+                l.sort_unstable();
+                l.dedup();
+            }
+            levels
+        });
+        let state_before = self.state.clone();
+        apply(
+            &self.dist.plan.domain,
+            &mut self.state,
+            executed.iter().copied(),
+        );
+        let mut disturbed = Vec::new();
+        if self.disturb > 0.0 {
+            for v in 0..self.state.len() {
+                if self.rng.gen_bool(self.disturb) {
+                    let k = self.dist.plan.domain.variables[v].values.len();
+                    let x = self.rng.gen_range(0..k) as u16;
+                    if x != self.state[v] {
+                        self.state[v] = x;
+                        disturbed.push((v, x));
+                    }
+                }
+            }
+        }
+        // Keep a fixed rate: the next tick starts one period after this one did.
+        tokio::select! {
+            _ = tokio::time::sleep_until(hard_end) => {}
+            _ = shutdown.changed() => {}
+        }
+        Ok(Some(TickReport {
+            tick: t,
+            state: state_before,
+            decisions: got,
+            executed,
+            unsafe_ops,
+            coordinated,
+            cost,
+            plan,
+            central,
+            disturbed,
+            latency_us,
+        }))
+    }
+
+    fn on_decision(&mut self, t: u64, bytes: &[u8], start: Instant, got: &mut [Option<Received>]) {
+        let e = match wire::decode(bytes, &self.run, &self.fp) {
+            Ok(e) => e,
+            Err(why) => return self.counters.count(why),
+        };
+        let (Body::Decision(d), Peer::Agent(a)) = (e.body, e.sender) else {
+            return self.counters.count(Reject::Foreign);
+        };
+        let a = a as usize;
+        if a >= got.len() || e.tick > t {
+            return self.counters.count(Reject::Foreign);
+        }
+        if e.tick < t || got[a].is_some() {
+            return self.counters.count(Reject::Stale);
+        }
+        let dom = &self.dist.plan.domain;
+        let levels = self.dist.plan.levels();
+        if d.ops.iter().any(|&o| o as usize >= dom.operators.len())
+            || d.actions
+                .iter()
+                .any(|&(l, o)| l >= levels || o as usize >= dom.operators.len())
+        {
+            return self.counters.count(Reject::Malformed);
+        }
+        self.reported[a] = Some((d.counters, bytes.len() as u64));
+        got[a] = Some(Received {
+            decision: d,
+            arrival_us: start.elapsed().as_micros() as u64,
+        });
+    }
+
+    /// Messages and bytes sent, and drops, by everyone: the world's own, plus each agent's
+    /// last report and the decision message that carried it.
+    pub fn totals(&self) -> Counters {
+        let mut c = self.counters;
+        for (r, bytes) in self.reported.iter().flatten() {
+            c.add(r);
+            c.sent_messages += 1;
+            c.sent_bytes += bytes;
+        }
+        c
+    }
+}
+
+/// Say once on stderr when an agent process ends during the run; the run goes on.
+pub fn report_exits(agents: &mut Agents, t: u64) {
+    for (i, name, status) in agents.newly_exited() {
+        eprintln!(
+            "uplan: launch: agent '{name}' exited ({status}) during tick {t}: {}",
+            agents.last_words(i)
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use uplan_compiler::parse::parse_domain;
+
+    fn decision(mode: Mode, ops: &[usize]) -> Decision {
+        Decision {
+            mode,
+            ops: ops.iter().map(|&o| o as u32).collect(),
+            actions: Vec::new(),
+            entry: None,
+            cost: None,
+            latency_us: 0,
+            stale_children: Vec::new(),
+            counters: Counters::default(),
+        }
+    }
+
+    #[test]
+    fn unsafe_operators_are_caught() {
+        let path = format!("{}/../domains/rovers.dom", env!("CARGO_MANIFEST_DIR"));
+        let d = parse_domain(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+        let op = |n: &str| d.op_by_name(n).unwrap();
+        let r1 = d.agents.iter().position(|a| a == "r1").unwrap();
+        let r2 = d.agents.iter().position(|a| a == "r2").unwrap();
+        // pos-r1=base sample-r1=f sent-r1=f pos-r2=base sample-r2=f sent-r2=f channel=free
+        let q = Query::parse(
+            &d,
+            "pos-r1=base,sample-r1=f,sent-r1=f,pos-r2=base,sample-r2=f,sent-r2=f,channel=free",
+            "",
+        )
+        .unwrap();
+        let mut ds = vec![None, None];
+        let d1 = decision(
+            Mode::Coordinated,
+            &[op("drive[r1,base,ridge]"), op("acquire-channel[r1]")],
+        );
+        let d2 = decision(
+            Mode::Coordinated,
+            &[op("acquire-channel[r2]"), op("sample[r2]")],
+        );
+        ds[r1] = Some(&d1);
+        ds[r2] = Some(&d2);
+        let (ok, bad) = check(&d, &q.state, &ds);
+        assert_eq!(
+            ok,
+            vec![op("drive[r1,base,ridge]"), op("acquire-channel[r1]")]
+        );
+        let whys: Vec<&str> = bad.iter().map(|u| u.why).collect();
+        assert_eq!(
+            whys,
+            vec![
+                "interferes with another operator of this tick",
+                "precondition false in the true state"
+            ]
+        );
+        // Shared operators need a coordinated decision; another agent's operator never runs.
+        let f1 = decision(
+            Mode::Fallback,
+            &[op("acquire-channel[r1]"), op("drive[r1,base,ridge]")],
+        );
+        let f2 = decision(Mode::Coordinated, &[op("drive[r1,base,ridge]")]);
+        ds[r1] = Some(&f1);
+        ds[r2] = Some(&f2);
+        let (ok, bad) = check(&d, &q.state, &ds);
+        assert_eq!(ok, vec![op("drive[r1,base,ridge]")]);
+        assert_eq!(bad[0].why, "shared operator outside a coordinated decision");
+        assert_eq!(bad[1].why, "not the agent's own operator");
+    }
+}

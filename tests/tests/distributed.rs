@@ -1,0 +1,610 @@
+//! Distributed runs as a user starts them: `uplan launch` with real `uplan-agent`
+//! processes over a real Zenoh router on 127.0.0.1 (SPEC §5).
+//!
+//! Every wait is bounded; a run that overstays is killed by pid, and so is every agent it
+//! started (their pids are in `agents.json`), so a failing test leaves nothing behind.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+use uplan_tests::{bin, domain, Scratch};
+
+/// Is `pid` a live (non-zombie) process?
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the command name in parentheses, which may hold spaces.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Err(_) => false,
+    }
+}
+
+fn agent_pids(dir: &Path) -> Vec<(String, u32)> {
+    let Ok(text) = std::fs::read_to_string(dir.join("agents.json")) else {
+        return Vec::new();
+    };
+    let v: Value = serde_json::from_str(&text).expect("agents.json is JSON");
+    v.as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, p)| (k.clone(), p.as_u64().unwrap() as u32))
+        .collect()
+}
+
+fn kill(pid: u32, sig: &str) {
+    let _ = Command::new("kill").args([sig, &pid.to_string()]).status();
+}
+
+/// Agents still alive a moment after the run ended (they may take a few ms to leave).
+/// Whatever is found is killed, so the next test starts clean.
+fn leftovers(dir: &Path) -> Vec<(String, u32)> {
+    let until = Instant::now() + Duration::from_secs(3);
+    loop {
+        let left: Vec<(String, u32)> = agent_pids(dir)
+            .into_iter()
+            .filter(|&(_, p)| alive(p))
+            .collect();
+        if left.is_empty() || Instant::now() > until {
+            for (_, p) in &left {
+                kill(*p, "-KILL");
+            }
+            return left;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A started `uplan launch`, with its output going to files in the scratch dir.
+struct Launch {
+    child: Child,
+    out: std::path::PathBuf,
+    scratch: Scratch,
+}
+
+impl Launch {
+    fn start(tag: &str, args: &[&str], env: &[(&str, &str)]) -> Launch {
+        let scratch = Scratch::new(tag);
+        let out = scratch.path("run");
+        let stdout = std::fs::File::create(scratch.path("stdout")).unwrap();
+        let stderr = std::fs::File::create(scratch.path("stderr")).unwrap();
+        // Build both binaries before starting the clock.
+        bin("uplan-agent");
+        let mut cmd = Command::new(bin("uplan"));
+        cmd.arg("launch").args(args).arg("--out").arg(&out);
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let child = cmd
+            .stdin(Stdio::null())
+            .stdout(stdout)
+            .stderr(stderr)
+            .spawn()
+            .expect("start uplan launch");
+        Launch {
+            child,
+            out,
+            scratch,
+        }
+    }
+
+    /// Wait for the end, at most `limit`; past it, kill everything and fail.
+    fn wait(&mut self, limit: Duration) -> ExitStatus {
+        let until = Instant::now() + limit;
+        loop {
+            if let Some(st) = self.child.try_wait().unwrap() {
+                return st;
+            }
+            if Instant::now() > until {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let left = leftovers(&self.out);
+                panic!(
+                    "uplan launch ran past {limit:?}; agents left: {left:?}\n{}",
+                    self.stderr()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn stdout(&self) -> String {
+        std::fs::read_to_string(self.scratch.path("stdout")).unwrap_or_default()
+    }
+
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(self.scratch.path("stderr")).unwrap_or_default()
+    }
+
+    fn jsonl(&self, name: &str) -> Vec<Value> {
+        std::fs::read_to_string(self.out.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}\n{}", self.stderr()))
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("a JSON line"))
+            .collect()
+    }
+
+    /// Ticks written so far: whole lines of world.jsonl (the last may be half-written).
+    fn ticks_written(&self) -> usize {
+        std::fs::read(self.out.join("world.jsonl"))
+            .map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count())
+    }
+
+    fn summary(&self) -> Value {
+        let text = std::fs::read_to_string(self.out.join("summary.json")).expect("summary.json");
+        serde_json::from_str(&text).unwrap()
+    }
+
+    fn assert_nothing_left(&self) {
+        let pids = agent_pids(&self.out);
+        assert!(!pids.is_empty(), "no agents.json: {}", self.stderr());
+        let left = leftovers(&self.out);
+        assert!(left.is_empty(), "agents left running: {left:?}");
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        leftovers(&self.out);
+    }
+}
+
+/// A fault-free run: every decision coordinated, every tick's joint cost equal to the
+/// centralized evaluation of the same compiled plan, nothing unsafe.
+fn fault_free(tag: &str, dom: &str, args: &[&str], ticks: usize, agents: usize) -> Launch {
+    let d = domain(dom);
+    let ticks_s = ticks.to_string();
+    let mut all = vec![d.to_str().unwrap()];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--ticks", &ticks_s, "--tick-ms", "250"]);
+    let mut l = Launch::start(tag, &all, &[]);
+    let st = l.wait(Duration::from_secs(60));
+    assert!(st.success(), "{st}\n{}\n{}", l.stdout(), l.stderr());
+    let world = l.jsonl("world.jsonl");
+    assert_eq!(world.len(), ticks);
+    for w in &world {
+        assert_eq!(w["coordinated"], true, "{w}");
+        assert_eq!(w["cost"], w["centralized_cost"], "{w}");
+        let want = if w["centralized_cost"].is_null() {
+            "unreachable"
+        } else {
+            "plan"
+        };
+        assert_eq!(w["status"], want, "{w}");
+        assert_eq!(w["unsafe"], Value::Array(vec![]), "{w}");
+    }
+    let decisions = l.jsonl("decisions.jsonl");
+    assert_eq!(decisions.len(), ticks * agents);
+    for d in &decisions {
+        assert_eq!(d["mode"], "coordinated", "{d}");
+        assert!(d["latency_us"].as_u64().is_some(), "{d}");
+    }
+    let s = l.summary();
+    assert_eq!(s["ticks"], ticks as u64);
+    assert_eq!(s["coordinated"], (ticks * agents) as u64);
+    for k in [
+        "fallback",
+        "missing",
+        "deadline_misses",
+        "unsafe_actions",
+        "cost_mismatches",
+    ] {
+        assert_eq!(s[k], 0, "{k}: {s}");
+    }
+    for k in ["dropped_malformed", "dropped_foreign", "dropped_stale"] {
+        assert_eq!(s[k], 0, "{k}: {s}");
+    }
+    assert!(s["messages_sent"].as_u64().unwrap() > 0 && s["bytes_sent"].as_u64().unwrap() > 0);
+    assert!(s["latency_us_p99"].as_u64().is_some());
+    // One compact line per tick on stdout, naming every agent.
+    let out = l.stdout();
+    assert_eq!(
+        out.lines().filter(|x| x.starts_with("tick ")).count(),
+        ticks,
+        "{out}"
+    );
+    l.assert_nothing_left();
+    l
+}
+
+/// The world starts where the goal is reachable within n levels; it must get there.
+fn reaches_goal(l: &Launch, by_tick: u64) {
+    let world = l.jsonl("world.jsonl");
+    assert_eq!(world[0]["centralized_status"], "plan", "{}", world[0]);
+    let s = l.summary();
+    assert_eq!(s["goal_reached"], true, "{s}");
+    assert!(s["goal_reached_at"].as_u64().unwrap() <= by_tick, "{s}");
+}
+
+#[test]
+fn rovers_without_faults() {
+    let l = fault_free(
+        "rovers",
+        "rovers.dom",
+        &[
+            "-n",
+            "3",
+            "--state",
+            "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=ridge,sample-r2=f,sent-r2=f,channel=free",
+            "--goal",
+            "sent-r1=t,sample-r2=t",
+        ],
+        4,
+        2,
+    );
+    reaches_goal(&l, 3);
+    // The shared channel was used in a coordinated tick.
+    let world = l.jsonl("world.jsonl");
+    assert!(world[0]["executed"]
+        .as_array()
+        .unwrap()
+        .contains(&Value::from("acquire-channel[r1]")));
+}
+
+#[test]
+fn workshop2_without_faults() {
+    let l = fault_free(
+        "workshop2",
+        "workshop2.dom",
+        &[
+            "-n",
+            "4",
+            "--state",
+            "tool=rack,at-robot1=rack,part-robot1=rough,at-robot2=bay,part-robot2=machined",
+            "--goal",
+            "part-robot1=machined,part-robot2=inspected",
+        ],
+        5,
+        2,
+    );
+    reaches_goal(&l, 4);
+}
+
+#[test]
+fn satellites_without_faults() {
+    let l = fault_free(
+        "satellites",
+        "satellites.dom",
+        &[
+            "-n", "3",
+            "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
+            "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
+        ],
+        4,
+        3,
+    );
+    reaches_goal(&l, 3);
+}
+
+/// Disturbances and a random start vary the states; without message faults every tick
+/// still matches the centralized evaluation.
+#[test]
+fn disturbed_random_states_still_match() {
+    let l = fault_free(
+        "disturbed",
+        "satellites.dom",
+        &[
+            "-n",
+            "2",
+            "--goal",
+            "image-s1=sent,image-s3=taken",
+            "--seed",
+            "7",
+            "--disturb",
+            "0.3",
+        ],
+        8,
+        3,
+    );
+    let world = l.jsonl("world.jsonl");
+    let disturbed = world
+        .iter()
+        .filter(|w| !w["disturbed"].as_object().unwrap().is_empty())
+        .count();
+    assert!(disturbed > 0, "no disturbance in 8 ticks at P=0.3");
+}
+
+#[test]
+fn sigint_mid_run_stops_every_agent() {
+    let d = domain("rovers.dom");
+    let mut l = Launch::start(
+        "sigint",
+        &[
+            d.to_str().unwrap(),
+            "-n",
+            "3",
+            "--goal",
+            "sent-r1=t",
+            "--ticks",
+            "1000",
+            "--tick-ms",
+            "100",
+        ],
+        &[],
+    );
+    // Wait for two ticks, so the agents are surely up and working.
+    let until = Instant::now() + Duration::from_secs(30);
+    while l.ticks_written() < 2 {
+        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
+        assert!(
+            l.child.try_wait().unwrap().is_none(),
+            "ended early: {}",
+            l.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pids = agent_pids(&l.out);
+    assert_eq!(pids.len(), 2);
+    assert!(pids.iter().all(|&(_, p)| alive(p)));
+    kill(l.child.id(), "-INT");
+    let st = l.wait(Duration::from_secs(15));
+    assert_eq!(st.code(), Some(130), "{}", l.stderr());
+    l.assert_nothing_left();
+    let s = l.summary();
+    assert_eq!(s["interrupted"], true);
+    assert!(s["ticks"].as_u64().unwrap() >= 2);
+}
+
+#[test]
+fn sigterm_mid_run_stops_every_agent() {
+    let d = domain("workshop2.dom");
+    let mut l = Launch::start(
+        "sigterm",
+        &[
+            d.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "part-robot1=machined",
+            "--ticks",
+            "1000",
+            "--tick-ms",
+            "100",
+        ],
+        &[],
+    );
+    let until = Instant::now() + Duration::from_secs(30);
+    while l.ticks_written() < 1 {
+        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    kill(l.child.id(), "-TERM");
+    let st = l.wait(Duration::from_secs(15));
+    assert_eq!(st.code(), Some(143), "{}", l.stderr());
+    l.assert_nothing_left();
+}
+
+/// Even a coordinator that dies without cleaning up (SIGKILL) leaves no agent behind:
+/// each sees its standard input close, and the coordinator's liveliness token go.
+#[test]
+fn agents_leave_when_the_coordinator_is_killed() {
+    let d = domain("rovers.dom");
+    let mut l = Launch::start(
+        "sigkill",
+        &[
+            d.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "sent-r2=t",
+            "--ticks",
+            "1000",
+            "--tick-ms",
+            "100",
+        ],
+        &[],
+    );
+    let until = Instant::now() + Duration::from_secs(30);
+    while l.ticks_written() < 1 {
+        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    kill(l.child.id(), "-KILL");
+    l.wait(Duration::from_secs(5));
+    l.assert_nothing_left();
+    for i in 0..2 {
+        let log = std::fs::read_to_string(l.out.join("logs").join(format!("{i}.log"))).unwrap();
+        assert!(
+            log.contains("leaving"),
+            "agent {i} did not leave on its own: {log}"
+        );
+    }
+}
+
+#[test]
+fn an_agent_that_fails_at_start_ends_the_run() {
+    let d = domain("rovers.dom");
+    let mut l = Launch::start(
+        "failstart",
+        &[
+            d.to_str().unwrap(),
+            "-n",
+            "3",
+            "--goal",
+            "sent-r1=t",
+            "--ticks",
+            "5",
+        ],
+        &[("UPLAN_AGENT_FAIL_AT_START", "r2")],
+    );
+    let st = l.wait(Duration::from_secs(30));
+    let err = l.stderr();
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(
+        err.contains("agent 'r2' exited") && err.contains("before joining"),
+        "{err}"
+    );
+    assert!(
+        err.contains("failing at start"),
+        "the agent's own words: {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    l.assert_nothing_left();
+}
+
+#[test]
+fn an_agent_that_never_joins_ends_the_run() {
+    let d = domain("satellites.dom");
+    let mut l = Launch::start(
+        "neverjoin",
+        &[
+            d.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "image-s1=taken",
+            "--join-timeout-ms",
+            "2000",
+        ],
+        &[("UPLAN_AGENT_NEVER_JOIN", "s3")],
+    );
+    let started = Instant::now();
+    let st = l.wait(Duration::from_secs(30));
+    let err = l.stderr();
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(
+        err.contains("agent 's3' did not join within 2000 ms"),
+        "{err}"
+    );
+    assert!(started.elapsed() >= Duration::from_millis(2000));
+    // The sleeper was alive until the coordinator killed it; now nothing is.
+    l.assert_nothing_left();
+}
+
+#[test]
+fn a_corrupt_part_is_refused_by_the_agent() {
+    let s = Scratch::new("corrupt-part");
+    let part = s.file("0.part", b"\xa3this is not a part");
+    let o = Command::new(bin("uplan-agent"))
+        .args([
+            "--part",
+            &part,
+            "--run",
+            "x1",
+            "--connect",
+            "tcp/127.0.0.1:9",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("0.part") && err.contains("part file"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn launch_refuses_bad_input_before_starting_anything() {
+    let s = Scratch::new("launch-bad");
+    let paper = domain("paper.dom");
+    let rovers = domain("rovers.dom");
+    let out = s.path("run");
+    let out = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![paper.to_str().unwrap(), "-n", "2", "--goal", "at=b"],
+            ":agent",
+        ),
+        (vec![rovers.to_str().unwrap(), "--goal", "sent-r1=t"], "-n"),
+        (
+            vec![rovers.to_str().unwrap(), "-n", "2", "--goal", "nope=t"],
+            "unknown variable 'nope'",
+        ),
+        (
+            vec![
+                rovers.to_str().unwrap(),
+                "-n",
+                "2",
+                "--goal",
+                "sent-r1=t",
+                "--disturb",
+                "2",
+            ],
+            "--disturb",
+        ),
+        (
+            vec![
+                rovers.to_str().unwrap(),
+                "-n",
+                "2",
+                "--goal",
+                "sent-r1=t",
+                "--state",
+                "pos-r1=base",
+            ],
+            "missing",
+        ),
+    ];
+    let missing_config = s.path("none.json5");
+    let mut cases = cases;
+    cases.push((
+        vec![
+            rovers.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--zenoh-config",
+            missing_config.to_str().unwrap(),
+        ],
+        "bad Zenoh configuration",
+    ));
+    for (args, needle) in cases {
+        let o = Command::new(bin("uplan"))
+            .arg("launch")
+            .args(&args)
+            .args(["--out", out])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(
+            !Path::new(out).join("agents.json").exists(),
+            "{args:?} started agents"
+        );
+    }
+}
+
+/// A compiled plan file is distributed anew from the domain it holds.
+#[test]
+fn launch_from_a_plan_file() {
+    let s = Scratch::new("launch-unp");
+    let unp = s.path("w.unp");
+    let o = Command::new(bin("uplan"))
+        .args([
+            "compile",
+            domain("workshop2.dom").to_str().unwrap(),
+            "-n",
+            "3",
+            "-o",
+            unp.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut l = Launch::start(
+        "launch-unp-run",
+        &[
+            unp.to_str().unwrap(),
+            "--goal",
+            "part-robot2=machined",
+            "--ticks",
+            "3",
+            "--tick-ms",
+            "250",
+        ],
+        &[],
+    );
+    let st = l.wait(Duration::from_secs(60));
+    assert!(st.success(), "{}", l.stderr());
+    for w in l.jsonl("world.jsonl") {
+        assert_eq!(w["cost"], w["centralized_cost"], "{w}");
+    }
+    assert_eq!(l.summary()["levels"], 3);
+    l.assert_nothing_left();
+}
