@@ -56,6 +56,9 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 5.0)]
         search_budget: f64,
     },
+    /// Regenerate docs/coverage.md: state-space coverage and failure signals against n
+    /// (the paper's Figure 1).
+    Coverage(crate::executive::CoverageArgs),
     /// Regenerate docs/agents.md: aligned versus unaligned partitions.
     Agents {
         #[arg(long, default_value = "domains")]
@@ -86,6 +89,7 @@ pub enum BenchCommand {
 
 pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
     match cmd {
+        BenchCommand::Coverage(args) => crate::executive::coverage(&args),
         BenchCommand::Eval {
             source,
             count,

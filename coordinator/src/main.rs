@@ -5,6 +5,7 @@
 
 mod alignment;
 mod bench;
+mod executive;
 mod exports;
 mod gen;
 mod input;
@@ -93,6 +94,11 @@ enum Command {
         uplan launch domains/rovers.dom -n 5 --goal sent-r1=t,sent-r2=t --ticks 7 \\\n    \
         --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free")]
     Launch(Box<launch::LaunchArgs>),
+    /// Run the executive loop (paper, Figure 3): follow a cycle of subgoals under random
+    /// disturbances and count failure signals (ticks with no n-level plan).
+    #[command(after_help = "Example:\n  \
+        uplan run domains/robot.dom -n 3 --goals 'loc=site,arm=deployed;loc=dock,battery=full' --ticks 10000 --disturb 0.05")]
+    Run(executive::RunArgs),
     /// Export the CNF (DIMACS), the DNNF (c2d .nnf) or a picture of it (Graphviz).
     Export(exports::ExportArgs),
     /// Write a domain family for K agents.
@@ -195,6 +201,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             alignment::stats(&source, json)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Run(args) => executive::run(&args),
         Command::Export(args) => {
             exports::run(&args)?;
             Ok(ExitCode::SUCCESS)
