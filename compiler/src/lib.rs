@@ -20,6 +20,7 @@
 //! | the product | [`universal`] | Definition 1 |
 //! | plan files | [`planfile`] | — |
 //! | DIMACS, c2d `.nnf`, Graphviz | [`export`] | Figure 5 as a picture |
+//! | `output.sas` reader | [`sas`] | Fast Downward's SAS+ translator output |
 //! | search baseline | [`search`] | what compilation replaces |
 //! | one part per agent | [`distribute`] | *Future Work*: distributed execution |
 //!
@@ -47,6 +48,7 @@ pub mod parse;
 pub mod partition;
 pub mod planfile;
 pub mod query;
+pub mod sas;
 pub mod search;
 pub mod universal;
 

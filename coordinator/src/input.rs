@@ -1,12 +1,13 @@
-//! Turning the command line's input argument into a universal(n) plan: compile a domain,
-//! or load a plan file.
+//! Turning the command line's input argument into a universal(n) plan: compile a domain
+//! (`.dom`, or Fast Downward's `.sas` translator output), or load a plan file.
 
 use crate::SourceArgs;
 use std::path::Path;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::query::Query;
 use uplan_compiler::universal::UniversalPlan;
-use uplan_compiler::{parse, planfile, Error, Result};
+use uplan_compiler::{parse, planfile, sas, Error, Result};
 
 /// What kind of file an input path names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,11 +23,33 @@ pub fn kind(path: &Path) -> Source {
     }
 }
 
-/// Read and parse a domain file.
-pub fn read_domain(path: &Path) -> Result<Domain> {
+/// Is `path` Fast Downward's translator output (`*.sas`)?
+fn is_sas(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "sas")
+}
+
+fn read_text(path: &Path) -> Result<(String, String)> {
     let shown = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(&shown, e))?;
+    Ok((shown, text))
+}
+
+/// Read and parse a domain file: `.sas` as SAS+, anything else as the domain language.
+pub fn read_domain(path: &Path) -> Result<Domain> {
+    let (shown, text) = read_text(path)?;
+    if is_sas(path) {
+        return Ok(sas::parse_sas(&shown, &text)?.domain);
+    }
     Ok(parse::parse_domain(&shown, &text)?)
+}
+
+/// The query that the input itself poses, if any: a `.sas` task's initial state and goal.
+pub fn task_query(path: &Path) -> Result<Option<Query>> {
+    if !is_sas(path) {
+        return Ok(None);
+    }
+    let (shown, text) = read_text(path)?;
+    Ok(Some(sas::parse_sas(&shown, &text)?.query()))
 }
 
 pub fn semantics(s: &Option<String>) -> Result<Option<Semantics>> {

@@ -88,12 +88,6 @@ enum Command {
         #[arg(long)]
         agents: bool,
     },
-    /// Run a multi-agent domain distributed: one agent process per agent over Zenoh,
-    /// and a simulated world.
-    #[command(after_help = "Example:\n  \
-        uplan launch domains/rovers.dom -n 5 --goal sent-r1=t,sent-r2=t --ticks 7 \\\n    \
-        --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free")]
-    Launch(Box<launch::LaunchArgs>),
     /// Run the executive loop (paper, Figure 3): follow a cycle of subgoals under random
     /// disturbances and count failure signals (ticks with no n-level plan).
     #[command(after_help = "Example:\n  \
@@ -106,6 +100,12 @@ enum Command {
         after_help = "Example:\n  uplan gen rovers --agents 8 --coupling chain -o rovers-8.dom"
     )]
     Gen(gen::GenArgs),
+    /// Run a multi-agent domain distributed: one agent process per agent over Zenoh,
+    /// and a simulated world.
+    #[command(after_help = "Example:\n  \
+        uplan launch domains/rovers.dom -n 5 --goal sent-r1=t,sent-r2=t --ticks 7 \\\n    \
+        --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free")]
+    Launch(Box<launch::LaunchArgs>),
     /// Measure: evaluation speed, or the paper's Table 1.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -114,7 +114,7 @@ enum Command {
 /// A domain with compile options, or a compiled plan file.
 #[derive(Args, Clone, Debug)]
 pub struct SourceArgs {
-    /// A domain file (.dom), or a compiled plan (.unp).
+    /// A domain file (.dom, or Fast Downward's output.sas), or a compiled plan (.unp).
     pub input: PathBuf,
     /// Levels of the plan (required for a domain).
     #[arg(short = 'n', long = "levels")]
@@ -229,8 +229,13 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         } => {
             let plan = load(&source)?;
             let mut answer = answerer(&plan, &engine);
-            if let (Some(s), Some(g)) = (state, goal) {
-                let q = Query::parse(&plan.domain, &s, &g)?;
+            let single = match (state, goal) {
+                (Some(s), Some(g)) => Some(Query::parse(&plan.domain, &s, &g)?),
+                // A SAS+ task poses its own query (initial state to goal) when none is given.
+                _ if queries.is_none() => input::task_query(&source.input)?,
+                _ => None,
+            };
+            if let Some(q) = single {
                 let a = answer(&q);
                 if json {
                     println!("{}", output::answer_json(&plan, &a));
