@@ -95,6 +95,7 @@ impl Dtree {
     pub fn build(enc: &Encoding, opts: &DtreeOptions, rng: &mut impl Rng) -> Dtree {
         let mut b = Builder {
             enc,
+            op_place: operator_places(enc),
             opts,
             in_acutset: vec![false; enc.num_vars()],
             occurrences: vec![Vec::new(); enc.num_vars()],
@@ -139,8 +140,31 @@ impl Dtree {
     }
 }
 
+/// The mean state-variable index of each operator's two-literal clauses `o=f ∨ V=c`.
+fn operator_places(enc: &Encoding) -> Vec<f64> {
+    let mut sum: Vec<(f64, f64)> = Vec::new();
+    for c in &enc.clauses {
+        if let [a, b] = c.as_slice() {
+            let (op, var) = match (enc.kind(a.var), enc.kind(b.var)) {
+                (VarKind::Action { op, .. }, VarKind::State { var, .. })
+                | (VarKind::State { var, .. }, VarKind::Action { op, .. }) => (op, var),
+                _ => continue,
+            };
+            if sum.len() <= op {
+                sum.resize(op + 1, (0.0, 0.0));
+            }
+            sum[op].0 += var as f64;
+            sum[op].1 += 1.0;
+        }
+    }
+    sum.iter().map(|&(s, n)| if n > 0.0 { s / n } else { 0.0 }).collect()
+}
+
 struct Builder<'a> {
     enc: &'a Encoding,
+    /// For every operator, the mean index of the state variables its precondition and
+    /// effect clauses mention (see [`Builder::space_key`]).
+    op_place: Vec<f64>,
     opts: &'a DtreeOptions,
     in_acutset: Vec<bool>,
     /// Scratch: for each variable, the local vertices (clauses) of the current node.
@@ -235,11 +259,12 @@ impl Builder<'_> {
             }
         }
         let h = self.hypergraph(clauses, |i| i as u32);
-        let levels: Vec<u32> = clauses.iter().map(|&c| self.level_key(c)).collect();
+        let time: Vec<u32> = clauses.iter().map(|&c| self.level_key(c)).collect();
+        let space: Vec<u32> = clauses.iter().map(|&c| self.space_key(c)).collect();
         bisect(
             &h,
             &vec![None; clauses.len()],
-            Some(&levels),
+            &[&time, &space],
             self.opts.bisect,
             rng,
         )
@@ -260,7 +285,7 @@ impl Builder<'_> {
         let group_side = if present.len() == 2 {
             vec![false, true]
         } else {
-            bisect(&h, &vec![None; present.len()], None, self.opts.bisect, rng)
+            bisect(&h, &vec![None; present.len()], &[], self.opts.bisect, rng)
         };
         (0..clauses.len())
             .map(|i| group_side[vertex_of(i) as usize])
@@ -280,6 +305,21 @@ impl Builder<'_> {
             .sum();
         // Scaled so that means of different clauses stay distinct enough to order.
         sum * 16 / lits.len() as u32
+    }
+
+    /// Where a clause sits in the variable order: a state literal counts its variable's
+    /// index, an action literal the mean index of the variables its operator touches; a
+    /// clause takes the mean. Subsystems declared together end up on one side.
+    fn space_key(&self, clause: u32) -> u32 {
+        let lits = &self.enc.clauses[clause as usize];
+        let sum: f64 = lits
+            .iter()
+            .map(|l| match self.enc.kind(l.var) {
+                VarKind::State { var, .. } => var as f64,
+                VarKind::Action { op, .. } => self.op_place.get(op).copied().unwrap_or(0.0),
+            })
+            .sum();
+        (sum * 16.0 / lits.len() as f64) as u32
     }
 
     /// The hypergraph of `clauses`, each mapped to vertex `vertex(i)`; nets are the

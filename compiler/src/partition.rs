@@ -61,14 +61,15 @@ pub fn cut_weight(h: &Hypergraph, side: &[bool]) -> u64 {
 }
 
 /// Split the vertices in two balanced halves with a small cut. `fixed[v]` pins vertex `v`
-/// to a side. `order`, when given, is a key for one more start that splits the free
-/// vertices at its median (the dtree passes the clauses' plan levels: a cut between
-/// levels shares only one level of state variables). Returns the side of every vertex
-/// (`false` = left).
+/// to a side. Each of `orders` is a key for one more start that splits the free vertices
+/// at its median (the dtree passes the clauses' place in plan time and in the variable
+/// order: a cut between levels shares one level of state variables, a cut between
+/// loosely coupled subsystems shares their few common ones). Returns the side of every
+/// vertex (`false` = left).
 pub fn bisect(
     h: &Hypergraph,
     fixed: &[Option<bool>],
-    order: Option<&[u32]>,
+    orders: &[&[u32]],
     opts: BisectOptions,
     rng: &mut impl Rng,
 ) -> Vec<bool> {
@@ -84,7 +85,7 @@ pub fn bisect(
     let fixed_left = fixed.iter().filter(|f| **f == Some(false)).count();
     let mut best: Option<(u64, Vec<bool>)> = None;
     let free: Vec<usize> = (0..n).filter(|&v| fixed[v].is_none()).collect();
-    let starts = opts.restarts.max(1) + order.is_some() as usize;
+    let starts = opts.restarts.max(1) + orders.len();
     for restart in 0..starts {
         // Random balanced starts leave nearly every net cut, and FM cannot climb out of
         // that when nets are large: a single move then never uncuts anything. So most
@@ -92,7 +93,7 @@ pub fn bisect(
         // greedy graph growing): it begins compact, and FM polishes it.
         let mut side: Vec<bool>;
         let mut fm;
-        if let (Some(key), 0) = (order, restart) {
+        if let Some(key) = orders.get(restart) {
             let mut by_key = free.clone();
             by_key.shuffle(rng);
             by_key.sort_by_key(|&v| key[v]);
@@ -374,7 +375,7 @@ mod tests {
     fn finds_the_obvious_cut() {
         let h = two_clusters();
         let mut rng = StdRng::seed_from_u64(7);
-        let side = bisect(&h, &[None; 16], None, BisectOptions::default(), &mut rng);
+        let side = bisect(&h, &[None; 16], &[], BisectOptions::default(), &mut rng);
         assert_eq!(cut_weight(&h, &side), 1);
         assert!((0..8).all(|v| side[v] == side[0]));
     }
@@ -386,7 +387,7 @@ mod tests {
         fixed[0] = Some(true);
         fixed[15] = Some(true);
         let mut rng = StdRng::seed_from_u64(1);
-        let side = bisect(&h, &fixed, None, BisectOptions::default(), &mut rng);
+        let side = bisect(&h, &fixed, &[], BisectOptions::default(), &mut rng);
         assert!(side[0] && side[15]);
         let right = side.iter().filter(|&&s| s).count();
         assert!((6..=10).contains(&right), "unbalanced: {right}");
