@@ -46,14 +46,29 @@
 //!
 //! **Robustness.** Every message is a CBOR [`wire::Envelope`] with the protocol version,
 //! run id, plan fingerprint, tick and sender. Anything malformed, foreign (another run or
-//! plan, an unexpected sender) or stale (an old tick, a second copy) is dropped and
-//! counted, never trusted, never a crash ([`machine`]). Protocol messages are published
+//! plan, an unexpected sender, a tick further ahead than the world's clock allows) or
+//! stale (an old tick, a second copy) is dropped and counted, never trusted, never a
+//! crash ([`machine`]); the first of each kind is logged. Protocol messages are published
 //! with blocking congestion control, so Zenoh never drops them to relieve congestion.
-//! An agent leaves when the world says `Stop`, when the coordinator's liveliness token
-//! goes, or when its standard input (a pipe the coordinator holds) closes — so no agent
-//! outlives its run.
+//! Before acting, an agent checks each operator's precondition against what it observes
+//! (`Counters::withheld`). A well-formed message for the current tick from someone who
+//! knows the run and the fingerprint cannot be told from an honest one: keeping such
+//! clients out is the router's job (user/password authentication and access control
+//! through `--zenoh-config`; see docs/faults.md).
+//!
+//! **Failures** ([`faults`] names them for tests). A lost or late message costs a
+//! fallback, never a missing decision. A dead agent's token goes within milliseconds, a
+//! hung one's within the Zenoh lease (`--lease-ms`); its parent then decides without it.
+//! An agent whose link comes back (a restarted router, a stop that ended) reconnects,
+//! declares its subscriptions and token again ([`run`]), and resynchronises on the next
+//! `Tick`; a restarted agent does the same from scratch. An agent leaves when the world
+//! says `Stop`, when the coordinator's token has been gone for `--world-timeout-ms`, or
+//! when its standard input (a pipe the coordinator holds) closes — so no agent outlives
+//! its run.
 
+pub mod faults;
 pub mod keys;
 pub mod machine;
+pub mod outbox;
 pub mod run;
 pub mod wire;

@@ -4,7 +4,9 @@
 //! Per tick (see the crate docs for the whole protocol):
 //!
 //! 1. `Tick` from the world: a new tick starts; the observed state and goal are stored and
-//!    the deadline is set `deadline_ms` after *receipt* (agents share no clock).
+//!    the deadline is set `deadline_ms` after *receipt* (agents share no clock). A tick
+//!    numbered further ahead than the world's period allows is refused
+//!    ([`Agent::with_period`]).
 //! 2. Once every child has sent its `Table` for this tick — or is gone (its liveliness
 //!    token was deleted) and sent one earlier, which stands in for it — the agent computes
 //!    its own table and sends it to its parent. A leaf does this at once.
@@ -15,6 +17,9 @@
 //!    part — with the best tables it has — from the last entry its parent chose, or its
 //!    cheapest one, and executes only private operators whose precondition holds in the
 //!    observed state and that do not interfere with each other.
+//! 5. Either way, an operator whose precondition is false in the observed state is never
+//!    executed (`Counters::withheld`: none ever is, by construction; the check is the
+//!    last line of defence).
 //!
 //! Messages for the next tick may overtake that tick's `Tick` (ordering holds per link,
 //! not across them), so a few are kept until it arrives. Everything else that does not fit
@@ -94,6 +99,12 @@ pub struct Agent<'p> {
     early: Vec<Envelope>,
     /// The last entry the parent chose (SPEC §5's "last known separator values").
     last_entry: Option<u32>,
+    /// The world's tick period, when known: it bounds how far ahead an honest tick can be.
+    period: Option<Duration>,
+    /// The first tick accepted, and when: the reference for that bound.
+    first: Option<(u64, Instant)>,
+    /// The last tick refused as too far ahead, and when it came.
+    pending: Option<(u64, Instant)>,
     pub counters: Counters,
 }
 
@@ -118,8 +129,25 @@ impl<'p> Agent<'p> {
             cur: None,
             early: Vec::new(),
             last_entry: None,
+            period: None,
+            first: None,
+            pending: None,
             counters: Counters::default(),
         }
+    }
+
+    /// Know the world's tick period. The world starts a tick at most once a period, so a
+    /// `Tick` numbered further ahead than the time since the first one allows cannot be
+    /// honest; without this, one forged far-future tick would make every real tick after
+    /// it look stale. The reference is the first tick, not the current one: after a stall
+    /// (SIGSTOP, a lost link) old ticks can arrive late, and the time since one of those
+    /// says nothing about how far the world has gone. Should the first tick itself have
+    /// come in late, honest ticks would look too far ahead for ever; so a refused tick is
+    /// remembered, and a later one that is plausible from it — an honest world, ticking
+    /// on — makes it the new reference. A single forged tick is never confirmed.
+    pub fn with_period(mut self, period: Duration) -> Self {
+        self.period = Some(period).filter(|p| !p.is_zero());
+        self
     }
 
     pub fn part(&self) -> &Part {
@@ -203,6 +231,22 @@ impl<'p> Agent<'p> {
         if self.cur.as_ref().is_some_and(|c| e.tick <= c.tick) {
             return self.reject(Reject::Stale);
         }
+        if let (Some(p), Some(first)) = (self.period, self.first) {
+            // Two ticks of slack for scheduling and for receipt times that differ.
+            let plausible = |(t0, at): (u64, Instant)| {
+                let periods = now.saturating_duration_since(at).as_nanos() / p.as_nanos();
+                e.tick as u128 <= t0 as u128 + periods + 2
+            };
+            if !plausible(first) {
+                match self.pending {
+                    Some(r) if e.tick > r.0 && plausible(r) => self.first = self.pending.take(),
+                    _ => {
+                        self.pending = Some((e.tick, now));
+                        return self.reject(Reject::Foreign);
+                    }
+                }
+            }
+        }
         let vars = &self.part.domain.variables;
         let in_range = |v: usize, x: u16| (x as usize) < vars[v].values.len();
         if deadline_ms == 0
@@ -216,6 +260,7 @@ impl<'p> Agent<'p> {
         {
             return self.reject(Reject::Malformed);
         }
+        self.first.get_or_insert((e.tick, now));
         // A previous tick still undecided is abandoned: the world has moved on.
         self.cur = Some(Current {
             tick: e.tick,
@@ -410,7 +455,14 @@ impl<'p> Agent<'p> {
                 for &(to, entry) in &d.children {
                     out.push(Out::Choice { to, tick, entry });
                 }
-                d.own_level0.clone()
+                // With every table fresh this keeps everything; see `Counters::withheld`.
+                let dom = &self.part.domain;
+                let (ok, bad): (Vec<OpId>, Vec<OpId>) = d
+                    .own_level0
+                    .iter()
+                    .partition(|&&o| dom.operators[o].applicable(&cur.state));
+                self.counters.withheld += bad.len() as u64;
+                ok
             }
             Mode::Fallback => {
                 // SPEC §5: private operators only, applicable in what we observe, and

@@ -33,9 +33,24 @@ struct Cli {
     /// Leave when standard input reaches its end (used by `uplan launch`).
     #[arg(long)]
     exit_on_stdin_eof: bool,
-    /// Leave if the coordinator is not seen within this many milliseconds.
+    /// Leave if the coordinator is not seen within this many milliseconds, or is gone
+    /// for that long.
     #[arg(long, default_value_t = 10_000)]
     world_timeout_ms: u64,
+    /// Inject these message faults into what this agent sends (the `uplan launch
+    /// --faults` language; process faults in it are the coordinator's and ignored here).
+    #[arg(long, value_name = "SPEC")]
+    faults: Option<String>,
+    /// Seeds the fault stream (mixed with the agent's index).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The Zenoh link lease in ms: how long a hung agent goes unnoticed (Zenoh's default
+    /// is 10 s).
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
+    lease_ms: Option<u64>,
+    /// The world's tick period in ms; ticks numbered implausibly far ahead are refused.
+    #[arg(long, value_name = "MS")]
+    tick_ms: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -57,6 +72,10 @@ fn main() -> ExitCode {
         zenoh_config: cli.zenoh_config,
         exit_on_stdin_eof: cli.exit_on_stdin_eof,
         world_timeout: Duration::from_millis(cli.world_timeout_ms),
+        faults: cli.faults,
+        seed: cli.seed,
+        lease_ms: cli.lease_ms,
+        tick_ms: cli.tick_ms,
     };
     // Zenoh runs its own runtimes; two workers keep ours from starving on a busy host.
     let rt = match tokio::runtime::Builder::new_multi_thread()

@@ -3,21 +3,35 @@
 //!
 //! Everything that arrives — Zenoh samples (from Zenoh's own threads, through callbacks),
 //! liveliness changes, the end of standard input — becomes an [`Event`] on one channel, so
-//! the state machine runs on one task and needs no locks. Sends happen on that task too,
-//! in the order the machine asks for them, with blocking congestion control: a protocol
-//! message waits for room rather than being dropped (ZENOH-NOTES: the default `Drop`
-//! policy lost most of a burst).
+//! the state machine runs on one task and needs no locks. Samples are decoded in the
+//! callback, on Zenoh's threads: junk costs the agent's own task one counter increment,
+//! not a decode. Sends happen on the agent's task, in the order the machine asks for
+//! them, through the [`Outbox`] (where injected message faults act).
+//!
+//! Every kind of dropped message (malformed, foreign, stale) is logged the first time it
+//! happens and counted always; the counts reach the world with every decision.
+//!
+//! **Losing the router.** With `--lease-ms`, the Zenoh link lease is that short: a hung
+//! agent (SIGSTOP) is dropped by the router, and its liveliness token with it, within one
+//! lease. A client whose link closes reconnects by itself (Zenoh retries at once, then
+//! every `connect/retry` period, which we make short) and declares its subscriptions and
+//! its token again. So an agent whose router restarts, or that wakes from a stop, is back
+//! as soon as the link is: it then resynchronises on the next `Tick`, like a fresh one.
+//! The coordinator's token going away therefore does not end the agent at once: it
+//! leaves if the token is not back within `--world-timeout-ms` (or when its standard
+//! input closes, which is how `uplan launch` ends its agents when it dies).
 
+use crate::faults::inject::Injector;
+use crate::faults::Spec;
 use crate::keys;
 use crate::machine::{Agent, Channel, Out};
-use crate::wire::{self, Body, Envelope, Peer, PROTOCOL};
-use std::collections::HashMap;
+use crate::outbox::Outbox;
+use crate::wire::{self, Body, Envelope, LogOnce, Peer, Reject, PROTOCOL};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use uplan_compiler::distribute::Part;
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 
 /// Test hook: an agent of this name exits with status 1 right after loading its part.
@@ -38,13 +52,22 @@ pub struct Options {
     pub zenoh_config: Option<PathBuf>,
     /// Leave when standard input closes (the coordinator holds its other end).
     pub exit_on_stdin_eof: bool,
-    /// Leave if the coordinator's liveliness token is not seen within this time.
+    /// Leave if the coordinator's liveliness token is not seen within this time, or is
+    /// gone for this long.
     pub world_timeout: Duration,
+    /// A `--faults` spec: the message faults this agent injects into what it sends.
+    pub faults: Option<String>,
+    /// Seeds this agent's fault stream (with its index).
+    pub seed: u64,
+    /// The Zenoh link lease in ms (Zenoh's default, 10 s, when `None`).
+    pub lease_ms: Option<u64>,
+    /// The world's tick period in ms, when known (see [`Agent::with_period`]).
+    pub tick_ms: Option<u64>,
 }
 
 #[derive(Debug)]
 enum Event {
-    Msg(Channel, Vec<u8>),
+    Msg(Channel, Box<Result<Envelope, Reject>>),
     Alive(usize, bool),
     World(bool),
     StdinClosed,
@@ -61,10 +84,13 @@ pub enum Exit {
 
 /// The Zenoh configuration of an agent: the user's file (if any), made a client of the
 /// router at `connect`, without multicast scouting (everything is on one host, and
-/// scouting only slows the open down).
+/// scouting only slows the open down), with a short reconnection period (the default
+/// waits a second before its second try, five ticks of a fast run), and with the link
+/// lease `lease_ms` when given.
 pub fn client_config(
     base: Option<&std::path::Path>,
     connect: &[String],
+    lease_ms: Option<u64>,
 ) -> Result<zenoh::Config, String> {
     let mut c = match base {
         Some(p) => zenoh::Config::from_file(p)
@@ -79,11 +105,19 @@ pub fn client_config(
             .collect::<Vec<_>>()
             .join(",")
     );
-    for (k, v) in [
+    let mut set = vec![
         ("mode", "\"client\"".to_string()),
         ("connect/endpoints", endpoints),
         ("scouting/multicast/enabled", "false".to_string()),
-    ] {
+        (
+            "connect/retry",
+            "{period_init_ms: 20, period_max_ms: 200, period_increase_factor: 2}".to_string(),
+        ),
+    ];
+    if let Some(l) = lease_ms {
+        set.push(("transport/link/tx/lease", l.to_string()));
+    }
+    for (k, v) in set {
         c.insert_json5(k, &v)
             .map_err(|e| format!("Zenoh configuration {k}={v}: {e}"))?;
     }
@@ -119,7 +153,26 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     }
     let me = part.agent;
     let run = opts.run.clone();
-    let config = client_config(opts.zenoh_config.as_deref(), &opts.connect)?;
+    let fp = part.fingerprint.clone();
+    // The spec was checked by whoever started us; a bad one is still refused here, in
+    // case an agent is started by hand.
+    let inject = match &opts.faults {
+        Some(text) => {
+            let spec = Spec::parse(text)
+                .and_then(|s| s.resolve(&part.domain.agents))
+                .map_err(|e| format!("{name}: {e}"))?;
+            Injector::new(spec.sent_by(me), me, opts.seed)
+        }
+        None => None,
+    };
+    if inject.is_some() {
+        info!(
+            "{name}: injecting message faults '{}' (seed {})",
+            opts.faults.as_deref().unwrap_or(""),
+            opts.seed
+        );
+    }
+    let config = client_config(opts.zenoh_config.as_deref(), &opts.connect, opts.lease_ms)?;
     let session = zenoh::open(config).await.map_err(|e| {
         format!(
             "{name}: cannot join Zenoh at {}: {e}",
@@ -138,10 +191,14 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         (keys::choice(&run, me), Channel::Choice),
     ] {
         let tx = tx.clone();
+        let (run, fp) = (run.clone(), fp.clone());
         let s = session
             .declare_subscriber(key)
             .callback(move |s| {
-                let _ = tx.send(Event::Msg(ch, s.payload().to_bytes().into_owned()));
+                // Contiguous payloads (all small ones) decode without a copy.
+                let bytes = s.payload().to_bytes();
+                let e = wire::decode(&bytes, &run, &fp);
+                let _ = tx.send(Event::Msg(ch, Box::new(e)));
             })
             .await
             .map_err(|e| zerr("subscribe", e))?;
@@ -174,7 +231,6 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             .await
             .map_err(|e| zerr("liveliness", e))?
     };
-    let mut pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
     let mut targets: Vec<String> = part
         .children
         .iter()
@@ -182,16 +238,7 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         .collect();
     targets.extend(part.parent.map(|p| keys::table(&run, p)));
     targets.push(keys::decision(&run));
-    for key in targets {
-        let p = session
-            .declare_publisher(key.clone())
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::InteractiveHigh)
-            .express(true)
-            .await
-            .map_err(|e| zerr("publisher", e))?;
-        pubs.insert(key, p);
-    }
+    let mut outbox = Outbox::declare(&session, &name, targets, inject).await?;
     let token = session
         .liveliness()
         .declare_token(keys::alive(&run, me))
@@ -215,54 +262,85 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     drop(tx);
 
     let mut agent = Agent::new(&part);
+    if let Some(ms) = opts.tick_ms {
+        agent = agent.with_period(Duration::from_millis(ms));
+    }
     let mut sigterm = signal(tokio::signal::unix::SignalKind::terminate())?;
     let mut sigint = signal(tokio::signal::unix::SignalKind::interrupt())?;
-    let world_wait = tokio::time::Instant::now() + opts.world_timeout;
+    // Until the coordinator is first seen, and whenever its token is gone: the time by
+    // which it must be back.
+    let mut world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
     let mut world_seen = false;
-    let fp = part.fingerprint.clone();
+    let mut logged = LogOnce::default();
     let exit = loop {
         let deadline = agent.deadline().map(tokio::time::Instant::from_std);
+        let mut channel = None;
         let outs = tokio::select! {
             ev = rx.recv() => match ev {
-                Some(Event::Msg(ch, bytes)) => match wire::decode(&bytes, &run, &fp) {
-                    Ok(e) => agent.handle(e, ch, Instant::now()),
-                    Err(why) => {
-                        debug!("{name}: dropped a {why:?} message on {ch:?}");
-                        agent.counters.count(why);
-                        Vec::new()
+                Some(Event::Msg(ch, e)) => {
+                    channel = Some(ch);
+                    match *e {
+                        Ok(e) => agent.handle(e, ch, Instant::now()),
+                        Err(why) => {
+                            agent.counters.count(why);
+                            Vec::new()
+                        }
                     }
-                },
+                }
                 Some(Event::Alive(a, alive)) => {
                     if a != me {
                         debug!("{name}: agent {a} alive={alive}");
                     }
                     agent.child_liveliness(a, alive, Instant::now())
                 }
-                Some(Event::World(true)) => { world_seen = true; Vec::new() }
-                Some(Event::World(false)) => break Exit::WorldGone,
+                Some(Event::World(true)) => { world_seen = true; world_wait = None; Vec::new() }
+                Some(Event::World(false)) => {
+                    warn!("{name}: the coordinator's token is gone; waiting up to {:?} for it", opts.world_timeout);
+                    world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
+                    Vec::new()
+                }
                 Some(Event::StdinClosed) => break Exit::StdinClosed,
                 None => break Exit::WorldGone,
             },
             _ = sleep_until(deadline) => agent.on_deadline(Instant::now()),
             _ = sigterm.recv() => break Exit::Signal,
             _ = sigint.recv() => break Exit::Signal,
-            _ = tokio::time::sleep_until(world_wait), if !world_seen => {
-                return Err(format!("{name}: no coordinator for run {run} within {:?}", opts.world_timeout));
+            _ = sleep_until(world_wait) => {
+                if !world_seen {
+                    return Err(format!("{name}: no coordinator for run {run} within {:?}", opts.world_timeout));
+                }
+                break Exit::WorldGone;
             }
         };
+        logged.check(&agent.counters, |why| {
+            let msg = format!(
+                "{name}: dropped a {} message on {:?} (tick {:?}); further ones are only counted",
+                why.name(),
+                channel.unwrap_or(Channel::Tick),
+                agent.current_tick()
+            );
+            if why == Reject::Stale {
+                info!("{msg}")
+            } else {
+                warn!("{msg}")
+            }
+        });
         let mut stop = false;
         for out in outs {
-            let (key, tick, body) = match out {
+            let (key, to, tick, body) = match out {
                 Out::Exit => {
                     stop = true;
                     continue;
                 }
                 Out::Table { to, tick, costs } => {
-                    (keys::table(&run, to), tick, Body::Table { costs })
+                    (keys::table(&run, to), Some(to), tick, Body::Table { costs })
                 }
-                Out::Choice { to, tick, entry } => {
-                    (keys::choice(&run, to), tick, Body::Choice { entry })
-                }
+                Out::Choice { to, tick, entry } => (
+                    keys::choice(&run, to),
+                    Some(to),
+                    tick,
+                    Body::Choice { entry },
+                ),
                 Out::Decision { tick, mut decision } => {
                     info!(
                         "{name}: tick {tick} {} ops {:?} entry {:?} cost {:?} in {} µs",
@@ -277,7 +355,7 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                         decision.latency_us
                     );
                     decision.counters = agent.counters;
-                    (keys::decision(&run), tick, Body::Decision(decision))
+                    (keys::decision(&run), None, tick, Body::Decision(decision))
                 }
             };
             let bytes = wire::encode(&Envelope {
@@ -288,18 +366,9 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                 sender: Peer::Agent(me as u32),
                 body,
             });
-            let len = bytes.len() as u64;
-            let Some(p) = pubs.get(&key) else {
-                warn!("{name}: no publisher for {key}");
-                continue;
-            };
-            match p.put(bytes).await {
-                Ok(()) => {
-                    agent.counters.sent_messages += 1;
-                    agent.counters.sent_bytes += len;
-                }
-                Err(e) => warn!("{name}: send on {key} failed: {e}"),
-            }
+            outbox
+                .send(&key, to, tick, bytes, &mut agent.counters)
+                .await;
         }
         if stop {
             break Exit::Stopped;
@@ -307,7 +376,7 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     };
     info!("{name}: leaving ({exit:?}); counters {:?}", agent.counters);
     drop(token);
-    drop((subs, alive_sub, world_sub, pubs));
+    drop((subs, alive_sub, world_sub, outbox));
     // A graceful close tells the router at once. The wait is bounded, and short when the
     // coordinator is gone, since then the router is most likely gone with it.
     let grace = if exit == Exit::Stopped { 1000 } else { 200 };

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped on any incompatible change of [`Envelope`] or [`Body`].
-pub const PROTOCOL: u32 = 1;
+pub const PROTOCOL: u32 = 2;
 
 /// Larger messages are refused before decoding: no honest message comes near it (the
 /// largest is a table of one `u64` per entry, and parts have at most 65535 entries), and it
@@ -69,6 +69,18 @@ pub struct Counters {
     pub foreign: u64,
     /// An old tick, or a second copy of something already received.
     pub stale: u64,
+    /// Operators of a coordinated decision that the agent did not execute because their
+    /// precondition is false in the observed state. Expected to stay 0: an operator's
+    /// precondition clauses live in its owner's part, which always sees the current
+    /// state, even when a gone child's older table stands in. The check is the last line
+    /// of defence, should a stand-in or a forged choice ever lead the model astray.
+    pub withheld: u64,
+    /// Injected faults (`--faults`): messages this agent lost, sent twice, sent late,
+    /// and held back to be overtaken.
+    pub fault_dropped: u64,
+    pub fault_duplicated: u64,
+    pub fault_delayed: u64,
+    pub fault_reordered: u64,
 }
 
 impl Counters {
@@ -78,6 +90,11 @@ impl Counters {
         self.malformed += o.malformed;
         self.foreign += o.foreign;
         self.stale += o.stale;
+        self.withheld += o.withheld;
+        self.fault_dropped += o.fault_dropped;
+        self.fault_duplicated += o.fault_duplicated;
+        self.fault_delayed += o.fault_delayed;
+        self.fault_reordered += o.fault_reordered;
     }
 
     pub fn count(&mut self, why: Reject) {
@@ -148,6 +165,46 @@ pub enum Reject {
     Malformed,
     Foreign,
     Stale,
+}
+
+impl Reject {
+    pub const ALL: [Reject; 3] = [Reject::Malformed, Reject::Foreign, Reject::Stale];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Reject::Malformed => "malformed",
+            Reject::Foreign => "foreign",
+            Reject::Stale => "stale",
+        }
+    }
+}
+
+impl Counters {
+    /// How many messages were dropped for `why`.
+    pub fn dropped(&self, why: Reject) -> u64 {
+        match why {
+            Reject::Malformed => self.malformed,
+            Reject::Foreign => self.foreign,
+            Reject::Stale => self.stale,
+        }
+    }
+}
+
+/// Logs the first drop of each kind, and only that: a flood of junk must not become a
+/// flood of log lines, yet the first of each kind is what someone debugging needs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LogOnce([bool; 3]);
+
+impl LogOnce {
+    /// Call `f` for each kind that `c` counts and that was not reported before.
+    pub fn check(&mut self, c: &Counters, mut f: impl FnMut(Reject)) {
+        for (i, why) in Reject::ALL.into_iter().enumerate() {
+            if !self.0[i] && c.dropped(why) > 0 {
+                self.0[i] = true;
+                f(why);
+            }
+        }
+    }
 }
 
 /// Encode an envelope.

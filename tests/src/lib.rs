@@ -1,6 +1,9 @@
 //! Shared helpers for the end-to-end tests: the real `uplan` binaries, built on demand,
 //! and scratch directories that clean up after themselves.
 
+pub mod invariants;
+pub mod launch;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Once;
@@ -97,6 +100,11 @@ impl Scratch {
 
 impl Drop for Scratch {
     fn drop(&mut self) {
+        // What a failed test leaves is what explains it.
+        if std::thread::panicking() {
+            eprintln!("kept {} for inspection", self.0.display());
+            return;
+        }
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }

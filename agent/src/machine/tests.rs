@@ -316,3 +316,75 @@ fn hostile_and_stale_messages_are_counted_not_trusted() {
     assert!(a.handle(future, Channel::Choice, t0).is_empty());
     assert_eq!(a.counters.foreign, 4);
 }
+
+#[test]
+fn a_forged_far_future_tick_is_refused_once_the_period_is_known() {
+    let d = dist("workshop2.dom", 2);
+    let leaf = d.parts.iter().position(|p| p.parent.is_some()).unwrap();
+    let mut a = Agent::new(&d.parts[leaf]).with_period(Duration::from_millis(100));
+    let q = &queries(&d)[0];
+    let t0 = Instant::now();
+    assert!(!a.handle(tick_msg(5, q), Channel::Tick, t0).is_empty());
+    // Ten milliseconds later the world cannot be at tick 1000, nor at 8.
+    let ms = |m: u64| t0 + Duration::from_millis(m);
+    assert!(a
+        .handle(tick_msg(1000, q), Channel::Tick, ms(10))
+        .is_empty());
+    assert!(a.handle(tick_msg(8, q), Channel::Tick, ms(10)).is_empty());
+    assert_eq!(a.counters.foreign, 2);
+    assert_eq!(a.current_tick(), Some(5));
+    // The honest next tick, and a jump after a long stall (a stop, a lost link), pass.
+    assert!(!a.handle(tick_msg(6, q), Channel::Tick, ms(100)).is_empty());
+    assert!(!a
+        .handle(tick_msg(50, q), Channel::Tick, ms(4500))
+        .is_empty());
+    assert_eq!(a.current_tick(), Some(50));
+    // After a stall an old tick comes in late; the next honest one is far ahead of it.
+    assert!(!a
+        .handle(tick_msg(51, q), Channel::Tick, ms(9000))
+        .is_empty());
+    assert!(!a
+        .handle(tick_msg(94, q), Channel::Tick, ms(9050))
+        .is_empty());
+}
+
+/// A gone child's older table stands in for it, though the state has moved on since.
+/// Every operator's precondition is still checked against the current state, in its
+/// owner's part, so nothing inapplicable is chosen — and the last check before acting
+/// (`Counters::withheld`) has nothing to withhold.
+#[test]
+fn stand_in_tables_never_make_an_agent_act_on_a_false_precondition() {
+    let mut withheld = 0;
+    for (name, n) in [
+        ("rovers.dom", 3),
+        ("satellites.dom", 2),
+        ("workshop2.dom", 3),
+    ] {
+        let d = dist(name, n);
+        let dom = &d.plan.domain;
+        let qs = queries(&d);
+        for (i, old) in qs.iter().enumerate() {
+            for new in qs.iter().skip(i + 1) {
+                let mut agents: Vec<Agent> = d.parts.iter().map(Agent::new).collect();
+                let t0 = Instant::now();
+                run_tick(&mut agents, 0, old, t0, |_, _| false);
+                let child = d.parts[d.root].children[0];
+                agents[d.root].child_liveliness(child, false, t0);
+                let gone = |from: usize, _: &Out| from == child;
+                let decisions = run_tick(&mut agents, 1, new, t0, gone);
+                for (a, dec) in decisions.iter().enumerate() {
+                    let Some(dec) = dec else { continue };
+                    for &o in &dec.ops {
+                        assert!(
+                            dom.operators[o as usize].applicable(&new.state),
+                            "{name}: agent {a} executes {}",
+                            dom.operators[o as usize].name
+                        );
+                    }
+                }
+                withheld += agents.iter().map(|a| a.counters.withheld).sum::<u64>();
+            }
+        }
+    }
+    assert_eq!(withheld, 0);
+}

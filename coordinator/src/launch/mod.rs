@@ -12,7 +12,12 @@
 //!
 //! Every exit path — the end of the run, an error, SIGINT or SIGTERM — stops every agent
 //! process that was started; see [`supervise`] for how.
+//!
+//! `--faults` injects failures ([`faults`]; the language is in `uplan_agent::faults`):
+//! message faults travel to the agents with their arguments, process faults are carried
+//! out here at the start of their tick, and the record shows what they did.
 
+mod faults;
 mod output;
 mod router;
 mod supervise;
@@ -20,16 +25,18 @@ mod world;
 
 use crate::input;
 use clap::Args;
+use faults::{Action, Schedule};
 use output::{Outputs, Stats};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use router::{Net, NetConfig};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 use supervise::{Agents, Spawn};
 use tokio::sync::{mpsc, watch};
-use uplan_agent::keys;
+use uplan_agent::faults::Spec;
 use uplan_agent::wire::Body;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
@@ -38,8 +45,6 @@ use uplan_compiler::planfile;
 use uplan_compiler::query::Query;
 use uplan_compiler::{Error, Result};
 use world::World;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::sample::SampleKind;
 
 /// `uplan launch`.
 #[derive(Args, Debug)]
@@ -91,6 +96,17 @@ pub struct LaunchArgs {
     /// Dtrees to try when compiling; the smallest distribution is kept.
     #[arg(long, default_value_t = 4)]
     pub tries: usize,
+    /// Inject faults, e.g. 'drop=0.3', 'delay=20ms:r1>r2@5..9', 'dup=0.1', 'reorder=0.1',
+    /// 'kill=r1@3', 'restart=r1@6', 'stop=r2@4..6', 'router-restart@8', several joined
+    /// by commas. Random ones are seeded by --seed. See docs/faults.md.
+    #[arg(long, value_name = "SPEC")]
+    pub faults: Option<String>,
+    /// The Zenoh link lease in ms, for the router and the agents: a hung agent is noticed
+    /// (its liveliness token goes) within about this long. Zenoh sends a keep-alive every
+    /// quarter lease on an idle link. Default: Zenoh's own, 10 s, which a starved process
+    /// on a crowded host does not exceed by accident.
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
+    pub lease_ms: Option<u64>,
 }
 
 /// What the Zenoh callbacks hand to the launch loop.
@@ -207,6 +223,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         })?;
     }
     let dist = distribution(&a)?;
+    let schedule = fault_schedule(&a, &dist)?;
     let q = query(&dist.plan.domain, a.state.as_deref(), &a.goal, a.seed)?;
     let run = run_id();
     let dir = a
@@ -235,8 +252,22 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         dir,
         part_files,
         deadline_ms,
+        schedule,
     };
     rt.block_on(ctx.launch(q)).map_err(failure)
+}
+
+/// The `--faults` spec, checked against the distribution: invalid input (exit 2) before
+/// anything is started.
+fn fault_schedule(a: &LaunchArgs, dist: &Distribution) -> Result<Schedule> {
+    let text = a.faults.as_deref().unwrap_or("");
+    let names = &dist.plan.domain.agents;
+    let parents: Vec<Option<usize>> = dist.parts.iter().map(|p| p.parent).collect();
+    let spec = Spec::parse(text)
+        .and_then(|s| s.resolve(names))
+        .and_then(|s| s.check_links(&parents, names).map(|()| s))
+        .map_err(|e| Error::Invalid(e.to_string()))?;
+    Ok(Schedule { spec })
 }
 
 struct Ctx<'a> {
@@ -246,6 +277,7 @@ struct Ctx<'a> {
     dir: PathBuf,
     part_files: Vec<PathBuf>,
     deadline_ms: u64,
+    schedule: Schedule,
 }
 
 /// How waiting for the agents ended, when it did not fail.
@@ -270,46 +302,16 @@ impl Ctx<'_> {
             let _ = sd_tx.send(Some(code));
         });
 
-        let router = router::open(a.zenoh_config.as_deref(), a.port).await?;
-        let session = &router.session;
-        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh {what}: {e}");
-        let world_token = session
-            .liveliness()
-            .declare_token(keys::world(run))
-            .await
-            .map_err(|e| zerr("liveliness token", e))?;
         let (tx, mut events) = mpsc::unbounded_channel::<Event>();
-        let decisions_sub = {
-            let tx = tx.clone();
-            session
-                .declare_subscriber(keys::decision(run))
-                .callback(move |s| {
-                    let _ = tx.send(Event::Decision(s.payload().to_bytes().into_owned()));
-                })
-                .await
-                .map_err(|e| zerr("subscriber", e))?
+        let net_config = NetConfig {
+            base: a.zenoh_config.as_deref(),
+            port: a.port,
+            lease_ms: a.lease_ms,
+            run,
         };
-        let alive_sub = {
-            let run = run.to_string();
-            session
-                .liveliness()
-                .declare_subscriber(keys::alive_all(&run))
-                .history(true)
-                .callback(move |s| {
-                    if let Some(i) = keys::alive_agent(&run, s.key_expr().as_str()) {
-                        let _ = tx.send(Event::Alive(i, s.kind() == SampleKind::Put));
-                    }
-                })
-                .await
-                .map_err(|e| zerr("liveliness subscriber", e))?
-        };
-        let tick_pub = session
-            .declare_publisher(keys::tick(run))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::InteractiveHigh)
-            .express(true)
-            .await
-            .map_err(|e| zerr("publisher", e))?;
+        let mut net = Net::open(&net_config, &tx).await?;
+        let tick_pub = net.tick_pub.take().expect("a fresh net");
+        let endpoint = net.router.endpoint.clone();
 
         let mut agents = Agents::new();
         let bin = supervise::agent_binary();
@@ -319,13 +321,32 @@ impl Ctx<'_> {
             "--fingerprint".into(),
             dist.fingerprint(),
             "--connect".into(),
-            router.endpoint.clone(),
+            endpoint.clone(),
             "--world-timeout-ms".into(),
             a.join_timeout_ms.to_string(),
+            "--tick-ms".into(),
+            a.tick_ms.to_string(),
         ];
+        if let Some(l) = a.lease_ms {
+            args.extend(["--lease-ms".into(), l.to_string()]);
+        }
         if let Some(c) = &a.zenoh_config {
             args.push("--zenoh-config".into());
             args.push(c.display().to_string());
+        }
+        // Only message faults matter to the agents, but the whole spec is passed: it is
+        // what the user wrote, and each agent resolves it against the same domain.
+        if let Some(f) = a
+            .faults
+            .as_deref()
+            .filter(|_| !self.schedule.spec.messages.is_empty())
+        {
+            args.extend([
+                "--faults".into(),
+                f.to_string(),
+                "--seed".into(),
+                a.seed.to_string(),
+            ]);
         }
         for (p, f) in dist.parts.iter().zip(&self.part_files) {
             let log = self.dir.join("logs").join(format!("{}.log", p.agent));
@@ -339,13 +360,8 @@ impl Ctx<'_> {
                 &args,
             )?;
         }
-        let pids: Map<String, Value> = agents
-            .pids()
-            .into_iter()
-            .map(|(n, p)| (n, Value::from(p)))
-            .collect();
-        write_json(&self.dir.join("agents.json"), &Value::Object(pids))?;
-        output::say(&self.header(&router.endpoint));
+        self.write_pids(&agents)?;
+        output::say(&self.header(&endpoint));
 
         let joined = self
             .wait_joined(&mut agents, &mut events, &mut shutdown)
@@ -374,6 +390,9 @@ impl Ctx<'_> {
             if interrupted.is_some() {
                 break;
             }
+            net = self
+                .inject(t, net, &net_config, &tx, &mut world, &mut agents)
+                .await?;
             match world
                 .tick(t, &mut events, &mut shutdown, &mut agents)
                 .await?
@@ -386,7 +405,13 @@ impl Ctx<'_> {
         if interrupted.is_none() {
             interrupted = *shutdown.borrow();
         }
-        // The orderly end: Stop, then give the agents a moment before killing them.
+        // The orderly end: Stop, then give the agents a moment before killing them. Their
+        // peak memory is read first, while every one still runs.
+        let peak: Map<String, Value> = agents
+            .peak_rss()
+            .into_iter()
+            .map(|(n, k)| (n, json!(k)))
+            .collect();
         world.publish(t, Body::Stop).await;
         agents.stop(Duration::from_secs(1)).await;
 
@@ -399,18 +424,80 @@ impl Ctx<'_> {
         extra.insert("tick_ms".into(), json!(a.tick_ms));
         extra.insert("deadline_ms".into(), json!(self.deadline_ms));
         extra.insert("disturb".into(), json!(a.disturb));
-        extra.insert("router".into(), json!(router.endpoint));
+        extra.insert("router".into(), json!(endpoint));
         extra.insert("interrupted".into(), json!(interrupted.is_some()));
-        let summary = stats.summary(&world, extra);
+        extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
+        extra.insert("seed".into(), json!(a.seed));
+        // Zenoh's default when not given.
+        extra.insert("lease_ms".into(), json!(a.lease_ms.unwrap_or(10_000)));
+        extra.insert("agent_peak_rss_kib".into(), Value::Object(peak));
+        let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
+        let summary = stats.summary(&world, &recovery, extra);
         write_json(&self.dir.join("summary.json"), &summary)?;
         output::say(&final_line(&summary, n, &self.dir));
 
-        drop((decisions_sub, alive_sub, world_token, world));
-        let _ = tokio::time::timeout(Duration::from_secs(2), router.session.close()).await;
+        drop(world);
+        net.close().await;
         Ok(match interrupted {
             Some(code) => ExitCode::from(code as u8),
             None => ExitCode::SUCCESS,
         })
+    }
+
+    /// `agents.json`: the pid of every agent's current process.
+    fn write_pids(&self, agents: &Agents) -> std::result::Result<(), String> {
+        let pids: Map<String, Value> = agents
+            .pids()
+            .into_iter()
+            .map(|(n, p)| (n, Value::from(p)))
+            .collect();
+        write_json(&self.dir.join("agents.json"), &Value::Object(pids))
+    }
+
+    /// Carry out the process faults of tick `t`, before it is published.
+    async fn inject(
+        &self,
+        t: u64,
+        mut net: Net,
+        config: &NetConfig<'_>,
+        tx: &mpsc::UnboundedSender<Event>,
+        world: &mut World<'_>,
+        agents: &mut Agents,
+    ) -> std::result::Result<Net, String> {
+        for action in self.schedule.actions(t) {
+            let name = |i: usize| self.dist.parts[i].name.as_str();
+            let what = match action {
+                Action::Kill(i) => {
+                    agents.kill(i);
+                    world.killed(i);
+                    format!("killed agent '{}'", name(i))
+                }
+                Action::Restart(i) => {
+                    let pid = agents.restart(i, &format!("restarted at tick {t}"))?;
+                    world.restarted(i, t);
+                    self.write_pids(agents)?;
+                    format!("restarted agent '{}' (pid {pid})", name(i))
+                }
+                Action::Stop(i) => {
+                    agents.pause(i, true);
+                    world.stopped(i);
+                    format!("stopped agent '{}' (SIGSTOP)", name(i))
+                }
+                Action::Cont(i) => {
+                    agents.pause(i, false);
+                    world.resumed(i, t);
+                    format!("continued agent '{}' (SIGCONT)", name(i))
+                }
+                Action::RouterRestart => {
+                    net = net.restart(config, tx).await?;
+                    world.tick_pub = net.tick_pub.take().expect("a fresh net");
+                    world.router_restarted(t);
+                    "restarted the Zenoh router".to_string()
+                }
+            };
+            eprintln!("uplan: launch: fault at tick {t}: {what}");
+        }
+        Ok(net)
     }
 
     /// Wait until every agent's liveliness token is up. An agent that exits first, or is

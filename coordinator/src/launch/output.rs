@@ -3,11 +3,15 @@
 //! - `world.jsonl`: per tick, the true state before acting, the goal, what was executed
 //!   (and refused as unsafe), the joint plan and its cost next to the centralized
 //!   evaluation's, and the disturbances.
-//! - `decisions.jsonl`: per agent per tick, its operators, mode, cost and latency.
+//! - `decisions.jsonl`: per agent per tick, its operators, mode, cost and latency. The
+//!   mode is `coordinated` or `fallback` for a decision that reached the world within the
+//!   tick, `down` for none from an agent that an injected fault kept from deciding (killed,
+//!   stopped, or started again and not back yet), and `missing` for none otherwise.
 //! - `summary.json`: the totals (see [`Stats::summary`]).
 //!
 //! Lines are flushed every tick, so an interrupted run leaves whole lines.
 
+use super::faults::Recovery;
 use super::world::{TickReport, World};
 use serde_json::{json, Map, Value};
 use std::fs::File;
@@ -74,6 +78,9 @@ pub struct Stats {
     pub coordinated: u64,
     pub fallback: u64,
     pub missing: u64,
+    pub down: u64,
+    /// Per tick: every agent decided, coordinated, on this tick's tables.
+    pub coordinated_ticks: Vec<bool>,
     pub unsafe_actions: u64,
     pub latencies: Vec<u64>,
     pub tick_latencies: Vec<u64>,
@@ -96,7 +103,8 @@ pub fn percentile(v: &[u64], p: u32) -> Option<u64> {
 impl Stats {
     fn add(&mut self, r: &TickReport, central: Option<u64>) {
         self.ticks += 1;
-        for d in &r.decisions {
+        self.coordinated_ticks.push(r.coordinated);
+        for (d, &excused) in r.decisions.iter().zip(&r.excused) {
             match d {
                 Some(d) => {
                     match d.decision.mode {
@@ -105,6 +113,7 @@ impl Stats {
                     }
                     self.latencies.push(d.decision.latency_us);
                 }
+                None if excused => self.down += 1,
                 None => self.missing += 1,
             }
         }
@@ -115,18 +124,46 @@ impl Stats {
         }
     }
 
-    /// `summary.json`.
-    pub fn summary(&self, w: &World, extra: Map<String, Value>) -> Value {
+    /// `summary.json`. Counts are of *agent-ticks* (one agent in one tick) unless named
+    /// otherwise; every agent-tick is exactly one of `coordinated`, `fallback`, `down`
+    /// and `missing`:
+    ///
+    /// - `coordinated`, `fallback`: a decision of that mode reached the world in the tick.
+    /// - `down`: no decision, from an agent that an injected process fault kept from
+    ///   deciding (killed; stopped; started again, continued, or cut off by a router
+    ///   restart, until the first tick that starts with its liveliness token up).
+    /// - `missing`: no decision otherwise. `deadline_misses` is this number: an agent
+    ///   that was up decided nothing in time, not even a fallback.
+    /// - `coordinated_ticks`: ticks in which every agent decided coordinated on fresh
+    ///   tables; `recovery` lists, for every tick at which a fault ended with none other
+    ///   active, the first such tick after it.
+    /// - `unsafe_actions`: operators refused by the world's check (see `world`).
+    /// - `dropped_*`: messages received and dropped, by every process; `injected_*`:
+    ///   what `--faults` did to messages; `withheld_ops`: see `Counters::withheld`.
+    pub fn summary(&self, w: &World, recovery: &[Recovery], extra: Map<String, Value>) -> Value {
         let c = w.totals();
         let d = w.domain();
+        let worst = recovery
+            .iter()
+            .map(|r| r.ticks())
+            .try_fold(0, |m, t| t.map(|t| m.max(t)));
         let mut v = json!({
             "ticks": self.ticks,
+            "agent_ticks": self.ticks * w.alive.len() as u64,
             "coordinated": self.coordinated,
             "fallback": self.fallback,
+            "down": self.down,
             "missing": self.missing,
-            // Agent-ticks without a coordinated decision in time: fallbacks, plus decisions
-            // that never reached the world before the tick's end.
-            "deadline_misses": self.fallback + self.missing,
+            "deadline_misses": self.missing,
+            "coordinated_ticks": self.coordinated_ticks.iter().filter(|&&c| c).count(),
+            "recovery": recovery.iter().map(|r| json!({
+                "healed_at": r.healed_at,
+                "coordinated_at": r.coordinated_at,
+                "ticks": r.ticks(),
+            })).collect::<Vec<_>>(),
+            // The slowest recovery; null when some heal point was never followed by a
+            // coordinated tick (and 0 when there was nothing to recover from).
+            "recovery_ticks_max": worst,
             "unsafe_actions": self.unsafe_actions,
             "latency_us_p50": percentile(&self.latencies, 50),
             "latency_us_p99": percentile(&self.latencies, 99),
@@ -138,6 +175,11 @@ impl Stats {
             "dropped_malformed": c.malformed,
             "dropped_foreign": c.foreign,
             "dropped_stale": c.stale,
+            "withheld_ops": c.withheld,
+            "injected_dropped": c.fault_dropped,
+            "injected_duplicated": c.fault_duplicated,
+            "injected_delayed": c.fault_delayed,
+            "injected_reordered": c.fault_reordered,
             "cost_mismatches": self.cost_mismatches,
             "goal_reached_at": self.goal_reached_at,
             "goal_reached": w.goal.iter().zip(&w.state).all(|(g, s)| g.is_none_or(|g| g == *s)),
@@ -214,7 +256,8 @@ impl Outputs {
                     "stale_children": g.decision.stale_children.iter().map(|&c| d.agents[c as usize].as_str()).collect::<Vec<_>>(),
                 }),
                 None => json!({
-                    "tick": r.tick, "agent": d.agents[a], "ops": [], "mode": "missing",
+                    "tick": r.tick, "agent": d.agents[a], "ops": [],
+                    "mode": if r.excused[a] { "down" } else { "missing" },
                     "cost": null, "entry": null, "latency_us": null,
                 }),
             };
@@ -239,6 +282,7 @@ fn tick_line(w: &World, r: &TickReport, central: Option<u64>) -> String {
     }
     for (a, got) in r.decisions.iter().enumerate() {
         let tag = match got {
+            None if r.excused[a] => " [down]",
             None => " [missing]",
             Some(g) if g.decision.mode == Mode::Fallback => " [fallback]",
             Some(_) => "",

@@ -1,8 +1,20 @@
 //! The embedded Zenoh router: one session in `router` mode, listening on 127.0.0.1. The
 //! agents are its clients, so links stay O(agents) rather than a peer mesh, and the world
-//! publishes and subscribes on the router's own session.
+//! publishes and subscribes on the router's own session ([`Net`]).
+//!
+//! `--faults router-restart@T` closes that session and opens a new one on the same port:
+//! every agent loses its link, reconnects by itself, and declares its subscriptions and
+//! token again; the world declares its own again on the new session.
 
+use super::Event;
 use std::path::Path;
+use std::time::Duration;
+use tokio::sync::mpsc;
+use uplan_agent::keys;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::SampleKind;
 use zenoh::Config;
 
 pub struct Router {
@@ -15,7 +27,7 @@ pub struct Router {
 /// endpoint and scouting are always ours. Multicast scouting is off (one host, nothing to
 /// discover), and so is the scouting delay, which otherwise holds a router's open for
 /// about half a second (ZENOH-NOTES).
-fn config(base: Option<&Path>, port: u16) -> Result<Config, String> {
+fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Config, String> {
     let mut c = match base {
         Some(p) => Config::from_file(p)
             .map_err(|e| format!("{}: bad Zenoh configuration: {e}", p.display()))?,
@@ -26,7 +38,10 @@ fn config(base: Option<&Path>, port: u16) -> Result<Config, String> {
         ("listen/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
         ("scouting/multicast/enabled", "false".to_string()),
         ("scouting/delay", "0".to_string()),
-    ] {
+    ]
+    .into_iter()
+    .chain(lease_ms.map(|l| ("transport/link/tx/lease", l.to_string())))
+    {
         c.insert_json5(k, &v)
             .map_err(|e| format!("Zenoh configuration {k}={v}: {e}"))?;
     }
@@ -43,7 +58,11 @@ fn free_port() -> Result<u16, String> {
 }
 
 /// Open the router on `port`, or on a free port.
-pub async fn open(base: Option<&Path>, port: Option<u16>) -> Result<Router, String> {
+pub async fn open(
+    base: Option<&Path>,
+    port: Option<u16>,
+    lease_ms: Option<u64>,
+) -> Result<Router, String> {
     // A given port is tried once; a free one up to three times.
     let attempts = if port.is_some() { 1 } else { 3 };
     let mut last = String::new();
@@ -52,7 +71,7 @@ pub async fn open(base: Option<&Path>, port: Option<u16>) -> Result<Router, Stri
             Some(p) => p,
             None => free_port()?,
         };
-        match zenoh::open(config(base, p)?).await {
+        match zenoh::open(config(base, p, lease_ms)?).await {
             Ok(session) => {
                 return Ok(Router {
                     session,
@@ -63,4 +82,112 @@ pub async fn open(base: Option<&Path>, port: Option<u16>) -> Result<Router, Stri
         }
     }
     Err(last)
+}
+
+/// The router and what the world declares on it.
+pub struct Net {
+    pub router: Router,
+    pub tick_pub: Option<Publisher<'static>>,
+    token: LivelinessToken,
+    subs: Vec<Subscriber<()>>,
+}
+
+/// How the router is opened, to open it again the same way.
+pub struct NetConfig<'a> {
+    pub base: Option<&'a Path>,
+    pub port: Option<u16>,
+    pub lease_ms: Option<u64>,
+    pub run: &'a str,
+}
+
+impl Net {
+    /// Open the router and declare the world's token (agents leave when it is gone for
+    /// long), its subscriptions to decisions and to the agents' tokens, and the tick
+    /// publisher.
+    pub async fn open(c: &NetConfig<'_>, tx: &mpsc::UnboundedSender<Event>) -> Result<Net, String> {
+        let router = open(c.base, c.port, c.lease_ms).await?;
+        let session = &router.session;
+        let run = c.run;
+        let zerr = |what: &str, e: zenoh::Error| format!("Zenoh {what}: {e}");
+        let token = session
+            .liveliness()
+            .declare_token(keys::world(run))
+            .await
+            .map_err(|e| zerr("liveliness token", e))?;
+        let decisions = {
+            let tx = tx.clone();
+            session
+                .declare_subscriber(keys::decision(run))
+                .callback(move |s| {
+                    let _ = tx.send(Event::Decision(s.payload().to_bytes().into_owned()));
+                })
+                .await
+                .map_err(|e| zerr("subscriber", e))?
+        };
+        let alive = {
+            let (tx, run) = (tx.clone(), run.to_string());
+            session
+                .liveliness()
+                .declare_subscriber(keys::alive_all(&run))
+                .history(true)
+                .callback(move |s| {
+                    if let Some(i) = keys::alive_agent(&run, s.key_expr().as_str()) {
+                        let _ = tx.send(Event::Alive(i, s.kind() == SampleKind::Put));
+                    }
+                })
+                .await
+                .map_err(|e| zerr("liveliness subscriber", e))?
+        };
+        let tick_pub = session
+            .declare_publisher(keys::tick(run))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::InteractiveHigh)
+            .express(true)
+            .await
+            .map_err(|e| zerr("publisher", e))?;
+        Ok(Net {
+            router,
+            tick_pub: Some(tick_pub),
+            token,
+            subs: vec![decisions, alive],
+        })
+    }
+
+    /// The port the router listens on.
+    pub fn port(&self) -> Option<u16> {
+        self.router.endpoint.rsplit(':').next()?.parse().ok()
+    }
+
+    /// Undeclare everything and close the router, bounded in time.
+    pub async fn close(self) {
+        let Net {
+            router,
+            tick_pub,
+            token,
+            subs,
+        } = self;
+        drop((tick_pub, token, subs));
+        let _ = tokio::time::timeout(Duration::from_secs(2), router.session.close()).await;
+    }
+
+    /// Close the router and open it again on the same port. The port can take a moment
+    /// to be free again, so opening is retried for up to a second.
+    pub async fn restart(
+        self,
+        c: &NetConfig<'_>,
+        tx: &mpsc::UnboundedSender<Event>,
+    ) -> Result<Net, String> {
+        let port = self.port();
+        self.close().await;
+        let c = NetConfig { port, ..*c };
+        let mut last = String::new();
+        for _ in 0..20 {
+            match Net::open(&c, tx).await {
+                Ok(n) => return Ok(n),
+                Err(e) => last = e,
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        Err(format!("router restart: {last}"))
+    }
 }

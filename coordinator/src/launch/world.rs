@@ -6,18 +6,24 @@
 //! probability `--disturb` per variable, sets a variable to a random value — the
 //! exogenous events that make a universal plan worth having.
 //!
+//! Injected process faults tell the world which agents cannot decide ([`Presence`]):
+//! their silence is recorded as `down`, not as a deadline miss, until they are back.
+//!
 //! Safety is judged here, not trusted: an operator runs only if it is the deciding agent's
 //! own, its precondition holds in the true state, it does not interfere with an operator
 //! already accepted this tick, and — when it mentions a shared variable — it comes from a
 //! coordinated decision (SPEC §5). Anything else is counted as unsafe and not applied.
 
+use super::faults::Presence;
 use super::supervise::Agents;
 use super::Event;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
-use uplan_agent::wire::{self, Body, Counters, Decision, Envelope, Mode, Peer, Reject, PROTOCOL};
+use uplan_agent::wire::{
+    self, Body, Counters, Decision, Envelope, LogOnce, Mode, Peer, Reject, PROTOCOL,
+};
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::{Domain, OpId, VarId};
 use uplan_compiler::eval::Evaluator;
@@ -46,6 +52,8 @@ pub struct TickReport {
     /// The true state before acting.
     pub state: Vec<u16>,
     pub decisions: Vec<Option<Received>>,
+    /// Agents that an injected fault kept from deciding in this tick.
+    pub excused: Vec<bool>,
     pub executed: Vec<OpId>,
     pub unsafe_ops: Vec<Unsafe>,
     /// Every agent decided, coordinated, with every child's table of this tick.
@@ -110,6 +118,12 @@ pub struct World<'a> {
     pub reported: Vec<Option<(Counters, u64)>>,
     /// Agents whose liveliness token is present.
     pub alive: Vec<bool>,
+    /// The tick in which each agent's token was last seen coming up (`None`: down).
+    up_since: Vec<Option<u64>>,
+    pub presence: Vec<Presence>,
+    /// The last reports of agent processes that were replaced by new ones.
+    pub retired: Counters,
+    logged: LogOnce,
     pub tick_pub: Publisher<'static>,
     central: Evaluator<'a>,
     model: CostModel,
@@ -141,6 +155,10 @@ impl<'a> World<'a> {
             counters: Counters::default(),
             reported: vec![None; n],
             alive: vec![true; n],
+            up_since: vec![Some(0); n],
+            presence: vec![Presence::Up; n],
+            retired: Counters::default(),
+            logged: LogOnce::default(),
             tick_pub,
             central: dist.plan.evaluator(),
             model: dist.plan.cost_model(),
@@ -190,6 +208,10 @@ impl<'a> World<'a> {
             goal: self.goal.clone(),
         };
         let central = self.central.evaluate(&query);
+        self.drain(t, events);
+        let excused: Vec<bool> = (0..n)
+            .map(|a| self.presence[a].excused(t, self.up_since[a]))
+            .collect();
         let start = Instant::now();
         let hard_end = tokio::time::Instant::from_std(start + Duration::from_millis(self.tick_ms));
         self.publish(
@@ -204,17 +226,12 @@ impl<'a> World<'a> {
         let mut got: Vec<Option<Received>> = vec![None; n];
         let mut poll = tokio::time::interval(Duration::from_millis(50));
         poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        while got.iter().any(Option::is_none) {
+        // Excused agents may still decide (a restarted one that was quick), but the tick
+        // does not wait for them.
+        while (0..n).any(|a| got[a].is_none() && !excused[a]) {
             tokio::select! {
                 ev = events.recv() => match ev {
-                    Some(Event::Decision(bytes)) => self.on_decision(t, &bytes, start, &mut got),
-                    Some(Event::Alive(a, up)) => {
-                        if a < n && self.alive[a] != up {
-                            self.alive[a] = up;
-                            let name = &self.dist.parts[a].name;
-                            eprintln!("uplan: launch: agent '{name}' {} (tick {t})", if up { "joined again" } else { "left the run" });
-                        }
-                    }
+                    Some(ev) => self.on_event(t, ev, start, &mut got),
                     None => return Err("the event channel closed".into()),
                 },
                 _ = tokio::time::sleep_until(hard_end) => break,
@@ -273,15 +290,27 @@ impl<'a> World<'a> {
                 }
             }
         }
-        // Keep a fixed rate: the next tick starts one period after this one did.
-        tokio::select! {
-            _ = tokio::time::sleep_until(hard_end) => {}
-            _ = shutdown.changed() => {}
+        // Keep a fixed rate: the next tick starts one period after this one did. Events
+        // are still taken in meanwhile, so that an agent whose token comes back now counts
+        // as back in this tick; a decision arriving now comes after the world has acted,
+        // and is stale.
+        let mut late: Vec<Option<Received>> = vec![None; n];
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep_until(hard_end) => break,
+                _ = shutdown.changed() => break,
+                ev = events.recv() => match ev {
+                    Some(ev @ Event::Decision(_)) => self.on_event(t + 1, ev, start, &mut late),
+                    Some(ev) => self.on_event(t, ev, start, &mut late),
+                    None => break,
+                },
+            }
         }
         Ok(Some(TickReport {
             tick: t,
             state: state_before,
             decisions: got,
+            excused,
             executed,
             unsafe_ops,
             coordinated,
@@ -291,6 +320,79 @@ impl<'a> World<'a> {
             disturbed,
             latency_us,
         }))
+    }
+
+    fn on_event(&mut self, t: u64, ev: Event, start: Instant, got: &mut [Option<Received>]) {
+        match ev {
+            Event::Decision(bytes) => {
+                self.on_decision(t, &bytes, start, got);
+                self.logged.check(&self.counters, |why| {
+                    tracing::warn!(
+                        "dropped a {} message on the decision key (tick {t}); further ones \
+                         are only counted",
+                        why.name()
+                    )
+                });
+            }
+            Event::Alive(a, up) => {
+                if a < self.alive.len() && self.alive[a] != up {
+                    self.alive[a] = up;
+                    self.up_since[a] = up.then_some(t);
+                    let name = &self.dist.parts[a].name;
+                    let what = if up { "joined" } else { "left the run" };
+                    eprintln!("uplan: launch: agent '{name}' {what} (tick {t})");
+                }
+            }
+        }
+    }
+
+    /// Take in whatever arrived between ticks: late decisions (stale now) and
+    /// liveliness changes, which decide who is expected in tick `t`.
+    fn drain(&mut self, t: u64, events: &mut mpsc::UnboundedReceiver<Event>) {
+        let mut none: Vec<Option<Received>> = vec![None; self.alive.len()];
+        while let Ok(ev) = events.try_recv() {
+            self.on_event(t, ev, Instant::now(), &mut none);
+        }
+    }
+
+    /// Agent `a`'s process was killed: it is down, and its token is as good as gone.
+    pub fn killed(&mut self, a: usize) {
+        self.presence[a] = Presence::Down;
+        self.alive[a] = false;
+        self.up_since[a] = None;
+    }
+
+    /// Agent `a` was started again at tick `t`: the old process's counters are kept,
+    /// and the new one is expected once its token is up.
+    pub fn restarted(&mut self, a: usize, t: u64) {
+        self.killed(a);
+        if let Some((c, bytes)) = self.reported[a].take() {
+            self.retired.add(&c);
+            self.retired.sent_messages += 1;
+            self.retired.sent_bytes += bytes;
+        }
+        self.presence[a] = Presence::Rejoining { since: t };
+    }
+
+    pub fn stopped(&mut self, a: usize) {
+        self.presence[a] = Presence::Down;
+    }
+
+    /// Agent `a` was continued at tick `t`. If its link outlived the stop it is back at
+    /// once; if not, once it has reconnected — either way not before the next tick.
+    pub fn resumed(&mut self, a: usize, t: u64) {
+        self.presence[a] = Presence::Rejoining { since: t };
+    }
+
+    /// The router was restarted at tick `t`: every agent has to reconnect.
+    pub fn router_restarted(&mut self, t: u64) {
+        for a in 0..self.alive.len() {
+            self.alive[a] = false;
+            self.up_since[a] = None;
+            if self.presence[a] == Presence::Up {
+                self.presence[a] = Presence::Rejoining { since: t };
+            }
+        }
     }
 
     fn on_decision(&mut self, t: u64, bytes: &[u8], start: Instant, got: &mut [Option<Received>]) {
@@ -328,6 +430,7 @@ impl<'a> World<'a> {
     /// last report and the decision message that carried it.
     pub fn totals(&self) -> Counters {
         let mut c = self.counters;
+        c.add(&self.retired);
         for (r, bytes) in self.reported.iter().flatten() {
             c.add(r);
             c.sent_messages += 1;

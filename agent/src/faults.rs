@@ -1,0 +1,435 @@
+//! Faults you can name: the `--faults SPEC` language of `uplan launch` and `uplan-agent`.
+//!
+//! A spec is a comma-separated list of items. Message faults act on what one agent sends
+//! another (tables up, choices down), in the sending agent's Zenoh path ([`inject`]);
+//! process faults are carried out by the coordinator at the start of a tick.
+//!
+//! ```text
+//! drop=P      [:LINK] [@TICKS]   lose a message with probability P
+//! dup=P       [:LINK] [@TICKS]   send a second copy with probability P
+//! reorder=P   [:LINK] [@TICKS]   hold a message back until the next one on its link has
+//!                                gone, so the two arrive swapped
+//! delay=D[..D][:LINK] [@TICKS]   send after D (or uniformly between the two bounds)
+//! kill=AGENT@T                   SIGKILL the agent at the start of tick T
+//! restart=AGENT@T                start the agent again at tick T (killing it first if
+//!                                it runs): it rejoins and resynchronises
+//! stop=AGENT@T1..T2              SIGSTOP at the start of T1, SIGCONT at the start of T2+1
+//! router-restart@T               close the Zenoh router and open it again at tick T
+//! ```
+//!
+//! - `LINK` is `A>B` (what A sends B) or `A<>B` (both ways); A and B must be parent and
+//!   child in the agent tree. Without a link, a message fault acts on every link.
+//! - `TICKS` is `T` (one tick), `T1..T2` (inclusive) or `T1..` (to the end of the run);
+//!   without it, the fault lasts the whole run. A message is faulted by the tick it
+//!   belongs to, so a fault window is exact in ticks however slow the run is.
+//! - `P` is a probability in [0, 1]; `D` is a duration with a unit: `20ms`, `1.5s`, `500us`.
+//! - Agents are named as in the domain; a name that holds `,` `:` `@` `<` `>` or `=`
+//!   cannot be named here.
+//!
+//! Each agent draws its message faults from its own random stream, seeded from `--seed`
+//! and its index, in the order it sends: the same run replays the same faults.
+//!
+//! The world's own links (ticks to the agents, decisions to the world) stand for each
+//! agent's sensors and actuators, not for the network between agents, and are not
+//! faulted; process faults and a router restart cut them as a real failure would.
+
+pub mod inject;
+
+use std::fmt;
+use std::time::Duration;
+
+/// The kinds of message fault.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MessageKind {
+    Drop,
+    Dup,
+    Reorder,
+    Delay,
+}
+
+impl MessageKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            MessageKind::Drop => "drop",
+            MessageKind::Dup => "dup",
+            MessageKind::Reorder => "reorder",
+            MessageKind::Delay => "delay",
+        }
+    }
+}
+
+/// An inclusive range of ticks; `to: None` runs to the end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ticks {
+    pub from: u64,
+    pub to: Option<u64>,
+}
+
+impl Ticks {
+    pub const ALL: Ticks = Ticks { from: 0, to: None };
+
+    pub fn contains(&self, t: u64) -> bool {
+        t >= self.from && self.to.is_none_or(|to| t <= to)
+    }
+
+    /// The first tick after the range, if it ends.
+    pub fn end(&self) -> Option<u64> {
+        self.to.map(|t| t + 1)
+    }
+}
+
+/// Messages from `from` to `to`, and back too when `both`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Link<A> {
+    pub from: A,
+    pub to: A,
+    pub both: bool,
+}
+
+impl<A: PartialEq> Link<A> {
+    pub fn matches(&self, from: &A, to: &A) -> bool {
+        (self.from == *from && self.to == *to)
+            || (self.both && self.from == *to && self.to == *from)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct MessageFault<A> {
+    pub kind: MessageKind,
+    /// The probability per message (1 for a delay).
+    pub p: f64,
+    /// A delay's bounds (zero otherwise).
+    pub delay: (Duration, Duration),
+    /// `None`: every link.
+    pub link: Option<Link<A>>,
+    pub ticks: Ticks,
+}
+
+impl<A: PartialEq> MessageFault<A> {
+    pub fn applies(&self, from: &A, to: &A, tick: u64) -> bool {
+        self.ticks.contains(tick) && self.link.as_ref().is_none_or(|l| l.matches(from, to))
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ProcessFault<A> {
+    Kill { agent: A, at: u64 },
+    Restart { agent: A, at: u64 },
+    Stop { agent: A, from: u64, to: u64 },
+    RouterRestart { at: u64 },
+}
+
+/// A parsed `--faults` spec, with agents named (`A = String`) or resolved to their
+/// indices (`A = usize`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Spec<A> {
+    pub messages: Vec<MessageFault<A>>,
+    pub processes: Vec<ProcessFault<A>>,
+}
+
+impl<A> Default for Spec<A> {
+    fn default() -> Self {
+        Spec {
+            messages: Vec::new(),
+            processes: Vec::new(),
+        }
+    }
+}
+
+impl<A> Spec<A> {
+    pub fn is_empty(&self) -> bool {
+        self.messages.is_empty() && self.processes.is_empty()
+    }
+}
+
+/// A spec that does not parse or names what does not exist.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SpecError(pub String);
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "--faults: {}", self.0)
+    }
+}
+
+impl std::error::Error for SpecError {}
+
+const SYNTAX: &str = "expected drop=P, dup=P, reorder=P, delay=D (each optionally :A>B or \
+                      :A<>B, and @T, @T1..T2 or @T1..), kill=A@T, restart=A@T, \
+                      stop=A@T1..T2 or router-restart@T";
+
+fn err<T>(item: &str, why: impl fmt::Display) -> Result<T, SpecError> {
+    Err(SpecError(format!("'{item}': {why}")))
+}
+
+fn tick(item: &str, s: &str) -> Result<u64, SpecError> {
+    s.trim()
+        .parse::<u64>()
+        .or_else(|_| err(item, format!("'{s}' is not a tick number")))
+}
+
+fn ticks(item: &str, s: &str) -> Result<Ticks, SpecError> {
+    let r = match s.split_once("..") {
+        None => {
+            let t = tick(item, s)?;
+            Ticks {
+                from: t,
+                to: Some(t),
+            }
+        }
+        Some((a, "")) => Ticks {
+            from: tick(item, a)?,
+            to: None,
+        },
+        Some((a, b)) => Ticks {
+            from: tick(item, a)?,
+            to: Some(tick(item, b)?),
+        },
+    };
+    if r.to.is_some_and(|to| to < r.from) {
+        return err(item, "a tick range must not end before it starts");
+    }
+    Ok(r)
+}
+
+fn probability(item: &str, s: &str) -> Result<f64, SpecError> {
+    match s.trim().parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        _ => err(item, format!("'{s}' is not a probability in [0, 1]")),
+    }
+}
+
+/// `20ms`, `1.5s`, `500us`. A unit is required: a bare number would be ambiguous.
+pub fn duration(s: &str) -> Result<Duration, String> {
+    let s = s.trim();
+    let (num, scale) = if let Some(n) = s.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = s.strip_suffix("us") {
+        (n, 1e-6)
+    } else if let Some(n) = s.strip_suffix('s') {
+        (n, 1.0)
+    } else {
+        return Err(format!(
+            "'{s}' needs a unit: ms, s or us (for example 20ms)"
+        ));
+    };
+    match num.trim().parse::<f64>() {
+        // An hour bounds the arithmetic; no run waits that long for a message.
+        Ok(x) if x.is_finite() && (0.0..=3600.0).contains(&(x * scale)) => {
+            Ok(Duration::from_secs_f64(x * scale))
+        }
+        _ => Err(format!("'{s}' is not a duration between 0 and 1 hour")),
+    }
+}
+
+fn agent_name(item: &str, s: &str) -> Result<String, SpecError> {
+    let s = s.trim();
+    if s.is_empty() || s.contains(['=', ':', '@', '<', '>', ',']) {
+        return err(item, format!("'{s}' is not an agent name"));
+    }
+    Ok(s.to_string())
+}
+
+fn link(item: &str, s: &str) -> Result<Link<String>, SpecError> {
+    let (a, b, both) = if let Some((a, b)) = s.split_once("<>") {
+        (a, b, true)
+    } else if let Some((a, b)) = s.split_once('>') {
+        (a, b, false)
+    } else {
+        return err(item, format!("'{s}' is not a link: write A>B or A<>B"));
+    };
+    let (from, to) = (agent_name(item, a)?, agent_name(item, b)?);
+    if from == to {
+        return err(item, "a link joins two different agents");
+    }
+    Ok(Link { from, to, both })
+}
+
+/// One message fault: `VALUE[:LINK][@TICKS]` after `kind=`.
+fn message(item: &str, kind: MessageKind, rest: &str) -> Result<MessageFault<String>, SpecError> {
+    let (rest, window) = match rest.rsplit_once('@') {
+        Some((r, w)) => (r, ticks(item, w)?),
+        None => (rest, Ticks::ALL),
+    };
+    let (value, link) = match rest.split_once(':') {
+        Some((v, l)) => (v, Some(link(item, l)?)),
+        None => (rest, None),
+    };
+    let (p, delay) = match kind {
+        MessageKind::Delay => {
+            let d = |s: &str| duration(s).or_else(|e| err(item, e));
+            let (lo, hi) = match value.split_once("..") {
+                Some((a, b)) => (d(a)?, d(b)?),
+                None => (d(value)?, d(value)?),
+            };
+            if hi < lo {
+                return err(item, "a delay range must not end below its start");
+            }
+            (1.0, (lo, hi))
+        }
+        _ => (probability(item, value)?, (Duration::ZERO, Duration::ZERO)),
+    };
+    Ok(MessageFault {
+        kind,
+        p,
+        delay,
+        link,
+        ticks: window,
+    })
+}
+
+fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, SpecError> {
+    let Some((who, when)) = rest.rsplit_once('@') else {
+        return err(item, format!("{kind} needs a tick: {kind}=AGENT@TICK"));
+    };
+    let agent = agent_name(item, who)?;
+    Ok(match kind {
+        "kill" => ProcessFault::Kill {
+            agent,
+            at: tick(item, when)?,
+        },
+        "restart" => ProcessFault::Restart {
+            agent,
+            at: tick(item, when)?,
+        },
+        _ => {
+            let w = ticks(item, when)?;
+            let Some(to) = w.to.filter(|_| when.contains("..")) else {
+                return err(item, "stop needs a closed range: stop=AGENT@T1..T2");
+            };
+            ProcessFault::Stop {
+                agent,
+                from: w.from,
+                to,
+            }
+        }
+    })
+}
+
+impl Spec<String> {
+    /// Parse a spec; agents stay names until [`Spec::resolve`].
+    pub fn parse(text: &str) -> Result<Spec<String>, SpecError> {
+        let mut spec = Spec::default();
+        if text.trim().is_empty() || text.trim() == "none" {
+            return Ok(spec);
+        }
+        for item in text.split(',').map(str::trim) {
+            if item.is_empty() {
+                return Err(SpecError(format!("an empty item in '{text}'")));
+            }
+            if let Some(at) = item.strip_prefix("router-restart@") {
+                spec.processes.push(ProcessFault::RouterRestart {
+                    at: tick(item, at)?,
+                });
+                continue;
+            }
+            let Some((kind, rest)) = item.split_once('=') else {
+                return err(item, SYNTAX);
+            };
+            let m = match kind.trim() {
+                "drop" => Some(MessageKind::Drop),
+                "dup" => Some(MessageKind::Dup),
+                "reorder" => Some(MessageKind::Reorder),
+                "delay" => Some(MessageKind::Delay),
+                _ => None,
+            };
+            match (m, kind.trim()) {
+                (Some(k), _) => spec.messages.push(message(item, k, rest)?),
+                (None, k @ ("kill" | "restart" | "stop")) => {
+                    spec.processes.push(process(item, k, rest)?)
+                }
+                (None, k) => return err(item, format!("unknown fault '{k}'; {SYNTAX}")),
+            }
+        }
+        Ok(spec)
+    }
+
+    /// Name agents by index. Every name must be one of `agents`.
+    pub fn resolve(&self, agents: &[String]) -> Result<Spec<usize>, SpecError> {
+        let idx = |n: &String| {
+            agents.iter().position(|a| a == n).ok_or_else(|| {
+                SpecError(format!(
+                    "no agent '{n}' in this domain (agents: {})",
+                    agents.join(", ")
+                ))
+            })
+        };
+        let mut messages = Vec::new();
+        for m in &self.messages {
+            let link = match &m.link {
+                Some(l) => Some(Link {
+                    from: idx(&l.from)?,
+                    to: idx(&l.to)?,
+                    both: l.both,
+                }),
+                None => None,
+            };
+            messages.push(MessageFault {
+                kind: m.kind,
+                p: m.p,
+                delay: m.delay,
+                link,
+                ticks: m.ticks,
+            });
+        }
+        let mut processes = Vec::new();
+        for p in &self.processes {
+            processes.push(match p {
+                ProcessFault::Kill { agent, at } => ProcessFault::Kill {
+                    agent: idx(agent)?,
+                    at: *at,
+                },
+                ProcessFault::Restart { agent, at } => ProcessFault::Restart {
+                    agent: idx(agent)?,
+                    at: *at,
+                },
+                ProcessFault::Stop { agent, from, to } => ProcessFault::Stop {
+                    agent: idx(agent)?,
+                    from: *from,
+                    to: *to,
+                },
+                ProcessFault::RouterRestart { at } => ProcessFault::RouterRestart { at: *at },
+            });
+        }
+        Ok(Spec {
+            messages,
+            processes,
+        })
+    }
+}
+
+impl Spec<usize> {
+    /// Every link must join a parent and its child (`parent[i]` is agent i's parent):
+    /// messages travel on no other.
+    pub fn check_links(&self, parent: &[Option<usize>], names: &[String]) -> Result<(), SpecError> {
+        for m in &self.messages {
+            if let Some(l) = &m.link {
+                let (a, b) = (l.from, l.to);
+                if parent[a] != Some(b) && parent[b] != Some(a) {
+                    return Err(SpecError(format!(
+                        "{}>{}: agents '{}' and '{}' exchange no messages: only a parent and \
+                         its child do",
+                        names[a], names[b], names[a], names[b]
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Message faults that can touch what agent `me` sends.
+    pub fn sent_by(&self, me: usize) -> Vec<MessageFault<usize>> {
+        self.messages
+            .iter()
+            .filter(|m| {
+                m.link
+                    .as_ref()
+                    .is_none_or(|l| l.from == me || (l.both && l.to == me))
+            })
+            .cloned()
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;

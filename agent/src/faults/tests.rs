@@ -1,0 +1,201 @@
+use super::inject::{Injector, Send, SplitMix64};
+use super::*;
+use crate::wire::Counters;
+
+fn names() -> Vec<String> {
+    ["r1", "r2", "r3"].map(String::from).to_vec()
+}
+
+#[test]
+fn every_kind_parses() {
+    let s = Spec::parse(
+        "drop=0.3, delay=20ms, dup=0.1:r1>r2, reorder=0.1@3..5, delay=1ms..2.5ms:r2<>r1@4..,\
+         kill=r1@3, restart=r2@6, stop=r3@2..4, router-restart@9",
+    )
+    .unwrap();
+    assert_eq!(s.messages.len(), 5);
+    assert_eq!(s.messages[0].kind, MessageKind::Drop);
+    assert_eq!(s.messages[0].p, 0.3);
+    assert_eq!(s.messages[0].ticks, Ticks::ALL);
+    assert_eq!(
+        s.messages[1].delay,
+        (Duration::from_millis(20), Duration::from_millis(20))
+    );
+    assert_eq!(
+        s.messages[2].link,
+        Some(Link {
+            from: "r1".into(),
+            to: "r2".into(),
+            both: false
+        })
+    );
+    assert_eq!(
+        s.messages[3].ticks,
+        Ticks {
+            from: 3,
+            to: Some(5)
+        }
+    );
+    let d = &s.messages[4];
+    assert_eq!(
+        d.delay,
+        (Duration::from_millis(1), Duration::from_micros(2500))
+    );
+    assert!(d.link.as_ref().unwrap().both);
+    assert_eq!(d.ticks, Ticks { from: 4, to: None });
+    assert_eq!(
+        s.processes,
+        vec![
+            ProcessFault::Kill {
+                agent: "r1".into(),
+                at: 3
+            },
+            ProcessFault::Restart {
+                agent: "r2".into(),
+                at: 6
+            },
+            ProcessFault::Stop {
+                agent: "r3".into(),
+                from: 2,
+                to: 4
+            },
+            ProcessFault::RouterRestart { at: 9 },
+        ]
+    );
+    let r = s.resolve(&names()).unwrap();
+    assert_eq!(r.messages[2].link.as_ref().unwrap().from, 0);
+    assert_eq!(
+        r.processes[2],
+        ProcessFault::Stop {
+            agent: 2,
+            from: 2,
+            to: 4
+        }
+    );
+    assert!(Spec::parse("").unwrap().is_empty());
+    assert!(Spec::parse("none").unwrap().is_empty());
+}
+
+#[test]
+fn errors_name_the_item_and_the_fix() {
+    for (spec, needle) in [
+        ("drop=1.5", "'1.5' is not a probability"),
+        ("drop=x", "not a probability"),
+        ("delay=20", "needs a unit"),
+        ("delay=-3ms", "not a duration"),
+        ("delay=5ms..1ms", "must not end below"),
+        ("drop=0.1@5..2", "must not end before"),
+        ("drop=0.1@x", "not a tick number"),
+        ("drop=0.1:r1", "not a link"),
+        ("drop=0.1:r1>r1", "two different agents"),
+        ("kill=r1", "kill needs a tick"),
+        ("stop=r1@3", "closed range"),
+        ("stop=r1@3..", "closed range"),
+        ("explode=r1@3", "unknown fault 'explode'"),
+        ("drop=0.1,,dup=0.1", "empty item"),
+        ("router-restart", "expected drop=P"),
+    ] {
+        let e = Spec::parse(spec).unwrap_err().to_string();
+        assert!(e.starts_with("--faults: "), "{spec}: {e}");
+        assert!(e.contains(needle), "{spec}: {e}");
+    }
+    let e = Spec::parse("kill=r9@1")
+        .unwrap()
+        .resolve(&names())
+        .unwrap_err();
+    assert!(
+        e.0.contains("no agent 'r9'") && e.0.contains("r1, r2, r3"),
+        "{e}"
+    );
+    // r2 and r3 are both children of r1: they exchange nothing.
+    let s = Spec::parse("drop=1:r2>r3")
+        .unwrap()
+        .resolve(&names())
+        .unwrap();
+    let e = s
+        .check_links(&[None, Some(0), Some(0)], &names())
+        .unwrap_err();
+    assert!(e.0.contains("exchange no messages"), "{e}");
+    assert!(Spec::parse("drop=1:r1<>r3")
+        .unwrap()
+        .resolve(&names())
+        .unwrap()
+        .check_links(&[None, Some(0), Some(0)], &names())
+        .is_ok());
+}
+
+#[test]
+fn links_and_windows_select_messages() {
+    let s = Spec::parse("drop=1:r2>r1@3..4, dup=1:r1<>r3")
+        .unwrap()
+        .resolve(&names())
+        .unwrap();
+    let d = &s.messages[0];
+    assert!(d.applies(&1, &0, 3) && d.applies(&1, &0, 4));
+    assert!(!d.applies(&1, &0, 5) && !d.applies(&0, &1, 3) && !d.applies(&1, &0, 2));
+    let u = &s.messages[1];
+    assert!(u.applies(&0, &2, 0) && u.applies(&2, &0, 99) && !u.applies(&0, &1, 0));
+    assert_eq!(s.sent_by(1).len(), 1);
+    assert_eq!(s.sent_by(0).len(), 1);
+    assert_eq!(s.sent_by(2).len(), 1);
+}
+
+fn inject(
+    spec: &str,
+    me: usize,
+    seed: u64,
+    msgs: &[(usize, u64, u8)],
+) -> (Vec<Vec<Send>>, Counters) {
+    let s = Spec::parse(spec).unwrap().resolve(&names()).unwrap();
+    let mut inj = Injector::new(s.sent_by(me), me, seed).unwrap();
+    let mut c = Counters::default();
+    let out = msgs
+        .iter()
+        .map(|&(to, tick, b)| inj.outgoing(to, tick, vec![b], &mut c))
+        .collect();
+    (out, c)
+}
+
+#[test]
+fn drop_dup_delay_and_reorder_do_what_they_say() {
+    let now = |b: u8| Send {
+        after: Duration::ZERO,
+        bytes: vec![b],
+    };
+    let (out, c) = inject("drop=1@1", 1, 0, &[(0, 0, 1), (0, 1, 2), (0, 2, 3)]);
+    assert_eq!(out, vec![vec![now(1)], vec![], vec![now(3)]]);
+    assert_eq!(c.fault_dropped, 1);
+    let (out, c) = inject("dup=1", 1, 0, &[(0, 0, 1)]);
+    assert_eq!(out, vec![vec![now(1), now(1)]]);
+    assert_eq!(c.fault_duplicated, 1);
+    let (out, c) = inject("delay=20ms", 1, 0, &[(0, 0, 1)]);
+    assert_eq!(out[0][0].after, Duration::from_millis(20));
+    assert_eq!(c.fault_delayed, 1);
+    // Held until the next message on the link, which overtakes it.
+    let (out, c) = inject("reorder=1@0", 1, 0, &[(0, 0, 1), (0, 1, 2)]);
+    assert_eq!(out, vec![vec![], vec![now(2), now(1)]]);
+    assert_eq!(c.fault_reordered, 1);
+    // Another agent's link is untouched.
+    let s = Spec::parse("drop=1:r2>r1")
+        .unwrap()
+        .resolve(&names())
+        .unwrap();
+    assert!(Injector::new(s.sent_by(2), 2, 0).is_none());
+}
+
+#[test]
+fn the_same_seed_replays_the_same_faults() {
+    let msgs: Vec<(usize, u64, u8)> = (0..200).map(|i| (0, i, i as u8)).collect();
+    let spec = "drop=0.3,dup=0.2,reorder=0.1,delay=1ms..9ms";
+    let (a, ca) = inject(spec, 1, 42, &msgs);
+    let (b, cb) = inject(spec, 1, 42, &msgs);
+    assert_eq!(a, b);
+    assert_eq!(ca, cb);
+    let (c, _) = inject(spec, 1, 43, &msgs);
+    assert_ne!(a, c);
+    // Rates near what was asked for.
+    assert!((40..80).contains(&ca.fault_dropped), "{ca:?}");
+    let mut r = SplitMix64::new(1);
+    let mean = (0..10_000).map(|_| r.unit()).sum::<f64>() / 10_000.0;
+    assert!((mean - 0.5).abs() < 0.02);
+}
