@@ -59,6 +59,15 @@ pub enum BenchCommand {
     /// Regenerate docs/coverage.md: state-space coverage and failure signals against n
     /// (the paper's Figure 1).
     Coverage(crate::executive::CoverageArgs),
+    /// Distributed runs across agent counts: docs/scaling.md and its plots.
+    #[command(after_help = crate::scaling::EXAMPLES)]
+    Scaling(crate::scaling::ScalingArgs),
+    /// Compile one scaling configuration and print its sizes (used by `bench scaling`).
+    #[command(hide = true, name = "scaling-compile")]
+    ScalingCompile(crate::scaling::CompileArgs),
+    /// Answer Zenoh pings (used by `bench scaling` to measure the round trip).
+    #[command(hide = true, name = "rtt-echo")]
+    RttEcho(crate::scaling::RttEchoArgs),
     /// Regenerate docs/agents.md: aligned versus unaligned partitions.
     Agents {
         #[arg(long, default_value = "domains")]
@@ -90,6 +99,9 @@ pub enum BenchCommand {
 pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
     match cmd {
         BenchCommand::Coverage(args) => crate::executive::coverage(&args),
+        BenchCommand::Scaling(args) => crate::scaling::run(&args),
+        BenchCommand::ScalingCompile(args) => crate::scaling::compile_probe(&args),
+        BenchCommand::RttEcho(args) => crate::scaling::rtt_echo(&args),
         BenchCommand::Eval {
             source,
             count,

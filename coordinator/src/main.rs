@@ -11,6 +11,8 @@ mod gen;
 mod input;
 mod launch;
 mod output;
+mod plot;
+mod scaling;
 
 use clap::{Args, Parser, Subcommand};
 use input::{load, Source};

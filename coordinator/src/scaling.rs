@@ -1,0 +1,468 @@
+//! `uplan bench scaling`: distributed runs across agent counts, measured with real agent
+//! processes over Zenoh on this host, and the generated page `docs/scaling.md`.
+//!
+//! For every family × coupling × n × K it
+//!
+//! 1. generates the domain with [`crate::gen`] (`uplan gen FAMILY --agents K --coupling C`);
+//! 2. compiles it in a child process (`uplan bench scaling-compile`, [`probe`]) under a
+//!    time budget (60 s) and a memory cap, so that a configuration that explodes is a
+//!    measured limit rather than a hung or killed benchmark; the child reports the sizes
+//!    of [`Distribution`](uplan_compiler::distribute::Distribution) — total and per-agent
+//!    DNNF nodes, agent-tree depth, separator widths, table entries per tree edge — and
+//!    times the centralized evaluation of the same plan;
+//! 3. runs the real `uplan launch` binary (this executable) for T ticks, one `uplan-agent`
+//!    process per agent, and listens on its Zenoh router with a passive client that
+//!    decodes every protocol message ([`runner`]): messages and bytes per tick by kind, on
+//!    the wire; it samples the agents' peak resident memory from `/proc` while they run;
+//! 4. reads `summary.json` and `world.jsonl`: every tick coordinated, its cost equal to the
+//!    centralized evaluation, decision latencies, totals.
+//!
+//! In the same run it measures the Zenoh round-trip time between two processes on this
+//! host ([`rtt`]), so that latencies are reported as ratios to it. The DPOP lower bound of
+//! a tick is computed from the parts that the run wrote: the tables of every agent-tree
+//! edge for that tick's state, CBOR-encoded ([`runner::dpop_bound`]).
+//!
+//! A configuration that does not compile within the budget ends its series: larger K of
+//! the same coupling and n are not tried, and the page's *limits* section says why.
+
+mod figures;
+mod probe;
+mod report;
+mod rtt;
+mod runner;
+
+use crate::gen::Coupling;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+use uplan_compiler::{Error, Result};
+
+pub use probe::{compile_probe, CompileArgs};
+pub use rtt::{rtt_echo, RttEchoArgs};
+
+/// The help text's examples.
+pub const EXAMPLES: &str = "Examples:\n  \
+    uplan bench scaling --quick\n  \
+    uplan bench scaling --agents 1,2,4,8 --coupling chain -n 1..2 --ticks 10 --json\n  \
+    uplan bench scaling --out docs      # regenerates docs/scaling.md and docs/img/scaling-*";
+
+/// `uplan bench scaling` arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ScalingArgs {
+    /// Agent counts K, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1,2,4,8,16,32,64,128,256"
+    )]
+    pub agents: Vec<usize>,
+    /// Couplings, comma-separated: none, chain, star (see `uplan gen`).
+    #[arg(long, value_delimiter = ',', default_value = "none,chain,star")]
+    pub coupling: Vec<String>,
+    /// Levels: a list (1,2) or a range (1..3).
+    #[arg(short = 'n', long = "levels", default_value = "1..4")]
+    pub levels: String,
+    /// The `uplan gen` family.
+    #[arg(long, default_value = "rovers")]
+    pub family: String,
+    /// Ticks per run.
+    #[arg(long, default_value_t = 20)]
+    pub ticks: u64,
+    /// Tick period in ms (default: max(200, 25·K), generous for K processes on few cores).
+    #[arg(long)]
+    pub tick_ms: Option<u64>,
+    /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks (replaces --agents, -n, --ticks).
+    #[arg(long)]
+    pub quick: bool,
+    /// Print the whole result as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Regenerate DIR/scaling.md and DIR/img/scaling-*.{svg,png}.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Seeds the generated domains, the compiles and the initial states.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Dtrees to try per compile (as `uplan launch --tries`).
+    #[arg(long, default_value_t = 4)]
+    pub tries: usize,
+    /// Seconds one configuration may take to compile.
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    pub compile_budget: f64,
+    /// Resident memory one compile may take, in MiB.
+    #[arg(long, default_value_t = 4096, value_name = "MIB")]
+    pub compile_memory: u64,
+    /// Keep every run's directory under DIR (default: a temporary directory, removed).
+    #[arg(long, value_name = "DIR")]
+    pub keep_runs: Option<PathBuf>,
+    /// Write the page and figures from a result saved with --json, without measuring.
+    #[arg(long, value_name = "FILE", requires = "out")]
+    pub from_json: Option<PathBuf>,
+    /// Ping-pongs per path and pacing for the round-trip measurement (before and after).
+    #[arg(long, default_value_t = 200)]
+    pub pings: usize,
+}
+
+/// One configuration.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Config {
+    pub family: String,
+    pub coupling: String,
+    pub agents: usize,
+    pub levels: u32,
+}
+
+/// What happened to one configuration, with everything measured.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Record {
+    #[serde(flatten)]
+    pub config: Config,
+    /// `ran`, `compile-timeout`, `compile-memory`, `compile-error`, `run-failed`, `skipped`.
+    pub status: String,
+    /// Why, when not `ran`.
+    pub reason: Option<String>,
+    pub sizes: Option<probe::Sizes>,
+    pub run: Option<runner::Measured>,
+    /// Ratios against this run's round-trip time and DPOP bound.
+    pub derived: Option<Derived>,
+}
+
+/// Ratios of a run that ran.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Derived {
+    /// 3 × agent-tree depth × the round-trip p50, µs.
+    pub latency_bound_us: f64,
+    /// Tick latency p50 and p99 ÷ (depth × RTT p50).
+    pub latency_p50_per_depth_rtt: f64,
+    pub latency_p99_per_depth_rtt: f64,
+    /// Tick latency p99 within 3 × depth × RTT.
+    pub latency_within_bound: bool,
+    /// Tick latency p50 ÷ the centralized evaluation of one query.
+    pub latency_per_central_eval: f64,
+    /// Measured bytes per tick ÷ the DPOP bound: table payload, table messages, every
+    /// agent-to-agent message, everything (world included). `None` with no tree edge.
+    pub payload_per_bound: Option<f64>,
+    pub tables_per_bound: Option<f64>,
+    pub agent_to_agent_per_bound: Option<f64>,
+    pub total_per_bound: Option<f64>,
+}
+
+/// The whole result.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Scaling {
+    pub command: String,
+    pub cores: usize,
+    pub release_build: bool,
+    pub ticks: u64,
+    pub seed: u64,
+    pub tries: usize,
+    pub compile_budget_s: f64,
+    pub compile_memory_mib: u64,
+    pub rtt: rtt::Rtt,
+    pub runs: Vec<Record>,
+    pub fits: Vec<report::Fit>,
+    pub limits: Vec<report::Limit>,
+    pub wall_s: f64,
+}
+
+/// Parse `-n`: `2`, `1,3` or `1..3`.
+pub fn parse_levels(s: &str) -> std::result::Result<Vec<u32>, String> {
+    let bad = || format!("-n '{s}': expected N, N,M,... or A..B with levels of at least 1");
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        if let Some((a, b)) = part.split_once("..") {
+            let a: u32 = a.trim().parse().map_err(|_| bad())?;
+            let b: u32 = b
+                .trim()
+                .trim_start_matches('=')
+                .parse()
+                .map_err(|_| bad())?;
+            if a == 0 || b < a {
+                return Err(bad());
+            }
+            out.extend(a..=b);
+        } else {
+            let n: u32 = part.parse().map_err(|_| bad())?;
+            if n == 0 {
+                return Err(bad());
+            }
+            out.push(n);
+        }
+    }
+    if out.is_empty() {
+        return Err(bad());
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// The command line that reproduces this run, as the page quotes it.
+fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -> String {
+    let mut s = String::from("uplan bench scaling");
+    if a.quick {
+        s += " --quick";
+    } else {
+        let k: Vec<String> = agents.iter().map(|k| k.to_string()).collect();
+        s += &format!(" --agents {}", k.join(","));
+        let n: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
+        s += &format!(" -n {} --ticks {ticks}", n.join(","));
+    }
+    s += &format!(" --coupling {}", a.coupling.join(","));
+    if a.family != "rovers" {
+        s += &format!(" --family {}", a.family);
+    }
+    if let Some(t) = a.tick_ms {
+        s += &format!(" --tick-ms {t}");
+    }
+    if a.seed != 0 {
+        s += &format!(" --seed {}", a.seed);
+    }
+    if a.tries != 4 {
+        s += &format!(" --tries {}", a.tries);
+    }
+    if let Some(o) = &a.out {
+        s += &format!(" --out {}", o.display());
+    }
+    s
+}
+
+/// A failure's reason, short: without source locations and log paths of a temporary
+/// directory.
+pub fn short_reason(why: &str) -> String {
+    let mut s = why.to_string();
+    while let Some(i) = s.find(" (log: ") {
+        let end = s[i..].find(')').map_or(s.len(), |j| i + j + 1);
+        s.replace_range(i..end, "");
+    }
+    while let Some(i) = s.find(" at /") {
+        let path = i + 4;
+        let end = s[path..]
+            .find(char::is_whitespace)
+            .map_or(s.len(), |j| path + j);
+        s.replace_range(i..end, "");
+    }
+    s.trim().to_string()
+}
+
+/// A scratch directory for the runs, removed at the end unless `--keep-runs`.
+struct Scratch {
+    dir: PathBuf,
+    keep: bool,
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !self.keep {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// `uplan bench scaling`.
+pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
+    if let (Some(file), Some(dir)) = (&a.from_json, &a.out) {
+        let shown = file.display().to_string();
+        let text = std::fs::read_to_string(file).map_err(|e| Error::io(&shown, e))?;
+        let result: Scaling = serde_json::from_str(&text)
+            .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
+        write_docs(dir, &result)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let started = Instant::now();
+    let (agents, levels, ticks) = if a.quick {
+        (vec![1, 2, 4], vec![2], a.ticks.min(5))
+    } else {
+        let mut k = a.agents.clone();
+        k.sort_unstable();
+        k.dedup();
+        (k, parse_levels(&a.levels).map_err(Error::Invalid)?, a.ticks)
+    };
+    if agents.is_empty() || agents[0] == 0 || *agents.last().unwrap() > crate::gen::MAX_AGENTS {
+        return Err(Error::Invalid(format!(
+            "--agents: each K must be between 1 and {}",
+            crate::gen::MAX_AGENTS
+        )));
+    }
+    if ticks == 0 {
+        return Err(Error::Invalid("--ticks must be at least 1".into()));
+    }
+    let couplings: Vec<Coupling> = a
+        .coupling
+        .iter()
+        .map(|c| c.parse().map_err(Error::Invalid))
+        .collect::<Result<_>>()?;
+    if !crate::gen::FAMILIES.contains(&a.family.as_str()) {
+        return Err(Error::Invalid(format!(
+            "unknown domain family '{}' (expected one of: {})",
+            a.family,
+            crate::gen::FAMILIES.join(", ")
+        )));
+    }
+    let exe = std::env::current_exe().map_err(|e| Error::io("the uplan executable", e))?;
+    let scratch = match &a.keep_runs {
+        Some(d) => Scratch {
+            dir: d.clone(),
+            keep: true,
+        },
+        None => Scratch {
+            dir: std::env::temp_dir().join(format!("uplan-scaling-{}", std::process::id())),
+            keep: false,
+        },
+    };
+    std::fs::create_dir_all(&scratch.dir)
+        .map_err(|e| Error::io(scratch.dir.display().to_string(), e))?;
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| Error::io("tokio runtime", e))?;
+    let env = runner::Env {
+        exe: exe.clone(),
+        ticks,
+        tick_ms: a.tick_ms,
+        seed: a.seed,
+        tries: a.tries.max(1),
+        budget: std::time::Duration::from_secs_f64(a.compile_budget.max(1.0)),
+        memory_kib: a.compile_memory.max(64) * 1024,
+    };
+    let pings = if a.quick { a.pings.min(100) } else { a.pings }.max(10);
+    say(&format!(
+        "measuring the Zenoh round trip ({pings} pings per path)"
+    ));
+    let rtt_before = rt.block_on(rtt::measure(&exe, pings))?;
+    let mut runs = Vec::new();
+    for coupling in &couplings {
+        for &n in &levels {
+            let mut stop: Option<String> = None;
+            for &k in &agents {
+                let config = Config {
+                    family: a.family.clone(),
+                    coupling: coupling.name().to_string(),
+                    agents: k,
+                    levels: n,
+                };
+                let record = match &stop {
+                    Some(why) => Record {
+                        config,
+                        status: "skipped".into(),
+                        reason: Some(why.clone()),
+                        sizes: None,
+                        run: None,
+                        derived: None,
+                    },
+                    None => {
+                        let dir = scratch
+                            .dir
+                            .join(format!("{}-{}-n{n}-k{k}", a.family, coupling));
+                        let mut r =
+                            rt.block_on(runner::configuration(&env, config, *coupling, &dir));
+                        r.reason = r.reason.as_deref().map(short_reason);
+                        say(&runner::line(&r));
+                        if r.status != "ran" {
+                            stop = Some(format!("K = {k}: {}", r.status));
+                        }
+                        r
+                    }
+                };
+                runs.push(record);
+            }
+        }
+    }
+    let rtt_after = rt.block_on(rtt::measure(&exe, pings))?;
+    let rtt = rtt::Rtt::pooled(rtt_before, rtt_after);
+    for r in &mut runs {
+        r.derived = derive(r, &rtt);
+    }
+    let fits = report::fits(&runs);
+    let limits = report::limits(&runs);
+    let result = Scaling {
+        command: command_line(a, &agents, &levels, ticks),
+        cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        release_build: !cfg!(debug_assertions),
+        ticks,
+        seed: a.seed,
+        tries: a.tries.max(1),
+        compile_budget_s: a.compile_budget,
+        compile_memory_mib: a.compile_memory,
+        rtt,
+        runs,
+        fits,
+        limits,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    if let Some(dir) = &a.out {
+        write_docs(dir, &result)?;
+    }
+    if a.json {
+        let v: Value = serde_json::to_value(&result).expect("plain data");
+        println!("{v}");
+    } else {
+        print!("{}", report::table(&result));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Progress on standard error (standard output is the result).
+fn say(line: &str) {
+    eprintln!("uplan: scaling: {line}");
+}
+
+fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
+    let (s, m) = (r.sizes.as_ref()?, r.run.as_ref()?);
+    let depth = s.depth as f64;
+    let unit = depth * rtt.p50_us;
+    let bound = m.dpop_bound_bytes_per_tick;
+    let per = |x: f64| (bound > 0.0).then(|| x / bound);
+    Some(Derived {
+        latency_bound_us: 3.0 * unit,
+        latency_p50_per_depth_rtt: m.tick_latency_us_p50 / unit,
+        latency_p99_per_depth_rtt: m.tick_latency_us_p99 / unit,
+        latency_within_bound: m.tick_latency_us_p99 <= 3.0 * unit,
+        latency_per_central_eval: m.tick_latency_us_p50 * 1000.0 / s.central_ns_per_query.max(1.0),
+        payload_per_bound: per(m.wire.table_payload_bytes),
+        tables_per_bound: per(m.wire.table_bytes),
+        agent_to_agent_per_bound: per(m.wire.table_bytes + m.wire.choice_bytes),
+        total_per_bound: per(m.bytes_per_tick),
+    })
+}
+
+/// Write `dir/scaling.md` and the figures into `dir/img/`.
+fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
+    let img = dir.join("img");
+    std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
+    let figures = figures::draw_all(&img, s)?;
+    let text = report::markdown(s, &figures);
+    crate::bench::write_atomically(&dir.join("scaling.md"), &text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_levels;
+
+    #[test]
+    fn reasons_lose_source_locations_and_log_paths() {
+        let why = "uplan launch: exit status: 1: agent 'a9' exited: cannot join Zenoh at \
+                   tcp/127.0.0.1:1: Unable to connect!  at /root/x/orchestrator.rs:447. \
+                   (log: /tmp/r/logs/9.log)";
+        assert_eq!(
+            super::short_reason(why),
+            "uplan launch: exit status: 1: agent 'a9' exited: cannot join Zenoh at \
+             tcp/127.0.0.1:1: Unable to connect!"
+        );
+    }
+
+    #[test]
+    fn levels_lists_and_ranges() {
+        assert_eq!(parse_levels("2"), Ok(vec![2]));
+        assert_eq!(parse_levels("1..3"), Ok(vec![1, 2, 3]));
+        assert_eq!(parse_levels("3,1,1..2"), Ok(vec![1, 2, 3]));
+        assert!(parse_levels("0").is_err());
+        assert!(parse_levels("3..1").is_err());
+        assert!(parse_levels("x").is_err());
+        assert!(parse_levels("").is_err());
+    }
+}

@@ -1,0 +1,641 @@
+//! The results of `bench scaling` as numbers and words: the linear fits of DNNF size
+//! against K, the limits found, the text table, and the page `docs/scaling.md`.
+
+use super::{Record, Scaling};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Least-squares fit of total DNNF nodes against K for one coupling and n.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Fit {
+    pub coupling: String,
+    pub levels: u32,
+    pub points: usize,
+    pub max_agents: usize,
+    /// total nodes ≈ slope · K + intercept.
+    pub slope: f64,
+    pub intercept: f64,
+    pub r2: f64,
+    /// The largest |residual| ÷ the measured total.
+    pub max_rel_residual: f64,
+    /// Total nodes ÷ K: the smallest and the largest over K, and their ratio.
+    pub per_agent_min: f64,
+    pub per_agent_max: f64,
+    pub per_agent_spread: f64,
+}
+
+/// How far one coupling and n went.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Limit {
+    pub coupling: String,
+    pub levels: u32,
+    /// The largest K that compiled within the budget, and that also ran.
+    pub largest_compiled: Option<usize>,
+    pub largest_ran: Option<usize>,
+    /// The first K that did not compile or run: K, status, reason.
+    pub first_failure: Option<(usize, String, String)>,
+    pub largest_tried: usize,
+}
+
+fn series(runs: &[Record]) -> Vec<(String, u32)> {
+    let mut keys: Vec<(String, u32)> = Vec::new();
+    for r in runs {
+        let k = (r.config.coupling.clone(), r.config.levels);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys
+}
+
+/// A least-squares line through `points`: (slope, intercept, R²).
+pub fn least_squares(points: &[(f64, f64)]) -> (f64, f64, f64) {
+    let n = points.len() as f64;
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let syy: f64 = points.iter().map(|p| (p.1 - my).powi(2)).sum();
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let intercept = my - slope * mx;
+    let res: f64 = points
+        .iter()
+        .map(|p| (p.1 - slope * p.0 - intercept).powi(2))
+        .sum();
+    let r2 = if syy > 0.0 { 1.0 - res / syy } else { 1.0 };
+    (slope, intercept, r2)
+}
+
+/// Fits of total nodes against K, for every coupling and n with at least two compiled K.
+pub fn fits(runs: &[Record]) -> Vec<Fit> {
+    let mut out = Vec::new();
+    for (coupling, levels) in series(runs) {
+        let points: Vec<(f64, f64)> = runs
+            .iter()
+            .filter(|r| r.config.coupling == coupling && r.config.levels == levels)
+            .filter_map(|r| {
+                r.sizes
+                    .as_ref()
+                    .map(|s| (r.config.agents as f64, s.total_nodes as f64))
+            })
+            .collect();
+        if points.len() < 2 {
+            continue;
+        }
+        let (slope, intercept, r2) = least_squares(&points);
+        let per: Vec<f64> = points.iter().map(|p| p.1 / p.0).collect();
+        let lo = per.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = per.iter().copied().fold(0.0, f64::max);
+        out.push(Fit {
+            coupling,
+            levels,
+            points: points.len(),
+            max_agents: points.iter().map(|p| p.0 as usize).max().unwrap_or(0),
+            slope,
+            intercept,
+            r2,
+            max_rel_residual: points
+                .iter()
+                .map(|p| ((p.1 - slope * p.0 - intercept) / p.1).abs())
+                .fold(0.0, f64::max),
+            per_agent_min: lo,
+            per_agent_max: hi,
+            per_agent_spread: hi / lo,
+        });
+    }
+    out
+}
+
+/// The limits of every coupling and n.
+pub fn limits(runs: &[Record]) -> Vec<Limit> {
+    series(runs)
+        .into_iter()
+        .map(|(coupling, levels)| {
+            let rs: Vec<&Record> = runs
+                .iter()
+                .filter(|r| r.config.coupling == coupling && r.config.levels == levels)
+                .collect();
+            let first_failure = rs
+                .iter()
+                .find(|r| r.status != "ran" && r.status != "skipped")
+                .map(|r| {
+                    (
+                        r.config.agents,
+                        r.status.clone(),
+                        r.reason.clone().unwrap_or_default(),
+                    )
+                });
+            Limit {
+                largest_compiled: rs
+                    .iter()
+                    .filter(|r| r.sizes.is_some())
+                    .map(|r| r.config.agents)
+                    .max(),
+                largest_ran: rs
+                    .iter()
+                    .filter(|r| r.status == "ran")
+                    .map(|r| r.config.agents)
+                    .max(),
+                first_failure,
+                largest_tried: rs
+                    .iter()
+                    .filter(|r| r.status != "skipped")
+                    .map(|r| r.config.agents)
+                    .max()
+                    .unwrap_or(0),
+                coupling,
+                levels,
+            }
+        })
+        .collect()
+}
+
+fn mib(kib: f64) -> String {
+    format!("{:.1}", kib / 1024.0)
+}
+
+fn ratio(x: Option<f64>) -> String {
+    x.map_or("-".into(), |x| format!("{x:.2}"))
+}
+
+fn opt(x: Option<f64>, scale: f64) -> String {
+    x.map_or("-".into(), |x| format!("{:.1}", x / scale))
+}
+
+/// Sizes: one row per configuration, failures included (Markdown).
+fn size_rows(s: &Scaling) -> String {
+    let mut t = String::from(
+        "| coupling | n | K | status | depth | nodes | nodes/agent | max sep | \
+         entries/edge (mean, max) | compile ms | central eval µs |\n|",
+    );
+    t += &"---|".repeat(11);
+    t.push('\n');
+    for r in &s.runs {
+        let c = &r.config;
+        let status = match &r.reason {
+            Some(why) => format!("**{}**: {why}", r.status),
+            None => r.status.clone(),
+        };
+        let Some(z) = &r.sizes else {
+            writeln!(
+                t,
+                "| {} | {} | {} | {status} | | | | | | | |",
+                c.coupling, c.levels, c.agents
+            )
+            .unwrap();
+            continue;
+        };
+        let e = &z.edge_entries;
+        let entries = match e.iter().max() {
+            None => "-".to_string(),
+            Some(max) => format!(
+                "{:.1}, {max}",
+                e.iter().sum::<usize>() as f64 / e.len() as f64
+            ),
+        };
+        writeln!(
+            t,
+            "| {} | {} | {} | {status} | {} | {} | {:.1} | {} | {entries} | {:.0} | {:.1} |",
+            c.coupling,
+            c.levels,
+            c.agents,
+            z.depth,
+            z.total_nodes,
+            z.total_nodes as f64 / c.agents as f64,
+            z.max_separator,
+            z.compile_ms,
+            z.central_ns_per_query / 1000.0,
+        )
+        .unwrap();
+    }
+    t
+}
+
+/// Runs: one row per configuration that ran (Markdown).
+fn run_rows(s: &Scaling) -> String {
+    let mut t = String::from(
+        "| coupling | n | K | depth | tick latency p50 / p99 µs | bound 3·D·RTT µs | p99 ÷ D·RTT | \
+         CPU ms/tick agents, launch | B/tick all | B/tick tables | DPOP bound B | tables ÷ bound | \
+         payload ÷ bound | agent RSS MiB (mean, max) | ticks ok |\n|",
+    );
+    t += &"---|".repeat(15);
+    t.push('\n');
+    for r in &s.runs {
+        let c = &r.config;
+        let (Some(z), Some(m), Some(d)) = (&r.sizes, &r.run, &r.derived) else {
+            continue;
+        };
+        let rss = &m.agent_rss_kib;
+        let rss = match rss.iter().max() {
+            None => "unavailable".to_string(),
+            Some(&max) => format!(
+                "{}, {}",
+                mib(rss.iter().sum::<u64>() as f64 / rss.len() as f64),
+                mib(max as f64)
+            ),
+        };
+        writeln!(
+            t,
+            "| {} | {} | {} | {} | {:.0} / {:.0} | {:.0} | {:.2} | {}, {} | {:.0} | {:.0} | {:.0} | \
+             {} | {} | {rss} | {}/{} |",
+            c.coupling,
+            c.levels,
+            c.agents,
+            z.depth,
+            m.tick_latency_us_p50,
+            m.tick_latency_us_p99,
+            d.latency_bound_us,
+            d.latency_p99_per_depth_rtt,
+            opt(m.agent_cpu_us_per_tick, 1000.0),
+            opt(m.launch_cpu_us_per_tick, 1000.0),
+            m.bytes_per_tick,
+            m.wire.table_bytes,
+            m.dpop_bound_bytes_per_tick,
+            ratio(d.tables_per_bound),
+            ratio(d.payload_per_bound),
+            m.cost_matches,
+            m.ticks,
+        )
+        .unwrap();
+    }
+    t
+}
+
+fn rows(s: &Scaling) -> String {
+    format!("{}\n{}", size_rows(s), run_rows(s))
+}
+
+/// The text output of the command: the same table.
+pub fn table(s: &Scaling) -> String {
+    format!(
+        "Zenoh round trip p50 {:.0} µs (p99 {:.0} µs) direct, {:.0} µs via the router, pings {} ms \
+         apart; back to back {:.0} µs and {:.0} µs\n\n{}",
+        s.rtt.p50_us,
+        s.rtt.p99_us,
+        s.rtt.via_router_p50_us,
+        s.rtt.gap_ms,
+        s.rtt.hot_p50_us,
+        s.rtt.hot_via_router_p50_us,
+        rows(s)
+    )
+}
+
+fn ran<'a>(s: &'a Scaling, coupling: &str) -> impl Iterator<Item = &'a Record> + 'a {
+    let coupling = coupling.to_string();
+    s.runs
+        .iter()
+        .filter(move |r| r.config.coupling == coupling && r.status == "ran")
+}
+
+/// The page, with the figures that were drawn (`Err`: why none were).
+pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) -> String {
+    let mut t = String::new();
+    writeln!(t, "# Scaling across agent counts, measured\n").unwrap();
+    writeln!(
+        t,
+        "Generated by `{}` ({} ticks per run, seed {}, tries {}, {} cores, {} build, {:.0} s in all). \
+         Do not edit by hand; the figures in `docs/img/scaling-*` come from the same run.\n",
+        s.command,
+        s.ticks,
+        s.seed,
+        s.tries,
+        s.cores,
+        if s.release_build { "release" } else { "**debug**" },
+        s.wall_s
+    )
+    .unwrap();
+    writeln!(
+        t,
+        "Every configuration is a domain of `uplan gen` compiled into one part per agent and run by \
+         `uplan launch`: K `uplan-agent` processes on this host, one embedded Zenoh router. \
+         The yardstick measured in the same run is the **Zenoh round trip between two processes**, \
+         RTT: p50 **{:.0} µs** (p99 {:.0} µs; {:.0} µs before the runs, {:.0} µs after) from the \
+         router's session to a client process and back, with pings {} ms apart — ticks, too, find \
+         every process idle — and {:.0} µs (p99 {:.0} µs) from one client to another through the \
+         router, the path of a table between two agents. Back to back, the same round trips take \
+         {:.0} µs and {:.0} µs: a hot path that no tick sees.\n",
+        s.rtt.p50_us,
+        s.rtt.p99_us,
+        s.rtt.before_p50_us,
+        s.rtt.after_p50_us,
+        s.rtt.gap_ms,
+        s.rtt.via_router_p50_us,
+        s.rtt.via_router_p99_us,
+        s.rtt.hot_p50_us,
+        s.rtt.hot_via_router_p50_us
+    )
+    .unwrap();
+    t += &claims(s);
+    t += "\n## Every configuration\n\n";
+    t += COLUMNS;
+    t += "\n### Sizes\n\n";
+    t += &size_rows(s);
+    t += "\n### Runs\n\n";
+    t += &run_rows(s);
+    t += &limits_text(s);
+    match figures {
+        Ok(fs) => {
+            t += "\n## Figures\n\n";
+            for (stem, caption) in fs {
+                writeln!(
+                    t,
+                    "![{caption}](img/{stem}.svg)\n\n*{caption}* ([PNG](img/{stem}.png))\n"
+                )
+                .unwrap();
+            }
+        }
+        Err(why) => writeln!(t, "\n## Figures\n\nNot drawn: {why}\n").unwrap(),
+    }
+    t += METHOD;
+    t
+}
+
+fn claims(s: &Scaling) -> String {
+    let mut t = String::from("## What the runs show\n\n");
+    t += "**Independent agents (coupling none): DNNF size against K.** ";
+    let none: Vec<_> = s.fits.iter().filter(|f| f.coupling == "none").collect();
+    if none.is_empty() {
+        t += "Not measured in this run.\n\n";
+    }
+    for f in &none {
+        writeln!(
+            t,
+            "At n = {}, over K = 1..{} ({} points): total nodes ≈ **{:.1} · K {} {:.1}**, R² = {:.4}, \
+             the largest residual {:.1} % of its total; nodes per agent stay between {:.0} and {:.0} \
+             ({:.2}×).",
+            f.levels,
+            f.max_agents,
+            f.points,
+            f.slope,
+            if f.intercept < 0.0 { "−" } else { "+" },
+            f.intercept.abs(),
+            f.r2,
+            100.0 * f.max_rel_residual,
+            f.per_agent_min,
+            f.per_agent_max,
+            f.per_agent_spread
+        )
+        .unwrap();
+    }
+    t += "\n**Decision latency against 3 × depth × RTT (chain and star, K ≤ 16).** ";
+    let mut within = 0;
+    let mut total = 0;
+    let mut worst: Option<(f64, String)> = None;
+    for r in ran(s, "chain").chain(ran(s, "star")) {
+        let Some(d) = &r.derived else { continue };
+        if r.config.agents > 16 {
+            continue;
+        }
+        total += 1;
+        within += d.latency_within_bound as usize;
+        let tag = format!(
+            "{} K = {} n = {}",
+            r.config.coupling, r.config.agents, r.config.levels
+        );
+        if worst
+            .as_ref()
+            .is_none_or(|w| d.latency_p99_per_depth_rtt > w.0)
+        {
+            worst = Some((d.latency_p99_per_depth_rtt, tag));
+        }
+    }
+    match worst {
+        Some((w, tag)) => writeln!(
+            t,
+            "The tick latency p99 (from the world publishing the tick to the last decision in) \
+             is within the bound in **{within} of {total}** runs; the largest p99 ÷ (depth × RTT) \
+             is {w:.2} ({tag}). A tick crosses the tree twice (tables up, choices down), each \
+             agent-to-agent message through the router, so its floor is about (2·depth − 1) round \
+             trips; the rest is evaluation and scheduling of K processes on {} cores.",
+            s.cores
+        )
+        .unwrap(),
+        None => t += "No chain or star run with K ≤ 16 ran.\n",
+    }
+    t += "\n**Does latency follow the depth of the agent tree, or K?** The agent tree is \
+          balanced (depth ≈ log₂ K + 1). Per depth, the runs' median tick latency:\n\n\
+          | coupling | depth | K | tick latency p50 µs | p50 ÷ RTT |\n|---|---|---|---|---|\n";
+    for coupling in ["none", "chain", "star"] {
+        let mut by_depth: Vec<(usize, Vec<usize>, Vec<f64>)> = Vec::new();
+        for r in ran(s, coupling) {
+            let (Some(z), Some(m)) = (&r.sizes, &r.run) else {
+                continue;
+            };
+            match by_depth.iter_mut().find(|e| e.0 == z.depth) {
+                Some(e) => {
+                    e.1.push(r.config.agents);
+                    e.2.push(m.tick_latency_us_p50);
+                }
+                None => {
+                    by_depth.push((z.depth, vec![r.config.agents], vec![m.tick_latency_us_p50]))
+                }
+            }
+        }
+        by_depth.sort_by_key(|e| e.0);
+        for (depth, mut ks, mut lat) in by_depth {
+            ks.sort_unstable();
+            ks.dedup();
+            let p50 = super::rtt::pct(&mut lat, 0.5);
+            let ks: Vec<String> = ks.iter().map(|k| k.to_string()).collect();
+            writeln!(
+                t,
+                "| {coupling} | {depth} | {} | {p50:.0} | {:.1} |",
+                ks.join(", "),
+                p50 / s.rtt.p50_us
+            )
+            .unwrap();
+        }
+    }
+    t += &latency_fits(s);
+    t += "\n**Message volume against the DPOP lower bound.** ";
+    let (mut env_bytes, mut env_msgs) = (0.0, 0.0);
+    for m in s.runs.iter().filter_map(|r| r.run.as_ref()) {
+        env_bytes += m.wire.table_bytes - m.wire.table_payload_bytes;
+        env_msgs += m.wire.tables;
+    }
+    let envelope = env_bytes / f64::max(env_msgs, 1.0);
+    let mut payload_ok = 0;
+    let mut tables_ok = 0;
+    let mut edged = 0;
+    for r in &s.runs {
+        let Some(d) = &r.derived else { continue };
+        if let (Some(p), Some(tb)) = (d.payload_per_bound, d.tables_per_bound) {
+            edged += 1;
+            payload_ok += (p <= 1.5) as usize;
+            tables_ok += (tb <= 1.5) as usize;
+        }
+    }
+    writeln!(
+        t,
+        "The bound of a tick is the sum over agent-tree edges of the child's table for that \
+         tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, the \
+         tables' cost arrays on the wire are within 1.5 × the bound in **{payload_ok}**, and whole \
+         table messages (envelope included) in **{tables_ok}**. Every message also carries a fixed \
+         envelope (protocol, run id, plan fingerprint, tick, sender, CBOR map keys: {envelope:.0} \
+         bytes per table message here), so where tables are small — every table of coupling none has one entry — the \
+         envelope, not the table, is the volume; the columns *tables ÷ bound* and *payload ÷ \
+         bound* show both. Choices (one per edge), the world's tick and the agents' decisions \
+         come on top (*B/tick all*)."
+    )
+    .unwrap();
+    t
+}
+
+/// Does latency follow K or depth? Least-squares fits of the tick latency p50 against
+/// both, per coupling, and the CPU time of the largest run.
+fn latency_fits(s: &Scaling) -> String {
+    let mut t = String::from(
+        "\nLeast-squares lines of the tick latency p50 (all n) against K and against depth:\n\n\
+         | coupling | runs | µs per agent | R² against K | µs per level | R² against depth |\n\
+         |---|---|---|---|---|---|\n",
+    );
+    for coupling in ["none", "chain", "star"] {
+        let pts: Vec<(f64, f64, f64)> = ran(s, coupling)
+            .filter_map(|r| {
+                let (z, m) = (r.sizes.as_ref()?, r.run.as_ref()?);
+                Some((
+                    r.config.agents as f64,
+                    z.depth as f64,
+                    m.tick_latency_us_p50,
+                ))
+            })
+            .collect();
+        if pts.len() < 3 {
+            continue;
+        }
+        let by_k: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.2)).collect();
+        let by_d: Vec<(f64, f64)> = pts.iter().map(|p| (p.1, p.2)).collect();
+        let (sk, _, rk) = least_squares(&by_k);
+        let (sd, _, rd) = least_squares(&by_d);
+        writeln!(
+            t,
+            "| {coupling} | {} | {sk:.0} | {rk:.3} | {sd:.0} | {rd:.3} |",
+            pts.len()
+        )
+        .unwrap();
+    }
+    let biggest = s
+        .runs
+        .iter()
+        .filter(|r| r.status == "ran")
+        .max_by_key(|r| (r.config.agents, std::cmp::Reverse(r.config.levels)));
+    if let Some(r) = biggest {
+        let m = r.run.as_ref().expect("ran");
+        if let (Some(a), Some(l)) = (m.agent_cpu_us_per_tick, m.launch_cpu_us_per_tick) {
+            writeln!(
+                t,
+                "\nWhat the latency pays for at the largest K: at {} K = {} n = {}, the agent \
+                 processes used {:.1} ms of CPU per tick together ({:.2} ms each) and the launch \
+                 process (world and router) {:.1} ms; spread over {} cores that is {:.1} ms, \
+                 against a tick latency p50 of {:.1} ms. Once K processes outnumber the cores, \
+                 a tick waits for CPU, not for the network, and latency grows with K.",
+                r.config.coupling,
+                r.config.agents,
+                r.config.levels,
+                a / 1000.0,
+                a / 1000.0 / r.config.agents as f64,
+                l / 1000.0,
+                s.cores,
+                (a + l) / 1000.0 / s.cores as f64,
+                m.tick_latency_us_p50 / 1000.0
+            )
+            .unwrap();
+        }
+    }
+    t
+}
+
+/// What a failure says bounds its series.
+fn bound_of(status: &str, why: &str) -> &'static str {
+    match status {
+        "compile-timeout" => "compile time",
+        "compile-memory" => "compile memory",
+        "compile-error" => "the compiler refused it",
+        _ if why.contains("join") => "Zenoh sessions: agents could not join the router",
+        _ if why.contains("did not end") => "time: the run overstayed",
+        _ => "the run failed",
+    }
+}
+
+fn limits_text(s: &Scaling) -> String {
+    let mut t = format!(
+        "\n## Where the limits are\n\nBudget: {:.0} s and {} MiB for a compile (the launch then \
+         compiles again); K agent processes on {} cores. A series stops at its first failure. \
+         The middle columns describe the largest K that ran.\n\n\
+         | coupling | n | largest K compiled | largest K run | compile s | nodes | max entries/edge | \
+         max sep | agent RSS max MiB | launch RSS MiB | tick latency p50 ms | first failure | bound |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        s.compile_budget_s, s.compile_memory_mib, s.cores
+    );
+    for l in &s.limits {
+        let show = |k: Option<usize>| k.map_or("-".into(), |k| k.to_string());
+        let (fail, bound) = match &l.first_failure {
+            Some((k, status, why)) => (format!("K = {k}: {status} ({why})"), bound_of(status, why)),
+            None => (format!("none up to K = {}", l.largest_tried), "not reached"),
+        };
+        let best = s.runs.iter().find(|r| {
+            r.config.coupling == l.coupling
+                && r.config.levels == l.levels
+                && Some(r.config.agents) == l.largest_ran
+        });
+        let cells = match best.and_then(|r| Some((r.sizes.as_ref()?, r.run.as_ref()?))) {
+            Some((z, m)) => format!(
+                "{:.1} | {} | {} | {} | {} | {} | {:.1}",
+                z.compile_ms / 1000.0,
+                z.total_nodes,
+                z.edge_entries
+                    .iter()
+                    .max()
+                    .map_or("-".into(), |e| e.to_string()),
+                z.max_separator,
+                m.agent_rss_kib
+                    .iter()
+                    .max()
+                    .map_or("-".into(), |&k| mib(k as f64)),
+                m.launch_rss_kib.map_or("-".into(), |k| mib(k as f64)),
+                m.tick_latency_us_p50 / 1000.0
+            ),
+            None => "| | | | | |".to_string(),
+        };
+        writeln!(
+            t,
+            "| {} | {} | {} | {} | {cells} | {fail} | {bound} |",
+            l.coupling,
+            l.levels,
+            show(l.largest_compiled),
+            show(l.largest_ran)
+        )
+        .unwrap();
+    }
+    t
+}
+
+const COLUMNS: &str = "*nodes*: DNNF nodes summed over the agents' parts; *max sep*: the widest \
+separator of an agent-tree edge, in variables; *entries/edge*: the table entries of the tree \
+edges (the child's entries); *central eval*: one evaluation of the same plan, centralized, in \
+this process; *tick latency*: from the world publishing a tick to the last agent's decision \
+arriving (summary.json's `tick_latency_us_*`); *CPU ms/tick*: user + system time of all agent \
+processes together, and of the launch process (world and router), per tick, sampled from \
+/proc at 10 ms resolution over the ticks (\"-\": under 30 ms in all, too little to tell); \
+*B/tick all*: every message of the run \
+(summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
+tables*: table messages seen on the wire; *DPOP bound*: see above; *payload*: the tables' cost \
+arrays alone; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \
+coordinated with the joint cost equal to the centralized evaluation's.\n";
+
+const METHOD: &str = "## How it is measured
+
+- Domains: `uplan gen FAMILY --agents K --coupling C --seed S`. The run's query comes from a
+  random state and a random n-level walk of non-interfering actions; the goal is what the walk
+  changed, so tick 0 has an n-level plan that makes the agents coordinate.
+- Compile: a child process compiles the distribution as `uplan launch` does (same seed and
+  tries; the fingerprints are compared) and is killed at the time budget or the memory cap.
+- Run: the real `uplan launch` with `--tick-ms max(200, 25·K)` (K processes share the cores; the
+  agents' deadline is half the tick), K `uplan-agent` processes, one embedded router. A passive
+  Zenoh client on the router decodes every message; only ticks whose Tick it saw are counted.
+- Memory: summary.json's `agent_peak_rss_kib` when the launch writes it, else VmHWM sampled from
+  /proc every 50 ms while the agents run.
+- No test asserts a time. `tests/tests/scaling.rs` runs `--quick` and asserts the structural
+  claims: every tick coordinated at the centralized cost, linear size for independent agents,
+  and the tables' cost payload within 1.5 × the DPOP bound.
+";

@@ -1,0 +1,313 @@
+//! The Zenoh round-trip time between two processes on this host: the yardstick of
+//! `bench scaling`'s latencies.
+//!
+//! The benchmark opens a Zenoh router in-process on 127.0.0.1 (configured as `uplan
+//! launch`'s embedded router: multicast scouting off, no scouting delay) and starts
+//! `uplan bench rtt-echo --connect ENDPOINT`, a client that republishes every ping as a
+//! pong. Pings go one at a time with the agents' QoS (express, blocking congestion
+//! control, interactive-high priority); each round trip is timed.
+//!
+//! Pings go back to back (the hot path) and paced [`GAP`] apart, as ticks meet the
+//! processes: idle. The paced direct p50 is the yardstick of the latency bound.
+//!
+//! Two paths are timed: *direct* — the router's own session to the echo client and back,
+//! one TCP link each way, like the world's tick to an agent — and *via the router* — a
+//! second client session to the echo client through the router, two links each way, the
+//! path of a table from one agent to another.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::process::{Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+use uplan_compiler::{Error, Result};
+use zenoh::qos::{CongestionControl, Priority};
+
+const PING: &str = "uplan-rtt/ping";
+const PONG: &str = "uplan-rtt/pong";
+
+/// `uplan bench rtt-echo` (hidden): answer every ping with a pong until standard input
+/// closes.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RttEchoArgs {
+    /// The router's endpoint, e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub connect: String,
+}
+
+/// Round-trip times, µs.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Rtt {
+    /// Round trips timed per path and pacing, in each of the two measurements.
+    pub pings: usize,
+    /// The gap between paced pings, ms.
+    pub gap_ms: u64,
+    /// The yardstick: paced, direct (router session ↔ client process).
+    pub p50_us: f64,
+    pub p99_us: f64,
+    /// Paced, via the router (client ↔ router ↔ client process).
+    pub via_router_p50_us: f64,
+    pub via_router_p99_us: f64,
+    /// Back to back (each ping as soon as the last pong is in): the hot path.
+    pub hot_p50_us: f64,
+    pub hot_via_router_p50_us: f64,
+    /// The paced direct p50 before and after the runs.
+    pub before_p50_us: f64,
+    pub after_p50_us: f64,
+}
+
+impl Rtt {
+    /// Both measurements together: the percentiles of all samples.
+    pub fn pooled(a: Samples, b: Samples) -> Rtt {
+        let all = |f: fn(&Samples) -> &Vec<f64>| [f(&a).clone(), f(&b).clone()].concat();
+        Rtt {
+            pings: a.paced_direct.len(),
+            gap_ms: GAP.as_millis() as u64,
+            p50_us: pct(&mut all(|s| &s.paced_direct), 0.50),
+            p99_us: pct(&mut all(|s| &s.paced_direct), 0.99),
+            via_router_p50_us: pct(&mut all(|s| &s.paced_via), 0.50),
+            via_router_p99_us: pct(&mut all(|s| &s.paced_via), 0.99),
+            hot_p50_us: pct(&mut all(|s| &s.hot_direct), 0.50),
+            hot_via_router_p50_us: pct(&mut all(|s| &s.hot_via), 0.50),
+            before_p50_us: pct(&mut a.paced_direct.clone(), 0.50),
+            after_p50_us: pct(&mut b.paced_direct.clone(), 0.50),
+        }
+    }
+}
+
+/// The gap between paced pings. Ticks are at least 200 ms apart and every process of a
+/// run sleeps in between, so a tick's first messages meet idle processes; pings this far
+/// apart do too (back-to-back pings measured about 100 µs here, pings 20 ms or more apart
+/// about 250 µs, and longer gaps changed little).
+pub const GAP: Duration = Duration::from_millis(20);
+
+/// Raw round trips of one measurement, µs.
+#[derive(Clone, Debug, Default)]
+pub struct Samples {
+    pub hot_direct: Vec<f64>,
+    pub hot_via: Vec<f64>,
+    pub paced_direct: Vec<f64>,
+    pub paced_via: Vec<f64>,
+}
+
+/// The nearest-rank percentile (0 for no samples).
+pub fn pct(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len());
+    v[rank - 1]
+}
+
+fn zerr(what: &str) -> impl Fn(zenoh::Error) -> Error + '_ {
+    move |e| Error::io("zenoh", std::io::Error::other(format!("{what}: {e}")))
+}
+
+/// The echo process.
+pub fn rtt_echo(a: &RttEchoArgs) -> Result<ExitCode> {
+    // Zenoh needs the multi-thread scheduler; one worker is enough for an echo.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .map_err(|e| Error::io("tokio runtime", e))?;
+    rt.block_on(async {
+        let config = client_config(&a.connect)?;
+        let session = zenoh::open(config).await.map_err(zerr("open"))?;
+        let pong = session
+            .declare_publisher(PONG)
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::InteractiveHigh)
+            .express(true)
+            .await
+            .map_err(zerr("publisher"))?;
+        let (tx, mut rx) = mpsc::unbounded_channel::<Option<Vec<u8>>>();
+        let stdin_tx = tx.clone();
+        let _sub = session
+            .declare_subscriber(PING)
+            .callback(move |s| {
+                let _ = tx.send(Some(s.payload().to_bytes().into_owned()));
+            })
+            .await
+            .map_err(zerr("subscriber"))?;
+        std::thread::spawn(move || {
+            let mut sink = Vec::new();
+            let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut sink);
+            let _ = stdin_tx.send(None);
+        });
+        while let Some(Some(p)) = rx.recv().await {
+            let _ = pong.put(p).await;
+        }
+        let _ = tokio::time::timeout(Duration::from_millis(500), session.close()).await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// A client of the router at `endpoint`, configured as the agents are: no multicast
+/// scouting (one host, nothing to discover).
+pub fn client_config(endpoint: &str) -> Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"client\"".to_string()),
+        ("connect/endpoints", format!("[{endpoint:?}]")),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        c.insert_json5(k, &v)
+            .map_err(|e| Error::Invalid(format!("Zenoh configuration {k}: {e}")))?;
+    }
+    Ok(c)
+}
+
+/// Open a router on a free port of 127.0.0.1, as `uplan launch` does.
+async fn router() -> Result<(zenoh::Session, String)> {
+    let mut last = String::new();
+    for _ in 0..3 {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .map(|a| a.port())
+            .map_err(|e| Error::io("127.0.0.1", e))?;
+        let mut c = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"router\"".to_string()),
+            ("listen/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
+            ("scouting/multicast/enabled", "false".to_string()),
+            ("scouting/delay", "0".to_string()),
+        ] {
+            c.insert_json5(k, &v)
+                .map_err(|e| Error::Invalid(format!("Zenoh configuration {k}: {e}")))?;
+        }
+        match zenoh::open(c).await {
+            Ok(s) => return Ok((s, format!("tcp/127.0.0.1:{port}"))),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    Err(Error::io(
+        "zenoh",
+        std::io::Error::other(format!("cannot open a router: {last}")),
+    ))
+}
+
+/// Ping `pings` times from `session` (after a warm-up), one at a time.
+async fn ping_pong(session: &zenoh::Session, pings: usize, gap: Duration) -> Result<Vec<f64>> {
+    let (tx, mut rx) = mpsc::unbounded_channel::<u64>();
+    let _sub = session
+        .declare_subscriber(PONG)
+        .callback(move |s| {
+            let b = s.payload().to_bytes();
+            if b.len() == 8 {
+                let _ = tx.send(u64::from_le_bytes(b[..8].try_into().unwrap()));
+            }
+        })
+        .await
+        .map_err(zerr("subscriber"))?;
+    let ping = session
+        .declare_publisher(PING)
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::InteractiveHigh)
+        .express(true)
+        .await
+        .map_err(zerr("publisher"))?;
+    // Until the echo answers (its subscription has to reach this session first).
+    let until = Instant::now() + Duration::from_secs(20);
+    let mut seq = 0u64;
+    'up: loop {
+        if Instant::now() > until {
+            return Err(Error::io(
+                "zenoh",
+                std::io::Error::other("the echo process did not answer within 20 s"),
+            ));
+        }
+        seq += 1;
+        ping.put(seq.to_le_bytes().to_vec())
+            .await
+            .map_err(zerr("put"))?;
+        let wait = tokio::time::sleep(Duration::from_millis(50));
+        tokio::pin!(wait);
+        loop {
+            tokio::select! {
+                got = rx.recv() => if got == Some(seq) { break 'up },
+                _ = &mut wait => break,
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(pings);
+    for i in 0..pings + pings / 5 {
+        if !gap.is_zero() {
+            tokio::time::sleep(gap).await;
+        }
+        seq += 1;
+        let t = Instant::now();
+        ping.put(seq.to_le_bytes().to_vec())
+            .await
+            .map_err(zerr("put"))?;
+        let answered = tokio::time::timeout(Duration::from_secs(1), async {
+            while let Some(s) = rx.recv().await {
+                if s == seq {
+                    return true;
+                }
+            }
+            false
+        })
+        .await
+        .unwrap_or(false);
+        // The first fifth warms up; a lost ping is not a round trip.
+        if answered && i >= pings / 5 {
+            out.push(t.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    Ok(out)
+}
+
+/// Measure both paths, back to back and paced, with a fresh router and echo process.
+pub async fn measure(exe: &Path, pings: usize) -> Result<Samples> {
+    let (router, endpoint) = router().await?;
+    let mut echo = Command::new(exe)
+        .args(["bench", "rtt-echo", "--connect", &endpoint])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| Error::io(exe.display().to_string(), e))?;
+    let result = async {
+        let hot_direct = ping_pong(&router, pings, Duration::ZERO).await?;
+        let paced_direct = ping_pong(&router, pings, GAP).await?;
+        let config = client_config(&endpoint)?;
+        let client = zenoh::open(config).await.map_err(zerr("open"))?;
+        let hot_via = ping_pong(&client, pings, Duration::ZERO).await;
+        let paced_via = ping_pong(&client, pings, GAP).await;
+        let _ = tokio::time::timeout(Duration::from_millis(500), client.close()).await;
+        Ok(Samples {
+            hot_direct,
+            hot_via: hot_via?,
+            paced_direct,
+            paced_via: paced_via?,
+        })
+    }
+    .await;
+    // The echo leaves when its standard input closes; it is killed if it does not.
+    drop(echo.stdin.take());
+    let until = Instant::now() + Duration::from_secs(2);
+    while echo.try_wait().ok().flatten().is_none() && Instant::now() < until {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    if echo.try_wait().ok().flatten().is_none() {
+        let _ = echo.kill();
+    }
+    let _ = echo.wait();
+    let _ = tokio::time::timeout(Duration::from_millis(500), router.close()).await;
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::pct;
+
+    #[test]
+    fn nearest_rank() {
+        assert_eq!(pct(&mut [], 0.5), 0.0);
+        assert_eq!(pct(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
+        let mut v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(pct(&mut v, 0.99), 99.0);
+    }
+}

@@ -1,0 +1,712 @@
+//! One configuration of `bench scaling`: generate, compile ([`super::probe`]), run the real
+//! `uplan launch` with K agent processes, and measure.
+//!
+//! While the launch runs, a passive Zenoh client connected to its router subscribes to
+//! `uplan/**` and decodes every protocol message with the agents' own decoder: per tick,
+//! the number and the bytes of ticks, tables (and their cost payload), choices and
+//! decisions. Only ticks whose `Tick` message it saw are counted, so a late connection
+//! cannot undercount a tick. The agents' peak resident memory is `summary.json`'s
+//! `agent_peak_rss_kib` when the launch writes it, else sampled here from `/proc/PID/status`
+//! (`VmHWM`) for the pids in `agents.json` while they run.
+//!
+//! The DPOP lower bound of a tick ([`dpop_bound`]) is recomputed from the parts the run
+//! wrote and the tick's state in `world.jsonl`: for every agent-tree edge, the child's
+//! table of that tick in its CBOR encoding (the array header and each cost). The tables seen on the wire are
+//! checked against the same recomputation.
+
+use super::probe::{self, Failure, Sizes};
+use super::{Config, Record};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+use uplan_agent::wire::{self, Body, Peer};
+use uplan_compiler::distribute::{Part, PartEvaluator};
+use uplan_compiler::query::Query;
+
+/// What every configuration shares.
+pub struct Env {
+    pub exe: PathBuf,
+    pub ticks: u64,
+    pub tick_ms: Option<u64>,
+    pub seed: u64,
+    pub tries: usize,
+    pub budget: Duration,
+    pub memory_kib: u64,
+}
+
+/// Per tick, on the wire (means over the observed ticks).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Wire {
+    pub observed_ticks: u64,
+    pub tick_messages: f64,
+    pub tick_bytes: f64,
+    pub tables: f64,
+    pub table_bytes: f64,
+    /// The CBOR arrays of costs inside the tables.
+    pub table_payload_bytes: f64,
+    pub choices: f64,
+    pub choice_bytes: f64,
+    pub decisions: f64,
+    pub decision_bytes: f64,
+    /// Every table seen equals the one recomputed from the parts for that tick's state, and
+    /// every observed tick carried one table per tree edge (true with no edge).
+    pub tables_as_recomputed: bool,
+}
+
+/// What a run measured.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Measured {
+    pub tick_ms: u64,
+    pub ticks: u64,
+    /// Ticks in which every agent decided coordinated, with every child's fresh table.
+    pub coordinated_ticks: u64,
+    /// Coordinated ticks whose joint cost equals the centralized evaluation's.
+    pub cost_matches: u64,
+    /// Ticks whose centralized answer is a plan (not unreachable).
+    pub plan_ticks: u64,
+    pub goal_reached_at: Option<u64>,
+    /// The launch compiled the distribution the probe measured (same fingerprint).
+    pub same_plan: bool,
+    /// From publishing a tick to the last decision in, at the world, µs.
+    pub tick_latency_us_p50: f64,
+    pub tick_latency_us_p99: f64,
+    /// From an agent receiving the tick to its decision, µs.
+    pub agent_latency_us_p50: f64,
+    pub agent_latency_us_p99: f64,
+    /// `summary.json`'s totals (everyone's sends, the final `Stop` included) per tick.
+    pub messages_per_tick: f64,
+    pub bytes_per_tick: f64,
+    pub wire: Wire,
+    /// Σ over tree edges of the edge's table CBOR-encoded: its array header and each cost
+    /// (mean over the observed ticks).
+    pub dpop_bound_bytes_per_tick: f64,
+    /// Σ over tree edges of entries × 9 bytes (every cost at its widest, a u64).
+    pub dpop_fixed_width_bytes_per_tick: f64,
+    /// Peak resident memory of each agent process, KiB, by agent index.
+    pub agent_rss_kib: Vec<u64>,
+    /// `summary` (the launch reported it), `proc` (sampled here) or `unavailable`.
+    pub rss_source: String,
+    pub launch_rss_kib: Option<u64>,
+    /// CPU time per tick of all agent processes together, and of the launch (world and
+    /// router), µs, measured over the ticks (10 ms resolution per sample; `None`: too
+    /// little to measure).
+    pub agent_cpu_us_per_tick: Option<f64>,
+    pub launch_cpu_us_per_tick: Option<f64>,
+    /// From starting `uplan launch` to the first tick on the wire (compile, start, join).
+    pub startup_ms: Option<f64>,
+    pub wall_s: f64,
+}
+
+fn failed(config: Config, status: &str, reason: String, sizes: Option<Sizes>) -> Record {
+    Record {
+        config,
+        status: status.into(),
+        reason: Some(reason),
+        sizes,
+        run: None,
+        derived: None,
+    }
+}
+
+/// Run one configuration in `dir`.
+pub async fn configuration(
+    env: &Env,
+    config: Config,
+    coupling: crate::gen::Coupling,
+    dir: &Path,
+) -> Record {
+    let _ = std::fs::remove_dir_all(dir);
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        return failed(
+            config,
+            "run-failed",
+            format!("{}: {e}", dir.display()),
+            None,
+        );
+    }
+    let domain = dir.join("domain.dom");
+    if let Err(e) = probe::write_domain(&domain, &config.family, config.agents, coupling, env.seed)
+    {
+        return failed(config, "compile-error", e.to_string(), None);
+    }
+    let budget_s = env.budget.as_secs_f64();
+    let sizes = match probe::probe(
+        &env.exe,
+        &domain,
+        config.levels,
+        env.seed,
+        env.tries,
+        env.budget,
+        env.memory_kib,
+    )
+    .await
+    {
+        Ok(s) => s,
+        Err(Failure::Timeout) => {
+            let why = format!("did not compile within {budget_s:.0} s");
+            return failed(config, "compile-timeout", why, None);
+        }
+        Err(Failure::Memory(kib)) => {
+            let why = format!("compiling took more than {} MiB", kib / 1024);
+            return failed(config, "compile-memory", why, None);
+        }
+        Err(Failure::Error(e)) => return failed(config, "compile-error", e, None),
+    };
+    match launch(env, &config, &sizes, dir).await {
+        Ok(m) => Record {
+            config,
+            status: "ran".into(),
+            reason: None,
+            sizes: Some(sizes),
+            run: Some(m),
+            derived: None,
+        },
+        Err(e) => failed(config, "run-failed", e, Some(sizes)),
+    }
+}
+
+/// Is `pid` a live `uplan-agent` (not a zombie, not a reused pid)?
+fn live_agent(pid: u32) -> bool {
+    let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let running = stat
+        .rsplit_once(')')
+        .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X']));
+    running && String::from_utf8_lossy(&cmd).contains("uplan-agent")
+}
+
+fn signal(pid: u32, sig: &str) {
+    let _ = Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .stderr(Stdio::null())
+        .status();
+}
+
+/// The agents' pids from `agents.json`, by agent index (the file maps names to pids).
+fn agent_pids(run: &Path, names: &[String]) -> Option<Vec<u32>> {
+    let text = std::fs::read_to_string(run.join("agents.json")).ok()?;
+    let v: Value = serde_json::from_str(&text).ok()?;
+    names
+        .iter()
+        .map(|n| v[n].as_u64().map(|p| p as u32))
+        .collect()
+}
+
+/// Is a TCP socket of this host listening on `port`? Read from /proc/net/tcp, without
+/// connecting to it.
+fn listening(port: u16) -> bool {
+    let want = format!(":{port:04X}");
+    std::fs::read_to_string("/proc/net/tcp").is_ok_and(|t| {
+        t.lines().skip(1).any(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            f.len() > 3 && f[1].ends_with(&want) && f[3] == "0A"
+        })
+    })
+}
+
+/// What the observer gathered.
+#[derive(Default)]
+struct Seen {
+    ticks: BTreeMap<u64, [u64; 9]>,
+    /// (tick, sender) → the costs of its table.
+    tables: HashMap<(u64, u32), Vec<u64>>,
+    first_tick_at: Option<Instant>,
+}
+
+// Slots of `Seen::ticks`.
+const TICK: usize = 0;
+const TICK_BYTES: usize = 1;
+const TABLES: usize = 2;
+const TABLE_BYTES: usize = 3;
+const PAYLOAD: usize = 4;
+const CHOICES: usize = 5;
+const CHOICE_BYTES: usize = 6;
+const DECISIONS: usize = 7;
+const DECISION_BYTES: usize = 8;
+
+/// Bytes of an unsigned integer (or an array header of that length) in CBOR.
+pub fn cbor_uint_len(v: u64) -> u64 {
+    match v {
+        0..=23 => 1,
+        24..=0xff => 2,
+        0x100..=0xffff => 3,
+        0x1_0000..=0xffff_ffff => 5,
+        _ => 9,
+    }
+}
+
+impl Seen {
+    fn add(&mut self, key: &str, bytes: &[u8], fp: &str) {
+        let mut chunks = key.split('/');
+        let (Some("uplan"), Some(run)) = (chunks.next(), chunks.next()) else {
+            return;
+        };
+        let Ok(e) = wire::decode(bytes, run, fp) else {
+            return;
+        };
+        let len = bytes.len() as u64;
+        let slot = self.ticks.entry(e.tick).or_default();
+        match (&e.body, e.sender) {
+            (Body::Tick { .. }, _) => {
+                slot[TICK] += 1;
+                slot[TICK_BYTES] += len;
+                self.first_tick_at.get_or_insert_with(Instant::now);
+            }
+            (Body::Table { costs }, Peer::Agent(a)) => {
+                slot[TABLES] += 1;
+                slot[TABLE_BYTES] += len;
+                slot[PAYLOAD] += cbor_uint_len(costs.len() as u64)
+                    + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>();
+                self.tables.insert((e.tick, a), costs.clone());
+            }
+            (Body::Choice { .. }, _) => {
+                slot[CHOICES] += 1;
+                slot[CHOICE_BYTES] += len;
+            }
+            (Body::Decision(_), _) => {
+                slot[DECISIONS] += 1;
+                slot[DECISION_BYTES] += len;
+            }
+            _ => {}
+        }
+    }
+
+    /// How many ticks' `Tick` messages were seen (of the first `ticks`).
+    fn observed(&self, ticks: u64) -> u64 {
+        self.ticks
+            .iter()
+            .filter(|(&t, s)| t < ticks && s[TICK] > 0)
+            .count() as u64
+    }
+
+    /// Means per observed tick (those whose `Tick` was seen).
+    fn wire(&self, ticks: u64) -> Wire {
+        let seen: Vec<&[u64; 9]> = self
+            .ticks
+            .iter()
+            .filter(|(&t, s)| t < ticks && s[TICK] > 0)
+            .map(|(_, s)| s)
+            .collect();
+        let n = seen.len().max(1) as f64;
+        let mean = |i: usize| seen.iter().map(|s| s[i]).sum::<u64>() as f64 / n;
+        Wire {
+            observed_ticks: seen.len() as u64,
+            tick_messages: mean(TICK),
+            tick_bytes: mean(TICK_BYTES),
+            tables: mean(TABLES),
+            table_bytes: mean(TABLE_BYTES),
+            table_payload_bytes: mean(PAYLOAD),
+            choices: mean(CHOICES),
+            choice_bytes: mean(CHOICE_BYTES),
+            decisions: mean(DECISIONS),
+            decision_bytes: mean(DECISION_BYTES),
+            tables_as_recomputed: false,
+        }
+    }
+}
+
+/// CPU time (user + system) of a process so far, µs; /proc counts in clock ticks of
+/// 10 ms (USER_HZ = 100 on Linux).
+fn cpu_us(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (_, rest) = stat.rsplit_once(')')?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (u, s): (u64, u64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) * 10_000)
+}
+
+/// CPU used during the ticks: samples at the first tick seen and at the last one, so that
+/// starting up (loading parts, opening sessions, compiling) is not counted.
+#[derive(Default)]
+struct CpuWindow {
+    first: Option<(u64, u64, u64)>,
+    last: Option<(u64, u64, u64)>,
+}
+
+impl CpuWindow {
+    fn sample(&mut self, observed: u64, agents: &[u32], launch: u32) {
+        if observed == 0 {
+            return;
+        }
+        let a: Option<u64> = agents.iter().map(|&p| cpu_us(p)).sum();
+        let (Some(a), Some(l)) = (a, cpu_us(launch)) else {
+            return;
+        };
+        if self.first.is_none() {
+            self.first = Some((observed, a, l));
+        }
+        if self.last.is_none_or(|x| observed > x.0) {
+            self.last = Some((observed, a, l));
+        }
+    }
+
+    /// (all agents, the launch) per tick, µs; `None` below three clock ticks in all,
+    /// too few to tell.
+    fn per_tick(&self) -> (Option<f64>, Option<f64>) {
+        let (Some((t0, a0, l0)), Some((t1, a1, l1))) = (self.first, self.last) else {
+            return (None, None);
+        };
+        let n = t1.saturating_sub(t0) as f64;
+        let per = |d: u64| (n > 0.0 && d >= 30_000).then(|| d as f64 / n);
+        (per(a1.saturating_sub(a0)), per(l1.saturating_sub(l0)))
+    }
+}
+
+/// A passive client on the launch's router, or `None` while it is not up yet.
+async fn observe(
+    endpoint: &str,
+    tx: mpsc::UnboundedSender<(String, Vec<u8>)>,
+) -> Option<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
+    let config = super::rtt::client_config(endpoint).ok()?;
+    let session = tokio::time::timeout(Duration::from_secs(2), zenoh::open(config))
+        .await
+        .ok()?
+        .ok()?;
+    let sub = session
+        .declare_subscriber("uplan/**")
+        .callback(move |s| {
+            let _ = tx.send((
+                s.key_expr().as_str().to_string(),
+                s.payload().to_bytes().into_owned(),
+            ));
+        })
+        .await
+        .ok()?;
+    Some((session, sub))
+}
+
+/// Start `uplan launch`, watch it, and read what it wrote.
+async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Measured, String> {
+    let k = c.agents as u64;
+    let tick_ms = env.tick_ms.unwrap_or((25 * k).max(200));
+    let join_ms = 10_000 + 500 * k;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| format!("no free port: {e}"))?;
+    let run = dir.join("run");
+    let file = |name: &str| std::fs::File::create(dir.join(name)).map_err(|e| e.to_string());
+    let started = Instant::now();
+    let mut child: Child = Command::new(&env.exe)
+        .arg("launch")
+        .arg(dir.join("domain.dom"))
+        .args(["-n", &c.levels.to_string()])
+        .args(["--state", &sizes.state, "--goal", &sizes.goal])
+        .args(["--ticks", &env.ticks.to_string()])
+        .args(["--tick-ms", &tick_ms.to_string()])
+        .args(["--seed", &env.seed.to_string()])
+        .args(["--tries", &env.tries.to_string()])
+        .args(["--port", &port.to_string()])
+        .args(["--join-timeout-ms", &join_ms.to_string()])
+        .arg("--out")
+        .arg(&run)
+        .stdin(Stdio::null())
+        .stdout(file("launch.out")?)
+        .stderr(file("launch.err")?)
+        .spawn()
+        .map_err(|e| format!("cannot start {}: {e}", env.exe.display()))?;
+    let names: Vec<String> = (0..c.agents).map(|i| format!("a{i}")).collect();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    let mut observer = None;
+    let mut seen = Seen::default();
+    let mut pids: Option<Vec<u32>> = None;
+    let mut hwm: Vec<u64> = vec![0; c.agents];
+    let mut launch_hwm = None;
+    let mut cpu = CpuWindow::default();
+    let deadline = started
+        + env.budget
+        + Duration::from_millis(join_ms + env.ticks * tick_ms)
+        + Duration::from_secs(30);
+    let status = loop {
+        if let Ok(Some(st)) = child.try_wait() {
+            break Some(st);
+        }
+        if Instant::now() > deadline {
+            break None;
+        }
+        // Connect once the router listens (the agents are started after it, and must join
+        // before the first tick); a connection attempt before would only fail noisily.
+        if observer.is_none() && listening(port) {
+            observer = observe(&endpoint, tx.clone()).await;
+        }
+        while let Ok((key, bytes)) = rx.try_recv() {
+            seen.add(&key, &bytes, &sizes.fingerprint);
+        }
+        if pids.is_none() {
+            pids = agent_pids(&run, &names);
+        }
+        for (i, &p) in pids.iter().flatten().enumerate() {
+            hwm[i] = hwm[i].max(probe::proc_kib(p, "VmHWM:").unwrap_or(0));
+        }
+        launch_hwm = probe::proc_kib(child.id(), "VmHWM:").or(launch_hwm);
+        if let Some(p) = &pids {
+            cpu.sample(seen.observed(env.ticks), p, child.id());
+        }
+        let pause = if observer.is_some() { 50 } else { 10 };
+        tokio::time::sleep(Duration::from_millis(pause)).await;
+    };
+    if status.is_none() {
+        // Overstayed: SIGTERM stops its agents in order; then kill it and any agent left.
+        signal(child.id(), "-TERM");
+        let until = Instant::now() + Duration::from_secs(5);
+        while child.try_wait().ok().flatten().is_none() && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+        for &p in pids.iter().flatten() {
+            if live_agent(p) {
+                signal(p, "-KILL");
+            }
+        }
+        return Err(format!(
+            "the launch did not end within {:.0} s",
+            started.elapsed().as_secs_f64()
+        ));
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    while let Ok((key, bytes)) = rx.try_recv() {
+        seen.add(&key, &bytes, &sizes.fingerprint);
+    }
+    if let Some((session, sub)) = observer {
+        drop(sub);
+        let _ = tokio::time::timeout(Duration::from_millis(500), session.close()).await;
+    }
+    let wall_s = started.elapsed().as_secs_f64();
+    let status = status.expect("ended");
+    if !status.success() {
+        let err = std::fs::read_to_string(dir.join("launch.err")).unwrap_or_default();
+        let why = err
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("");
+        return Err(format!("uplan launch: {status}: {}", why.trim()));
+    }
+    let summary: Value = std::fs::read_to_string(run.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or("the launch wrote no readable summary.json")?;
+    let world = std::fs::read_to_string(run.join("world.jsonl")).map_err(|e| e.to_string())?;
+    let lines: Vec<Value> = world
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    let mut wire = seen.wire(env.ticks);
+    let parts = read_parts(&run, c.agents)?;
+    let (bounds, recomputed) = dpop_bound(&parts, &lines)?;
+    let observed: Vec<u64> = seen
+        .ticks
+        .iter()
+        .filter(|(_, s)| s[TICK] > 0)
+        .map(|(&t, _)| t)
+        .collect();
+    let over: Vec<f64> = bounds
+        .iter()
+        .enumerate()
+        .filter(|(t, _)| observed.is_empty() || observed.contains(&(*t as u64)))
+        .map(|(_, &b)| b as f64)
+        .collect();
+    let edges = parts.iter().filter(|p| p.parent.is_some()).count() as u64;
+    wire.tables_as_recomputed = seen
+        .tables
+        .iter()
+        .all(|(key, costs)| recomputed.get(key) == Some(costs))
+        && seen
+            .ticks
+            .iter()
+            .filter(|(&t, s)| t < env.ticks && s[TICK] > 0)
+            .all(|(_, s)| s[TABLES] == edges);
+    let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
+    let ticks = summary["ticks"].as_u64().unwrap_or(0);
+    let per_tick = |x: f64| x / ticks.max(1) as f64;
+    let (agent_rss_kib, rss_source) = match summary["agent_peak_rss_kib"].as_object() {
+        Some(m) => (
+            names
+                .iter()
+                .map(|n| m.get(n).and_then(Value::as_u64).unwrap_or(0))
+                .collect(),
+            "summary",
+        ),
+        None if hwm.iter().all(|&h| h > 0) => (hwm, "proc"),
+        None => (Vec::new(), "unavailable"),
+    };
+    let is = |l: &Value, k: &str| l[k].as_bool() == Some(true);
+    Ok(Measured {
+        tick_ms,
+        ticks,
+        coordinated_ticks: lines.iter().filter(|l| is(l, "coordinated")).count() as u64,
+        cost_matches: lines
+            .iter()
+            .filter(|l| is(l, "coordinated") && l["cost"] == l["centralized_cost"])
+            .count() as u64,
+        plan_ticks: lines
+            .iter()
+            .filter(|l| l["centralized_status"] == "plan")
+            .count() as u64,
+        goal_reached_at: summary["goal_reached_at"].as_u64(),
+        same_plan: summary["fingerprint"].as_str() == Some(sizes.fingerprint.as_str()),
+        tick_latency_us_p50: f("tick_latency_us_p50"),
+        tick_latency_us_p99: f("tick_latency_us_p99"),
+        agent_latency_us_p50: f("latency_us_p50"),
+        agent_latency_us_p99: f("latency_us_p99"),
+        messages_per_tick: per_tick(f("messages_sent")),
+        bytes_per_tick: per_tick(f("bytes_sent")),
+        wire,
+        dpop_bound_bytes_per_tick: over.iter().sum::<f64>() / over.len().max(1) as f64,
+        dpop_fixed_width_bytes_per_tick: 9.0 * sizes.edge_entries.iter().sum::<usize>() as f64,
+        agent_rss_kib,
+        rss_source: rss_source.into(),
+        launch_rss_kib: launch_hwm,
+        agent_cpu_us_per_tick: cpu.per_tick().0,
+        launch_cpu_us_per_tick: cpu.per_tick().1,
+        startup_ms: seen
+            .first_tick_at
+            .map(|t| t.duration_since(started).as_secs_f64() * 1e3),
+        wall_s,
+    })
+}
+
+/// The parts the launch wrote, by agent index.
+fn read_parts(run: &Path, agents: usize) -> Result<Vec<Part>, String> {
+    (0..agents)
+        .map(|a| {
+            Part::read(&run.join("parts").join(format!("{a}.part"))).map_err(|e| e.to_string())
+        })
+        .collect()
+}
+
+/// Per tick of `world.jsonl`: the DPOP bound in bytes, and every table by (tick, sender).
+#[allow(clippy::type_complexity)]
+pub fn dpop_bound(
+    parts: &[Part],
+    world: &[Value],
+) -> Result<(Vec<u64>, HashMap<(u64, u32), Vec<u64>>), String> {
+    let Some(first) = parts.first() else {
+        return Ok((Vec::new(), HashMap::new()));
+    };
+    let d = &first.domain;
+    let root = parts
+        .iter()
+        .position(|p| p.parent.is_none())
+        .ok_or("no root part")?;
+    let mut order = Vec::new();
+    post_order(parts, root, &mut order);
+    let mut evals: Vec<PartEvaluator> = parts.iter().map(PartEvaluator::new).collect();
+    let mut bounds = Vec::new();
+    let mut all = HashMap::new();
+    for line in world {
+        let tick = line["tick"]
+            .as_u64()
+            .ok_or("world.jsonl: a line without a tick")?;
+        let pairs = |k: &str| -> Vec<(String, String)> {
+            line[k]
+                .as_object()
+                .map(|m| {
+                    m.iter()
+                        .map(|(v, x)| (v.clone(), x.as_str().unwrap_or("").to_string()))
+                        .collect()
+                })
+                .unwrap_or_default()
+        };
+        let (s, g) = (pairs("state"), pairs("goal"));
+        let q = Query::from_names(
+            d,
+            s.iter().map(|(a, b)| (a.as_str(), b.as_str())),
+            g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
+        )
+        .map_err(|e| format!("world.jsonl tick {tick}: {e}"))?;
+        let mut tables: Vec<Vec<u64>> = vec![Vec::new(); parts.len()];
+        for &p in &order {
+            let kids: Vec<(usize, &[u64])> = parts[p]
+                .children
+                .iter()
+                .map(|&c| (c, tables[c].as_slice()))
+                .collect();
+            let t = evals[p].table(&q.state, &q.goal, &kids);
+            tables[p] = t;
+        }
+        let mut bytes = 0;
+        for (p, t) in tables.into_iter().enumerate() {
+            if parts[p].parent.is_some() {
+                bytes += cbor_uint_len(t.len() as u64)
+                    + t.iter().map(|&c| cbor_uint_len(c)).sum::<u64>();
+                all.insert((tick, p as u32), t);
+            }
+        }
+        bounds.push(bytes);
+    }
+    Ok((bounds, all))
+}
+
+fn post_order(parts: &[Part], p: usize, out: &mut Vec<usize>) {
+    for &c in &parts[p].children {
+        post_order(parts, c, out);
+    }
+    out.push(p);
+}
+
+/// The progress line of a finished configuration.
+pub fn line(r: &Record) -> String {
+    let c = &r.config;
+    let head = format!("{} {} n={} K={}", c.family, c.coupling, c.levels, c.agents);
+    match (&r.sizes, &r.run) {
+        (Some(s), Some(m)) => format!(
+            "{head}: {} nodes, depth {}, compile {:.0} ms; {}/{} ticks coordinated, tick latency \
+             p50 {:.0} µs p99 {:.0} µs; {:.0} B/tick ({:.0} B of tables, bound {:.0} B)",
+            s.total_nodes,
+            s.depth,
+            s.compile_ms,
+            m.coordinated_ticks,
+            m.ticks,
+            m.tick_latency_us_p50,
+            m.tick_latency_us_p99,
+            m.bytes_per_tick,
+            m.wire.table_bytes,
+            m.dpop_bound_bytes_per_tick
+        ),
+        _ => format!(
+            "{head}: {} ({})",
+            r.status,
+            r.reason.clone().unwrap_or_default()
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cbor_uint_len;
+
+    #[test]
+    fn cbor_lengths_match_ciborium() {
+        for v in [0u64, 23, 24, 255, 256, 65535, 65536, 1 << 32, u64::MAX] {
+            let mut b = Vec::new();
+            ciborium_len(v, &mut b);
+            assert_eq!(cbor_uint_len(v), b.len() as u64, "{v}");
+        }
+    }
+
+    /// CBOR of an unsigned integer as the agents' encoder writes it (serde_json is not
+    /// CBOR; the wire encoder is): an envelope-free check through `uplan_agent::wire`.
+    fn ciborium_len(v: u64, out: &mut Vec<u8>) {
+        use uplan_agent::wire::{encode, Body, Envelope, Peer, PROTOCOL};
+        let e = |costs: Vec<u64>| {
+            encode(&Envelope {
+                protocol: PROTOCOL,
+                run: "r".into(),
+                fp: "f".into(),
+                tick: 0,
+                sender: Peer::World,
+                body: Body::Table { costs },
+            })
+        };
+        let with = e(vec![v]).len();
+        let without = e(vec![]).len();
+        out.resize(with - without, 0);
+    }
+}
