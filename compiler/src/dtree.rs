@@ -157,7 +157,9 @@ fn operator_places(enc: &Encoding) -> Vec<f64> {
             sum[op].1 += 1.0;
         }
     }
-    sum.iter().map(|&(s, n)| if n > 0.0 { s / n } else { 0.0 }).collect()
+    sum.iter()
+        .map(|&(s, n)| if n > 0.0 { s / n } else { 0.0 })
+        .collect()
 }
 
 struct Builder<'a> {
