@@ -99,7 +99,7 @@ impl Figure for Nodes<'_> {
         let s = self.0;
         root.fill(&WHITE)?;
         let root = root.titled(
-            "Independent agents: DNNF size is linear in K",
+            "Independent agents (coupling none): DNNF size against K",
             ("sans-serif", 22),
         )?;
         let panels = root.split_evenly((1, 2));
@@ -325,6 +325,7 @@ impl Figure for Latency<'_> {
             .unwrap_or(1) as f64;
         let ratio = |r: &Record| val(r, |m| m.tick_latency_us_p50) / s.rtt.p50_us.max(1.0);
         let rtop = all.iter().map(|r| ratio(r)).fold(3.0 * dmax, f64::max);
+        let rbottom = all.iter().map(|r| ratio(r)).fold(1.0, f64::min).max(0.1);
         let mut chart = ChartBuilder::on(&panels[1])
             .caption(
                 "p50 ÷ RTT against agent-tree depth (all n)",
@@ -333,11 +334,11 @@ impl Figure for Latency<'_> {
             .margin(14)
             .x_label_area_size(46)
             .y_label_area_size(70)
-            .build_cartesian_2d(0.5f64..dmax + 0.5, 0f64..rtop * 1.1)?;
+            .build_cartesian_2d(0.5f64..dmax + 0.5, (rbottom * 0.7..rtop * 1.5).log_scale())?;
         chart
             .configure_mesh()
             .x_desc("depth of the agent tree")
-            .y_desc("tick latency p50 ÷ RTT p50")
+            .y_desc("tick latency p50 ÷ RTT p50 (log scale)")
             .y_label_formatter(&|y| format!("{y:.0}"))
             .light_line_style(WHITE.mix(0.0))
             .x_labels(dmax as usize + 2)
@@ -353,7 +354,7 @@ impl Figure for Latency<'_> {
             .draw()?;
         chart
             .draw_series(DashedLineSeries::new(
-                [(0.5, 1.5), (dmax + 0.5, 3.0 * (dmax + 0.5))],
+                (1..=dmax as usize).map(|d| (d as f64, 3.0 * d as f64)),
                 8,
                 5,
                 BLACK.stroke_width(2),
@@ -363,7 +364,7 @@ impl Figure for Latency<'_> {
         let grey = RGBColor(120, 120, 120);
         chart
             .draw_series(LineSeries::new(
-                [(0.5, 0.0), (dmax + 0.5, 2.0 * dmax)],
+                (1..=dmax as usize).map(|d| (d as f64, 2.0 * d as f64 - 1.0)),
                 grey.stroke_width(1),
             ))?
             .label("2 · depth − 1 (message floor)")
@@ -385,7 +386,7 @@ impl Figure for Latency<'_> {
                 .label(coupling)
                 .legend(move |(x, y)| Circle::new((x + 12, y), 5, colour.filled()));
         }
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)
+        legend(&mut chart, SeriesLabelPosition::LowerRight)
     }
 }
 

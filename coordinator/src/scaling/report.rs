@@ -616,8 +616,8 @@ edges (the child's entries); *central eval*: one evaluation of the same plan, ce
 this process; *tick latency*: from the world publishing a tick to the last agent's decision \
 arriving (summary.json's `tick_latency_us_*`); *CPU ms/tick*: user + system time of all agent \
 processes together, and of the launch process (world and router), per tick, sampled from \
-/proc at 10 ms resolution over the ticks (\"-\": under 30 ms in all, too little to tell); \
-*B/tick all*: every message of the run \
+/proc at 10 ms resolution over the ticks, less what the same processes use while idle between \
+ticks (\"-\": too little to tell); *B/tick all*: every message of the run \
 (summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
 tables*: table messages seen on the wire; *DPOP bound*: see above; *payload*: the tables' cost \
 arrays alone; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \

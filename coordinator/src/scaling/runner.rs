@@ -91,9 +91,9 @@ pub struct Measured {
     /// `summary` (the launch reported it), `proc` (sampled here) or `unavailable`.
     pub rss_source: String,
     pub launch_rss_kib: Option<u64>,
-    /// CPU time per tick of all agent processes together, and of the launch (world and
-    /// router), µs, measured over the ticks (10 ms resolution per sample; `None`: too
-    /// little to measure).
+    /// CPU time a tick costs all agent processes together, and the launch (world and
+    /// router), µs: measured over the ticks at 10 ms resolution, less the CPU the same
+    /// processes use while idle between ticks (`None`: too little to measure).
     pub agent_cpu_us_per_tick: Option<f64>,
     pub launch_cpu_us_per_tick: Option<f64>,
     /// From starting `uplan launch` to the first tick on the wire (compile, start, join).
@@ -319,40 +319,86 @@ fn cpu_us(pid: u32) -> Option<u64> {
     Some((u + s) * 10_000)
 }
 
-/// CPU used during the ticks: samples at the first tick seen and at the last one, so that
-/// starting up (loading parts, opening sessions, compiling) is not counted.
+/// One sample of the CPU time used so far.
+#[derive(Clone, Copy)]
+struct CpuSample {
+    at: Instant,
+    /// Ticks seen so far, the latest tick, and whether all its decisions are in.
+    observed: u64,
+    latest: u64,
+    done: bool,
+    agents: u64,
+    launch: u64,
+}
+
+/// CPU used by the ticks themselves. Between the first and the last tick seen, the
+/// processes also spend CPU while idle (Zenoh keep-alives, timers), more the longer the
+/// tick period; that background rate is measured between samples where a tick's
+/// decisions were all in and the next tick had not started, and taken off.
 #[derive(Default)]
 struct CpuWindow {
-    first: Option<(u64, u64, u64)>,
-    last: Option<(u64, u64, u64)>,
+    first: Option<CpuSample>,
+    last: Option<CpuSample>,
+    prev: Option<CpuSample>,
+    /// Idle wall time (µs) and the CPU used in it by the agents and the launch.
+    idle: (f64, f64, f64),
 }
 
 impl CpuWindow {
-    fn sample(&mut self, observed: u64, agents: &[u32], launch: u32) {
-        if observed == 0 {
+    fn sample(&mut self, seen: &Seen, ticks: u64, agents: &[u32], launch: u32) {
+        let observed = seen.observed(ticks);
+        let Some((&latest, slot)) = seen
+            .ticks
+            .iter()
+            .rev()
+            .find(|(&t, s)| t < ticks && s[TICK] > 0)
+        else {
             return;
-        }
+        };
         let a: Option<u64> = agents.iter().map(|&p| cpu_us(p)).sum();
         let (Some(a), Some(l)) = (a, cpu_us(launch)) else {
             return;
         };
-        if self.first.is_none() {
-            self.first = Some((observed, a, l));
+        let now = CpuSample {
+            at: Instant::now(),
+            observed,
+            latest,
+            done: slot[DECISIONS] >= agents.len() as u64,
+            agents: a,
+            launch: l,
+        };
+        if let Some(p) = self.prev {
+            if p.done && now.done && p.latest == now.latest {
+                self.idle.0 += now.at.duration_since(p.at).as_secs_f64() * 1e6;
+                self.idle.1 += now.agents.saturating_sub(p.agents) as f64;
+                self.idle.2 += now.launch.saturating_sub(p.launch) as f64;
+            }
         }
-        if self.last.is_none_or(|x| observed > x.0) {
-            self.last = Some((observed, a, l));
+        self.prev = Some(now);
+        self.first.get_or_insert(now);
+        if self.last.is_none_or(|x| observed > x.observed) {
+            self.last = Some(now);
         }
     }
 
-    /// (all agents, the launch) per tick, µs; `None` below three clock ticks in all,
-    /// too few to tell.
+    /// The tick work of (all agents, the launch) per tick, µs, with the background rate
+    /// taken off; `None` below three clock ticks in all, too few to tell.
     fn per_tick(&self) -> (Option<f64>, Option<f64>) {
-        let (Some((t0, a0, l0)), Some((t1, a1, l1))) = (self.first, self.last) else {
+        let (Some(f), Some(l)) = (self.first, self.last) else {
             return (None, None);
         };
-        let n = t1.saturating_sub(t0) as f64;
-        let per = |d: u64| (n > 0.0 && d >= 30_000).then(|| d as f64 / n);
-        (per(a1.saturating_sub(a0)), per(l1.saturating_sub(l0)))
+        let n = l.observed.saturating_sub(f.observed) as f64;
+        let wall = l.at.duration_since(f.at).as_secs_f64() * 1e6;
+        let (idle_t, idle_a, idle_l) = self.idle;
+        let rate = |c: f64| if idle_t > 0.0 { c / idle_t } else { 0.0 };
+        let work = |d: u64, idle: f64| {
+            let w = d as f64 - rate(idle) * wall;
+            (n > 0.0 && d >= 30_000 && w > 0.0).then(|| w / n)
+        };
+        (
+            work(l.agents.saturating_sub(f.agents), idle_a),
+            work(l.launch.saturating_sub(f.launch), idle_l),
+        )
     }
 }
 
@@ -445,7 +491,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         }
         launch_hwm = probe::proc_kib(child.id(), "VmHWM:").or(launch_hwm);
         if let Some(p) = &pids {
-            cpu.sample(seen.observed(env.ticks), p, child.id());
+            cpu.sample(&seen, env.ticks, p, child.id());
         }
         let pause = if observer.is_some() { 50 } else { 10 };
         tokio::time::sleep(Duration::from_millis(pause)).await;
