@@ -54,6 +54,14 @@ pub fn world(run: &str) -> String {
     format!("uplan/{run}/world")
 }
 
+/// The client API of a run (JSON, by name; see the coordinator's `launch::client`):
+/// `info` (queryable), `decisions` (the world publishes one record per tick), `goal` and
+/// `observation` (queryable for an acknowledged change, subscriber for a fire-and-forget
+/// one).
+pub fn client(run: &str, what: &str) -> String {
+    format!("uplan/{run}/client/{what}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -63,6 +71,7 @@ mod tests {
         assert_eq!(alive_agent("r1", &alive("r1", 12)), Some(12));
         assert_eq!(alive_agent("r1", &alive("r2", 12)), None);
         assert_eq!(alive_agent("r1", "uplan/r1/alive/x"), None);
+        assert_eq!(client("r1", "goal"), "uplan/r1/client/goal");
         assert!(valid_run_id("1712-ab_c.d"));
         assert!(
             !valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id("") && !valid_run_id("..")

@@ -21,6 +21,10 @@
 //! | `uplan/R/alive/A` | liveliness of agent `A` | — |
 //! | `uplan/R/world` | liveliness of the coordinator | — |
 //!
+//! The world also serves programs outside the run under `uplan/R/client/...`: per-tick
+//! records, goal changes and observations, JSON by name (docs/python.md); agents never
+//! use those keys.
+//!
 //! One tick (the evaluation of the paper's *Evaluating DNNF*, cut along the agent tree,
 //! DPOP style):
 //!

@@ -109,6 +109,34 @@ impl Launch {
         }
     }
 
+    /// Poll `ready` every 20 ms until it gives a value; fail if the run ends first or
+    /// `limit` passes.
+    pub fn wait_for<T>(
+        &mut self,
+        what: &str,
+        limit: Duration,
+        mut ready: impl FnMut(&Launch) -> Option<T>,
+    ) -> T {
+        let until = Instant::now() + limit;
+        loop {
+            if let Some(v) = ready(self) {
+                return v;
+            }
+            assert!(Instant::now() < until, "no {what}: {}", self.stderr());
+            assert!(
+                self.child.try_wait().unwrap().is_none(),
+                "ended before {what}: {}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Wait until `n` ticks are written.
+    pub fn wait_ticks(&mut self, n: usize, limit: Duration) {
+        self.wait_for("ticks", limit, |l| (l.ticks_written() >= n).then_some(()))
+    }
+
     pub fn stdout(&self) -> String {
         std::fs::read_to_string(self.scratch.path("stdout")).unwrap_or_default()
     }

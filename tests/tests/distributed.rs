@@ -185,16 +185,7 @@ fn sigint_mid_run_stops_every_agent() {
         &[],
     );
     // Wait for two ticks, so the agents are surely up and working.
-    let until = Instant::now() + Duration::from_secs(30);
-    while l.ticks_written() < 2 {
-        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
-        assert!(
-            l.child.try_wait().unwrap().is_none(),
-            "ended early: {}",
-            l.stderr()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    l.wait_ticks(2, Duration::from_secs(30));
     let pids = agent_pids(&l.out);
     assert_eq!(pids.len(), 2);
     assert!(pids.iter().all(|&(_, p)| alive(p)));

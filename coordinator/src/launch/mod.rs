@@ -16,7 +16,11 @@
 //! `--faults` injects failures ([`faults`]; the language is in `uplan_agent::faults`):
 //! message faults travel to the agents with their arguments, process faults are carried
 //! out here at the start of their tick, and the record shows what they did.
+//!
+//! Programs outside the run watch it and steer it through the client API ([`client`]):
+//! per-tick records, new goals, observed values — JSON by name over the same router.
 
+mod client;
 mod faults;
 mod output;
 mod router;
@@ -64,7 +68,8 @@ pub struct LaunchArgs {
     /// The goal, any variables, as V=C,...
     #[arg(long)]
     pub goal: String,
-    /// How many ticks to run.
+    /// How many ticks to run; 0 runs until interrupted (SIGINT or SIGTERM), for a run that
+    /// clients steer (docs/python.md).
     #[arg(long, default_value_t = 10)]
     pub ticks: u64,
     /// The tick period in ms: the world waits this long for the decisions of a tick.
@@ -113,6 +118,7 @@ pub struct LaunchArgs {
 pub enum Event {
     Decision(Vec<u8>),
     Alive(usize, bool),
+    Client(client::Request),
 }
 
 fn failure(msg: impl Into<String>) -> Error {
@@ -199,10 +205,8 @@ fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query
 }
 
 pub fn run(a: LaunchArgs) -> Result<ExitCode> {
-    if a.ticks == 0 || a.tick_ms == 0 {
-        return Err(Error::Invalid(
-            "--ticks and --tick-ms must be at least 1".into(),
-        ));
+    if a.tick_ms == 0 {
+        return Err(Error::Invalid("--tick-ms must be at least 1".into()));
     }
     let deadline_ms = a.deadline_ms.unwrap_or(a.tick_ms.div_ceil(2));
     if deadline_ms == 0 || deadline_ms >= a.tick_ms || deadline_ms > u32::MAX as u64 {
@@ -303,14 +307,17 @@ impl Ctx<'_> {
         });
 
         let (tx, mut events) = mpsc::unbounded_channel::<Event>();
+        let info = client::info(dist, run, a.ticks, a.tick_ms);
         let net_config = NetConfig {
             base: a.zenoh_config.as_deref(),
             port: a.port,
             lease_ms: a.lease_ms,
             run,
+            info: &info,
         };
         let mut net = Net::open(&net_config, &tx).await?;
         let tick_pub = net.tick_pub.take().expect("a fresh net");
+        let client_pub = net.client_pub.take().expect("a fresh net");
         let endpoint = net.router.endpoint.clone();
 
         let mut agents = Agents::new();
@@ -375,6 +382,7 @@ impl Ctx<'_> {
             a.disturb,
             a.seed,
             tick_pub,
+            client_pub,
         );
         let mut out = Outputs::create(&self.dir)?;
         let mut stats = Stats::default();
@@ -383,7 +391,7 @@ impl Ctx<'_> {
             Joined::Interrupted(c) => Some(c),
         };
         let mut t = 0;
-        while interrupted.is_none() && t < a.ticks {
+        while interrupted.is_none() && (a.ticks == 0 || t < a.ticks) {
             // The signal may have been seen inside the last tick, so look at the value,
             // not only for a change.
             interrupted = *shutdown.borrow();
@@ -397,7 +405,10 @@ impl Ctx<'_> {
                 .tick(t, &mut events, &mut shutdown, &mut agents)
                 .await?
             {
-                Some(report) => out.tick(&world, &report, &mut stats)?,
+                Some(report) => {
+                    let record = out.tick(&world, &report, &mut stats)?;
+                    world.publish_record(record).await;
+                }
                 None => interrupted = *shutdown.borrow(),
             }
             t += 1;
@@ -491,6 +502,7 @@ impl Ctx<'_> {
                 Action::RouterRestart => {
                     net = net.restart(config, tx).await?;
                     world.tick_pub = net.tick_pub.take().expect("a fresh net");
+                    world.client_pub = net.client_pub.take().expect("a fresh net");
                     world.router_restarted(t);
                     "restarted the Zenoh router".to_string()
                 }
@@ -516,6 +528,16 @@ impl Ctx<'_> {
             tokio::select! {
                 ev = events.recv() => match ev {
                     Some(Event::Alive(i, up)) if i < n => joined[i] = up,
+                    // Nothing to apply a change to yet; say so rather than keep it.
+                    Some(Event::Client(r)) => match r.query {
+                        Some(q) => client::reply(q, Err(
+                            "the run has not started: the agents are still joining; try again".into(),
+                        )),
+                        None => eprintln!(
+                            "uplan: launch: ignored a client's {} sent before the run started",
+                            r.kind.key()
+                        ),
+                    },
                     Some(_) => {}
                     None => return Err("the event channel closed".into()),
                 },

@@ -9,7 +9,9 @@
 //!   stopped, or started again and not back yet), and `missing` for none otherwise.
 //! - `summary.json`: the totals (see [`Stats::summary`]).
 //!
-//! Lines are flushed every tick, so an interrupted run leaves whole lines.
+//! Lines are flushed every tick, so an interrupted run leaves whole lines. The same tick,
+//! the world line with the agents' lines under `decisions`, is the record that the client
+//! API publishes.
 
 use super::faults::Recovery;
 use super::world::{TickReport, World};
@@ -140,6 +142,8 @@ impl Stats {
     /// - `unsafe_actions`: operators refused by the world's check (see `world`).
     /// - `dropped_*`: messages received and dropped, by every process; `injected_*`:
     ///   what `--faults` did to messages; `withheld_ops`: see `Counters::withheld`.
+    /// - `goal`, `goal_reached_at`: the last goal (a client may have set it) and the first
+    ///   tick, since it was set, at whose start it held.
     pub fn summary(&self, w: &World, recovery: &[Recovery], extra: Map<String, Value>) -> Value {
         let c = w.totals();
         let d = w.domain();
@@ -200,8 +204,9 @@ impl Outputs {
         })
     }
 
-    /// Write one tick's lines, print its line on stdout, and count it in `stats`.
-    pub fn tick(&mut self, w: &World, r: &TickReport, stats: &mut Stats) -> Result<(), String> {
+    /// Write one tick's lines, print its line on stdout, and count it in `stats`. Returns
+    /// the tick's record for the clients.
+    pub fn tick(&mut self, w: &World, r: &TickReport, stats: &mut Stats) -> Result<String, String> {
         let d = w.domain();
         let model: CostModel = w.cost_model();
         let split = |c: Option<u64>| c.map(|c| model.split(c).0);
@@ -209,11 +214,15 @@ impl Outputs {
             Answer::Plan(p) => ("plan", Some(p.cost)),
             Answer::Unreachable => ("unreachable", None),
         };
-        let goal_holds = w
+        let goal_holds = r
             .goal
             .iter()
             .zip(&r.state)
             .all(|(g, s)| g.is_none_or(|g| g == *s));
+        // A new goal is a new task: when it is first reached is counted afresh.
+        if r.goal_changed {
+            stats.goal_reached_at = None;
+        }
         if goal_holds && stats.goal_reached_at.is_none() {
             stats.goal_reached_at = Some(r.tick);
         }
@@ -223,10 +232,15 @@ impl Outputs {
             (true, None) => "unreachable",
             (false, _) => "degraded",
         };
-        let line = json!({
+        let mut line = json!({
             "tick": r.tick,
             "state": state_value(d, &r.state),
-            "goal": goal_value(d, &w.goal),
+            "goal": goal_value(d, &r.goal),
+            "goal_set_by_client": r.goal_changed,
+            "observed": assignment(d, r.observed.iter().copied()),
+            "client_rejected": r.client_rejected.iter().map(|(key, error)| json!({
+                "key": key, "error": error,
+            })).collect::<Vec<_>>(),
             "goal_holds": goal_holds,
             "executed": names(d, r.executed.iter().copied()),
             "unsafe": r.unsafe_ops.iter().map(|u| json!({
@@ -243,6 +257,7 @@ impl Outputs {
         });
         let io = |e: std::io::Error| format!("{}: {e}", self.dir.display());
         writeln!(self.world, "{line}").map_err(io)?;
+        let mut lines = Vec::with_capacity(r.decisions.len());
         for (a, got) in r.decisions.iter().enumerate() {
             let line = match got {
                 Some(g) => json!({
@@ -262,11 +277,13 @@ impl Outputs {
                 }),
             };
             writeln!(self.decisions, "{line}").map_err(io)?;
+            lines.push(line);
         }
         self.world.flush().map_err(io)?;
         self.decisions.flush().map_err(io)?;
         say(&tick_line(w, r, central));
-        Ok(())
+        line["decisions"] = Value::Array(lines);
+        Ok(line.to_string())
     }
 }
 

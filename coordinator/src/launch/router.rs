@@ -5,7 +5,11 @@
 //! `--faults router-restart@T` closes that session and opens a new one on the same port:
 //! every agent loses its link, reconnects by itself, and declares its subscriptions and
 //! token again; the world declares its own again on the new session.
+//!
+//! The router's session also serves the client API ([`super::client`]): the `info`
+//! queryable, the `decisions` publisher, and the `goal` and `observation` keys.
 
+use super::client::{Kind, Request};
 use super::Event;
 use std::path::Path;
 use std::time::Duration;
@@ -14,6 +18,7 @@ use uplan_agent::keys;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::Queryable;
 use zenoh::sample::SampleKind;
 use zenoh::Config;
 
@@ -88,8 +93,11 @@ pub async fn open(
 pub struct Net {
     pub router: Router,
     pub tick_pub: Option<Publisher<'static>>,
+    /// The client API's per-tick records.
+    pub client_pub: Option<Publisher<'static>>,
     token: LivelinessToken,
     subs: Vec<Subscriber<()>>,
+    queryables: Vec<Queryable<()>>,
 }
 
 /// How the router is opened, to open it again the same way.
@@ -98,12 +106,14 @@ pub struct NetConfig<'a> {
     pub port: Option<u16>,
     pub lease_ms: Option<u64>,
     pub run: &'a str,
+    /// The reply to the client API's `info` query.
+    pub info: &'a str,
 }
 
 impl Net {
     /// Open the router and declare the world's token (agents leave when it is gone for
-    /// long), its subscriptions to decisions and to the agents' tokens, and the tick
-    /// publisher.
+    /// long), its subscriptions to decisions and to the agents' tokens, the tick
+    /// publisher, and the client API.
     pub async fn open(c: &NetConfig<'_>, tx: &mpsc::UnboundedSender<Event>) -> Result<Net, String> {
         let router = open(c.base, c.port, c.lease_ms).await?;
         let session = &router.session;
@@ -145,11 +155,68 @@ impl Net {
             .express(true)
             .await
             .map_err(|e| zerr("publisher", e))?;
+
+        let client_pub = session
+            .declare_publisher(keys::client(run, "decisions"))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| zerr("publisher", e))?;
+        let info = c.info.to_string();
+        let mut queryables = vec![session
+            .declare_queryable(keys::client(run, "info"))
+            .callback(move |q| {
+                let info = info.clone();
+                tokio::spawn(async move {
+                    let key = q.key_expr().clone();
+                    if let Err(e) = q.reply(key, info).await {
+                        tracing::warn!("replying to a client's info query: {e}");
+                    }
+                });
+            })
+            .await
+            .map_err(|e| zerr("queryable", e))?];
+        let mut subs = vec![decisions, alive];
+        // Changes come as queries (acknowledged) or as puts (fire and forget); both go to
+        // the world, which checks them against the domain.
+        for kind in [Kind::Goal, Kind::Observation] {
+            let key = keys::client(run, kind.key());
+            let tx_q = tx.clone();
+            queryables.push(
+                session
+                    .declare_queryable(&key)
+                    .callback(move |q| {
+                        let payload = q.payload().map(|p| p.to_bytes().into_owned());
+                        let _ = tx_q.send(Event::Client(Request {
+                            kind,
+                            payload: payload.unwrap_or_default(),
+                            query: Some(q),
+                        }));
+                    })
+                    .await
+                    .map_err(|e| zerr("queryable", e))?,
+            );
+            let tx_p = tx.clone();
+            subs.push(
+                session
+                    .declare_subscriber(&key)
+                    .callback(move |s| {
+                        let _ = tx_p.send(Event::Client(Request {
+                            kind,
+                            payload: s.payload().to_bytes().into_owned(),
+                            query: None,
+                        }));
+                    })
+                    .await
+                    .map_err(|e| zerr("subscriber", e))?,
+            );
+        }
         Ok(Net {
             router,
             tick_pub: Some(tick_pub),
+            client_pub: Some(client_pub),
             token,
-            subs: vec![decisions, alive],
+            subs,
+            queryables,
         })
     }
 
@@ -163,10 +230,12 @@ impl Net {
         let Net {
             router,
             tick_pub,
+            client_pub,
             token,
             subs,
+            queryables,
         } = self;
-        drop((tick_pub, token, subs));
+        drop((tick_pub, client_pub, token, subs, queryables));
         let _ = tokio::time::timeout(Duration::from_secs(2), router.session.close()).await;
     }
 

@@ -9,11 +9,16 @@
 //! Injected process faults tell the world which agents cannot decide ([`Presence`]):
 //! their silence is recorded as `down`, not as a deadline miss, until they are back.
 //!
+//! Clients ([`super::client`]) may set a new goal or report observed values at any time;
+//! both are checked on arrival and take effect at the start of the next tick, before it
+//! is published, so that every agent and the centralized check see the same query.
+//!
 //! Safety is judged here, not trusted: an operator runs only if it is the deciding agent's
 //! own, its precondition holds in the true state, it does not interfere with an operator
 //! already accepted this tick, and — when it mentions a shared variable — it comes from a
 //! coordinated decision (SPEC §5). Anything else is counted as unsafe and not applied.
 
+use super::client::{self, Change, Request};
 use super::faults::Presence;
 use super::supervise::Agents;
 use super::Event;
@@ -66,6 +71,13 @@ pub struct TickReport {
     pub disturbed: Vec<(VarId, u16)>,
     /// From publishing the tick to the last decision in, µs (`None`: some never came).
     pub latency_us: Option<u64>,
+    /// The goal of this tick, and whether a client set it since the last tick.
+    pub goal: Vec<Option<u16>>,
+    pub goal_changed: bool,
+    /// Values that clients observed, written into the state before this tick.
+    pub observed: Vec<(VarId, u16)>,
+    /// Changes sent as plain puts since the last tick and refused: (key, error).
+    pub client_rejected: Vec<(&'static str, String)>,
 }
 
 /// Which of the agents' operators may run in `state`; the rest are unsafe.
@@ -125,6 +137,13 @@ pub struct World<'a> {
     pub retired: Counters,
     logged: LogOnce,
     pub tick_pub: Publisher<'static>,
+    /// The client API's per-tick records.
+    pub client_pub: Publisher<'static>,
+    /// The last tick published: a change arriving now applies from the one after.
+    published: Option<u64>,
+    /// Checked client changes, in arrival order, for the next tick.
+    pending: Vec<Change>,
+    rejected: Vec<(&'static str, String)>,
     central: Evaluator<'a>,
     model: CostModel,
     rng: StdRng,
@@ -141,6 +160,7 @@ impl<'a> World<'a> {
         disturb: f64,
         seed: u64,
         tick_pub: Publisher<'static>,
+        client_pub: Publisher<'static>,
     ) -> World<'a> {
         let n = dist.parts.len();
         World {
@@ -160,6 +180,10 @@ impl<'a> World<'a> {
             retired: Counters::default(),
             logged: LogOnce::default(),
             tick_pub,
+            client_pub,
+            published: None,
+            pending: Vec::new(),
+            rejected: Vec::new(),
             central: dist.plan.evaluator(),
             model: dist.plan.cost_model(),
             // Its own stream, so that --disturb does not change the random initial state.
@@ -203,12 +227,14 @@ impl<'a> World<'a> {
         agents: &mut Agents,
     ) -> Result<Option<TickReport>, String> {
         let n = self.dist.parts.len();
+        self.drain(t, events);
+        let (goal_changed, observed) = self.apply_client_changes();
+        let client_rejected = std::mem::take(&mut self.rejected);
         let query = Query {
             state: self.state.clone(),
             goal: self.goal.clone(),
         };
         let central = self.central.evaluate(&query);
-        self.drain(t, events);
         let excused: Vec<bool> = (0..n)
             .map(|a| self.presence[a].excused(t, self.up_since[a]))
             .collect();
@@ -223,6 +249,7 @@ impl<'a> World<'a> {
             },
         )
         .await;
+        self.published = Some(t);
         let mut got: Vec<Option<Received>> = vec![None; n];
         let mut poll = tokio::time::interval(Duration::from_millis(50));
         poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -319,7 +346,65 @@ impl<'a> World<'a> {
             central,
             disturbed,
             latency_us,
+            goal: query.goal,
+            goal_changed,
+            observed,
+            client_rejected,
         }))
+    }
+
+    /// Apply the clients' changes that arrived since the last tick, in order: the last
+    /// goal wins; observations overwrite the state. Returns whether the goal was set, and
+    /// the observed values (the last of each variable).
+    fn apply_client_changes(&mut self) -> (bool, Vec<(VarId, u16)>) {
+        let mut goal_changed = false;
+        let mut observed: Vec<(VarId, u16)> = Vec::new();
+        for change in std::mem::take(&mut self.pending) {
+            match change {
+                Change::Goal(g) => {
+                    self.goal = g;
+                    goal_changed = true;
+                }
+                Change::Observation(values) => {
+                    for (v, x) in values {
+                        self.state[v] = x;
+                        observed.retain(|&(w, _)| w != v);
+                        observed.push((v, x));
+                    }
+                }
+            }
+        }
+        observed.sort_unstable();
+        (goal_changed, observed)
+    }
+
+    /// A client's change: checked now, applied at the start of the next tick.
+    pub fn on_client(&mut self, r: Request) {
+        let checked = client::check(self.domain(), r.kind, &r.payload);
+        let from = self.published.map_or(0, |t| t + 1);
+        let answer = match checked {
+            Ok(change) => {
+                self.pending.push(change);
+                Ok(from)
+            }
+            Err(e) => Err(format!("{}: {e}", r.kind.key())),
+        };
+        match r.query {
+            Some(q) => client::reply(q, answer),
+            None => {
+                if let Err(e) = answer {
+                    eprintln!("uplan: launch: refused a client's {e}");
+                    self.rejected.push((r.kind.key(), e));
+                }
+            }
+        }
+    }
+
+    /// Publish a tick's record to the clients.
+    pub async fn publish_record(&self, record: String) {
+        if let Err(e) = self.client_pub.put(record).await {
+            tracing::warn!("publishing a record to the clients: {e}");
+        }
     }
 
     fn on_event(&mut self, t: u64, ev: Event, start: Instant, got: &mut [Option<Received>]) {
@@ -334,6 +419,7 @@ impl<'a> World<'a> {
                     )
                 });
             }
+            Event::Client(r) => self.on_client(r),
             Event::Alive(a, up) => {
                 if a < self.alive.len() && self.alive[a] != up {
                     self.alive[a] = up;

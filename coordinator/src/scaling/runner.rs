@@ -402,27 +402,39 @@ impl CpuWindow {
     }
 }
 
-/// A passive client on the launch's router, or `None` while it is not up yet.
+/// A passive client on the launch's router, or `None` while it is not up yet. It listens
+/// to the agents' protocol only: the client API's records (`uplan/R/client/...`) are not
+/// part of a decision, and no one asks for them in these runs, so they never travel.
 async fn observe(
     endpoint: &str,
     tx: mpsc::UnboundedSender<(String, Vec<u8>)>,
-) -> Option<(zenoh::Session, zenoh::pubsub::Subscriber<()>)> {
+) -> Option<(zenoh::Session, Vec<zenoh::pubsub::Subscriber<()>>)> {
     let config = super::rtt::client_config(endpoint).ok()?;
     let session = tokio::time::timeout(Duration::from_secs(2), zenoh::open(config))
         .await
         .ok()?
         .ok()?;
-    let sub = session
-        .declare_subscriber("uplan/**")
-        .callback(move |s| {
-            let _ = tx.send((
-                s.key_expr().as_str().to_string(),
-                s.payload().to_bytes().into_owned(),
-            ));
-        })
-        .await
-        .ok()?;
-    Some((session, sub))
+    let mut subs = Vec::new();
+    for key in [
+        "uplan/*/tick",
+        "uplan/*/table/*",
+        "uplan/*/choice/*",
+        "uplan/*/decision",
+    ] {
+        let tx = tx.clone();
+        let sub = session
+            .declare_subscriber(key)
+            .callback(move |s| {
+                let _ = tx.send((
+                    s.key_expr().as_str().to_string(),
+                    s.payload().to_bytes().into_owned(),
+                ));
+            })
+            .await
+            .ok()?;
+        subs.push(sub);
+    }
+    Some((session, subs))
 }
 
 /// Start `uplan launch`, watch it, and read what it wrote.

@@ -48,16 +48,7 @@ pub async fn client(port: u16, extra: &[(&str, &str)]) -> zenoh::Result<zenoh::S
 
 /// Wait until the run has written `n` ticks.
 pub fn wait_ticks(l: &mut Launch, n: usize) {
-    let until = Instant::now() + Duration::from_secs(30);
-    while l.ticks_written() < n {
-        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
-        assert!(
-            l.child.try_wait().unwrap().is_none(),
-            "ended early: {}",
-            l.stderr()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    l.wait_ticks(n, Duration::from_secs(30));
 }
 
 /// The run id, from the first line of `uplan launch`'s output.

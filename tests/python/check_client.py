@@ -1,0 +1,107 @@
+"""Drive a running `uplan launch` of domains/rovers.dom through the Python client and
+check what the run does: records arrive tick after tick, a new goal applies from the tick
+the reply names and is reached by the agents, an observation overwrites the state of
+that tick, and bad requests are refused with a message that names the fault.
+
+Usage: check_client.py ENDPOINT. Prints one JSON line of findings; exits 1 with the
+failed check on stderr.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "agent" / "python"))
+
+from uplan_client import Client, UplanError  # noqa: E402
+
+MAX_TICKS = 60  # records to wait for any one outcome
+
+
+def until(run, what, pred):
+    """Read records until `pred` holds for one; return it."""
+    for _ in range(MAX_TICKS):
+        r = run.next_record(timeout=10)
+        check_record(r)
+        if pred(r):
+            return r
+    raise AssertionError(f"{what}: not within {MAX_TICKS} ticks")
+
+
+def check_record(r):
+    # A coordinated tick's joint plan costs what the centralized evaluation says.
+    if r["coordinated"]:
+        assert r["cost"] == r["centralized_cost"], r
+    assert len(r["decisions"]) == 2, r
+    assert {d["agent"] for d in r["decisions"]} == {"r1", "r2"}, r
+
+
+def refused(call, needle):
+    try:
+        call()
+    except UplanError as e:
+        assert needle in str(e), f"{needle!r} not in {e}"
+        return str(e)
+    raise AssertionError(f"accepted, expected an error with {needle!r}")
+
+
+def main(endpoint):
+    found = {}
+    with Client(endpoint, timeout=10) as run:
+        info = run.info
+        assert info["agents"] == ["r1", "r2"], info
+        assert info["variables"]["pos-r1"] == ["base", "ridge", "crater"], info
+        assert any(o["name"] == "transmit[r1]" and o["agent"] == "r1" for o in info["operators"])
+
+        first = run.next_record(timeout=10)
+        check_record(first)
+        assert first["goal"] == {"pos-r1": "ridge"}, first
+
+        # A new goal: from the tick the reply names, and no earlier.
+        goal = {"sent-r1": "t", "sent-r2": "t"}
+        t = run.set_goal(goal)
+        at = until(run, "the goal's tick", lambda r: r["tick"] >= t)
+        assert at["tick"] == t and at["goal"] == goal and at["goal_set_by_client"], at
+        reached = until(run, "the new goal reached", lambda r: r["goal_holds"])
+        assert reached["goal"] == goal
+        found["goal_from_tick"], found["goal_reached_at"] = t, reached["tick"]
+
+        # An observation: sent-r1 is lost. It is the state of the tick the reply names;
+        # the rovers then send again.
+        t2 = run.observe({"sent-r1": "f"})
+        at = until(run, "the observation's tick", lambda r: r["tick"] >= t2)
+        assert at["tick"] == t2, at
+        assert at["state"]["sent-r1"] == "f" and at["observed"] == {"sent-r1": "f"}, at
+        assert not at["goal_holds"], at
+        again = until(run, "the goal reached again", lambda r: r["goal_holds"])
+        found["observed_at"], found["reached_again_at"] = t2, again["tick"]
+
+        # Bad requests: a clear error, nothing applied.
+        found["errors"] = [
+            refused(lambda: run.set_goal({"nope": "t"}), "unknown variable 'nope'"),
+            refused(lambda: run.observe({"pos-r1": "moon"}), "'pos-r1' has no value 'moon'"),
+            refused(lambda: run.observe({}), "at least one"),
+            refused(lambda: run.set_goal({"pos-r1": 1}), "must be a string"),
+        ]
+        replies = list(run._session.get(run._key("goal"), payload=b"pos-r1=base", timeout=10))
+        assert len(replies) == 1 and replies[0].err is not None, replies
+        assert b"not a JSON object" in replies[0].err.payload.to_bytes()
+
+        # Fire and forget: a put is applied at a next tick; a bad one is listed there.
+        run.observe({"pos-r2": "base"}, ack=False)
+        until(run, "the put observation", lambda r: r["observed"] == {"pos-r2": "base"})
+        run.set_goal({"nope": "x"}, ack=False)
+        bad = until(run, "the refused put", lambda r: r["client_rejected"])
+        assert bad["client_rejected"][0]["key"] == "goal", bad
+        assert "unknown variable 'nope'" in bad["client_rejected"][0]["error"], bad
+        assert bad["goal"] == goal, bad
+        found["last_tick"] = bad["tick"]
+    print(json.dumps(found))
+
+
+if __name__ == "__main__":
+    try:
+        main(sys.argv[1])
+    except (AssertionError, UplanError) as e:
+        print(f"check_client: {type(e).__name__}: {e}", file=sys.stderr)
+        sys.exit(1)
