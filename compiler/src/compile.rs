@@ -19,7 +19,10 @@
 //! Two refinements do not change the result. An instance β that falsifies some clause
 //! below N would compile to False, so the instance enumeration assigns the separator one
 //! variable at a time and abandons a prefix as soon as a clause below N has every literal
-//! false; and a False left child skips the right one.
+//! false; and a False left child skips the right one. Which clauses can become false when
+//! the k-th separator variable is assigned is known before compiling: those below N whose
+//! variables all lie in N's context and the separator's first k + 1 variables (α assigns
+//! nothing else below N), and that mention the k-th. Each is checked there and only there.
 //!
 //! **Leaf omission** (paper, end of *Evaluating DNNF*): literals that the evaluator always
 //! prices at zero — an action that is *not* taken, and any state at an intermediate level
@@ -235,8 +238,10 @@ pub(crate) struct Conditioner<'a> {
     keep_zero_leaves: bool,
     /// α: the value of every variable conditioned on so far, or [`UNASSIGNED`].
     alpha: Vec<u16>,
-    /// For every variable, the leaf positions of the clauses that mention it, ascending.
-    occurrences: Vec<Vec<u32>>,
+    /// For every internal dtree node N and every position k of its separator, the clauses
+    /// below N that assigning the k-th separator variable can falsify (see the module
+    /// docs); empty for leaves.
+    checks: Vec<Vec<Box<[u32]>>>,
     pub(crate) builders: Vec<DnnfBuilder>,
     pub(crate) cache: Vec<HashMap<Box<[u16]>, NodeId>>,
     /// When set, the distinct context values each leaf was compiled under (leaves are not
@@ -251,6 +256,8 @@ pub(crate) struct Conditioner<'a> {
     pub(crate) overflow: bool,
     /// Scratch for cache keys, so a lookup allocates only on a miss.
     key: Vec<u16>,
+    /// Scratch for a leaf's surviving literals.
+    leaf_kids: Vec<NodeId>,
 }
 
 impl<'a> Conditioner<'a> {
@@ -268,21 +275,13 @@ impl<'a> Conditioner<'a> {
         part_top: Vec<Option<u32>>,
         parts: usize,
     ) -> Self {
-        let mut occurrences = vec![Vec::new(); enc.num_vars()];
-        for (pos, &c) in dtree.leaf_order.iter().enumerate() {
-            for l in &enc.clauses[c as usize] {
-                let occ: &mut Vec<u32> = &mut occurrences[l.var as usize];
-                if occ.last() != Some(&(pos as u32)) {
-                    occ.push(pos as u32);
-                }
-            }
-        }
+        let checks = falsifiable_clauses(enc, dtree);
         Conditioner {
             enc,
             dtree,
             keep_zero_leaves,
             alpha: vec![UNASSIGNED; enc.num_vars()],
-            occurrences,
+            checks,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
             cache: vec![HashMap::default(); dtree.nodes.len()],
             leaf_contexts: None,
@@ -291,6 +290,7 @@ impl<'a> Conditioner<'a> {
             entries: (0..parts).map(|_| Entries::default()).collect(),
             overflow: false,
             key: Vec::new(),
+            leaf_kids: Vec::new(),
         }
     }
 
@@ -405,7 +405,7 @@ impl<'a> Conditioner<'a> {
         let x = sep[k];
         for value in 0..self.enc.domain_sizes[x as usize] {
             self.alpha[x as usize] = value;
-            if !self.falsifies_below(n, x) {
+            if !self.falsifies(n, k) {
                 let l = self.lit(part, Lit { var: x, value });
                 lits.push(l);
                 self.instances(n, k + 1, left, right, lits, disjuncts);
@@ -415,34 +415,72 @@ impl<'a> Conditioner<'a> {
         self.alpha[x as usize] = UNASSIGNED;
     }
 
-    /// Does α falsify a clause below `n` that mentions the just-assigned `x`?
-    fn falsifies_below(&self, n: DtreeId, x: u32) -> bool {
-        let range = &self.dtree.nodes[n].leaves;
-        let occ = &self.occurrences[x as usize];
-        let from = occ.partition_point(|&p| p < range.start);
-        occ[from..]
-            .iter()
-            .take_while(|&&p| p < range.end)
-            .any(|&p| {
-                let clause = &self.enc.clauses[self.dtree.leaf_order[p as usize] as usize];
-                clause.iter().all(|l| {
-                    let a = self.alpha[l.var as usize];
-                    a != UNASSIGNED && a != l.value
-                })
-            })
+    /// Does α falsify a clause below `n` now that its `k`-th separator variable is set?
+    fn falsifies(&self, n: DtreeId, k: usize) -> bool {
+        self.checks[n][k].iter().any(|&c| {
+            self.enc.clauses[c as usize]
+                .iter()
+                .all(|l| self.alpha[l.var as usize] != l.value)
+        })
     }
 
     /// `dnnf(disj, α)`.
     fn leaf(&mut self, clause: u32, part: usize) -> NodeId {
-        let mut rest = Vec::new();
-        for &l in &self.enc.clauses[clause as usize] {
-            match self.alpha[l.var as usize] {
-                UNASSIGNED => rest.push(l),
-                v if v == l.value => return DnnfBuilder::TRUE,
-                _ => {}
+        let enc = self.enc;
+        let lits = &enc.clauses[clause as usize];
+        if lits.iter().any(|l| self.alpha[l.var as usize] == l.value) {
+            return DnnfBuilder::TRUE;
+        }
+        // Leaves are not cached and are reached once per instance of their parent's
+        // context: no allocation here.
+        let mut kids = std::mem::take(&mut self.leaf_kids);
+        kids.clear();
+        for &l in lits {
+            if self.alpha[l.var as usize] == UNASSIGNED {
+                kids.push(self.lit(part, l));
             }
         }
-        let kids: Vec<NodeId> = rest.into_iter().map(|l| self.lit(part, l)).collect();
-        self.builders[part].or(&kids)
+        let r = self.builders[part].or(&kids);
+        self.leaf_kids = kids;
+        r
     }
+}
+
+/// For every internal node N and separator position k: the clauses below N whose
+/// variables all lie in N's context and N's separator up to k, the k-th among them. α
+/// assigns no other variable below N, so these, and only these, are fully assigned once
+/// the k-th separator variable is; each clause below N falls to at most one k.
+fn falsifiable_clauses(enc: &Encoding, dtree: &Dtree) -> Vec<Vec<Box<[u32]>>> {
+    const FREE: u32 = u32::MAX;
+    // rank[x]: 0 for N's context, k + 1 for its k-th separator variable, FREE otherwise.
+    let mut rank = vec![FREE; enc.num_vars()];
+    dtree
+        .nodes
+        .iter()
+        .map(|node| {
+            if matches!(node.kind, DtreeKind::Leaf { .. }) {
+                return Vec::new();
+            }
+            for &x in &node.context {
+                rank[x as usize] = 0;
+            }
+            for (k, &x) in node.separator.iter().enumerate() {
+                rank[x as usize] = k as u32 + 1;
+            }
+            let mut at: Vec<Vec<u32>> = vec![Vec::new(); node.separator.len()];
+            for &c in &dtree.leaf_order[node.leaves.start as usize..node.leaves.end as usize] {
+                let latest = enc.clauses[c as usize]
+                    .iter()
+                    .map(|l| rank[l.var as usize])
+                    .max();
+                if let Some(r) = latest.filter(|&r| r != FREE && r > 0) {
+                    at[r as usize - 1].push(c);
+                }
+            }
+            for &x in node.context.iter().chain(&node.separator) {
+                rank[x as usize] = FREE;
+            }
+            at.into_iter().map(Vec::into_boxed_slice).collect()
+        })
+        .collect()
 }

@@ -126,7 +126,9 @@ impl Dnnf {
 pub struct DnnfBuilder {
     nodes: Vec<Node>,
     children: Vec<NodeId>,
-    unique: HashMap<(bool, Box<[NodeId]>), NodeId>,
+    /// The unique table, one per connective, keyed by the sorted children: looked up by
+    /// slice, so a hit allocates nothing.
+    unique: [HashMap<Box<[NodeId]>, NodeId>; 2],
     lits: HashMap<Lit, NodeId>,
     scratch: Vec<NodeId>,
 }
@@ -145,7 +147,7 @@ impl DnnfBuilder {
         DnnfBuilder {
             nodes: vec![Node::False, Node::True],
             children: Vec::new(),
-            unique: HashMap::default(),
+            unique: Default::default(),
             lits: HashMap::default(),
             scratch: Vec::new(),
         }
@@ -192,25 +194,22 @@ impl DnnfBuilder {
         let id = match v.len() {
             0 => unit,
             1 => v[0],
-            _ => {
-                let key = (is_and, v.clone().into_boxed_slice());
-                match self.unique.get(&key) {
-                    Some(&n) => n,
-                    None => {
-                        let start = self.children.len() as u32;
-                        self.children.extend_from_slice(&v);
-                        let len = v.len() as u32;
-                        self.nodes.push(if is_and {
-                            Node::And { start, len }
-                        } else {
-                            Node::Or { start, len }
-                        });
-                        let id = (self.nodes.len() - 1) as NodeId;
-                        self.unique.insert(key, id);
-                        id
-                    }
+            _ => match self.unique[is_and as usize].get(v.as_slice()) {
+                Some(&n) => n,
+                None => {
+                    let start = self.children.len() as u32;
+                    self.children.extend_from_slice(&v);
+                    let len = v.len() as u32;
+                    self.nodes.push(if is_and {
+                        Node::And { start, len }
+                    } else {
+                        Node::Or { start, len }
+                    });
+                    let id = (self.nodes.len() - 1) as NodeId;
+                    self.unique[is_and as usize].insert(v.as_slice().into(), id);
+                    id
                 }
-            }
+            },
         };
         self.scratch = v;
         id
