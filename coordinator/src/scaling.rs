@@ -266,8 +266,19 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     if let (Some(file), Some(dir)) = (&a.from_json, &a.out) {
         let shown = file.display().to_string();
         let text = std::fs::read_to_string(file).map_err(|e| Error::io(&shown, e))?;
-        let result: Scaling = serde_json::from_str(&text)
+        let mut result: Scaling = serde_json::from_str(&text)
             .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
+        // The page quotes how it was made: measured once, written from the saved result.
+        if !result.command.contains(" --out ") {
+            let name = file
+                .file_name()
+                .map_or(shown.clone(), |f| f.to_string_lossy().into());
+            result.command = format!(
+                "{} --json > {name}` then `uplan bench scaling --from-json {name} --out {}",
+                result.command,
+                dir.display()
+            );
+        }
         write_docs(dir, &result)?;
         return Ok(ExitCode::SUCCESS);
     }

@@ -141,6 +141,7 @@ impl Figure for Nodes<'_> {
             .configure_mesh()
             .x_desc("K (agents)")
             .y_desc("DNNF nodes, all parts")
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_label_formatter(&|y| format!("{y:.0}"))
             .light_line_style(WHITE.mix(0.0))
             .label_style(("sans-serif", 15))

@@ -379,6 +379,8 @@ fn claims(s: &Scaling) -> String {
     }
     t += "\n**Decision latency against 3 × depth × RTT (chain and star, K ≤ 16).** ";
     let mut within = 0;
+    let mut within_p50 = 0;
+    let mut over_p50: Vec<String> = Vec::new();
     let mut total = 0;
     let mut worst: Option<(f64, String)> = None;
     for r in ran(s, "chain").chain(ran(s, "star")) {
@@ -388,6 +390,21 @@ fn claims(s: &Scaling) -> String {
         }
         total += 1;
         within += d.latency_within_bound as usize;
+        match r.run.as_ref() {
+            Some(m) if m.tick_latency_us_p50 <= d.latency_bound_us => within_p50 += 1,
+            Some(m) => {
+                let cpu = m.agent_cpu_us_per_tick.unwrap_or(0.0)
+                    + m.launch_cpu_us_per_tick.unwrap_or(0.0);
+                over_p50.push(format!(
+                    "{} K = {} n = {} ({:.1} ms of CPU per tick)",
+                    r.config.coupling,
+                    r.config.agents,
+                    r.config.levels,
+                    cpu / 1000.0
+                ));
+            }
+            None => {}
+        }
         let tag = format!(
             "{} K = {} n = {}",
             r.config.coupling, r.config.agents, r.config.levels
@@ -403,11 +420,25 @@ fn claims(s: &Scaling) -> String {
         Some((w, tag)) => writeln!(
             t,
             "The tick latency p99 (from the world publishing the tick to the last decision in) \
-             is within the bound in **{within} of {total}** runs; the largest p99 ÷ (depth × RTT) \
-             is {w:.2} ({tag}). A tick crosses the tree twice (tables up, choices down), each \
+             is within the bound in **{within} of {total}** runs, the median tick (p50) in \
+             **{within_p50} of {total}**; the largest p99 ÷ (depth × RTT) is {w:.2} ({tag}). \
+             A tick crosses the tree twice (tables up, choices down), each \
              agent-to-agent message through the router, so its floor is about (2·depth − 1) round \
-             trips; the rest is evaluation and scheduling of K processes on {} cores.",
-            s.cores
+             trips; the rest is evaluation and scheduling of K processes on {} cores.{}",
+            s.cores,
+            if over_p50.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " The median is over the bound in: {}, each with the CPU time that \
+                     the agents and the launch used per tick together, to set against the \
+                     bound's wall time on {} cores: K = 16 processes, or tables of tens of \
+                     thousands of entries (star, n ≥ 3), load the host more than one message \
+                     per level does.",
+                    over_p50.join("; "),
+                    s.cores
+                )
+            }
         )
         .unwrap(),
         None => t += "No chain or star run with K ≤ 16 ran.\n",
@@ -550,6 +581,9 @@ fn bound_of(status: &str, why: &str) -> &'static str {
     match status {
         "compile-timeout" => "compile time",
         "compile-memory" => "compile memory",
+        "compile-error" if why.contains("entry points") => {
+            "table size: a part would need more than 65535 entries (its table to its parent)"
+        }
         "compile-error" => "the compiler refused it",
         _ if why.contains("join") => "Zenoh sessions: agents could not join the router",
         _ if why.contains("did not end") => "time: the run overstayed",
@@ -607,6 +641,70 @@ fn limits_text(s: &Scaling) -> String {
         )
         .unwrap();
     }
+    t += &limits_summary(s);
+    t
+}
+
+/// The limits table in words: which bounds were met, which were not.
+fn limits_summary(s: &Scaling) -> String {
+    let mut met: Vec<(String, Vec<String>)> = Vec::new();
+    for l in &s.limits {
+        let Some((k, status, why)) = &l.first_failure else {
+            continue;
+        };
+        let bound = bound_of(status, why);
+        let bound = bound.split(':').next().unwrap_or(bound).to_string();
+        let at = format!("{} n = {} at K = {k}", l.coupling, l.levels);
+        match met.iter_mut().find(|(b, _)| *b == bound) {
+            Some((_, v)) => v.push(at),
+            None => met.push((bound, vec![at])),
+        }
+    }
+    let runs: Vec<&super::runner::Measured> =
+        s.runs.iter().filter_map(|r| r.run.as_ref()).collect();
+    let agent_rss = runs
+        .iter()
+        .flat_map(|m| m.agent_rss_kib.iter().copied())
+        .max();
+    let launch_rss = runs.iter().filter_map(|m| m.launch_rss_kib).max();
+    let most = s
+        .runs
+        .iter()
+        .filter(|r| r.status == "ran")
+        .map(|r| r.config.agents)
+        .max()
+        .unwrap_or(0);
+    let mut t = String::from(
+        "
+",
+    );
+    if met.is_empty() {
+        t += "No series met a bound within the agent counts tried. ";
+    } else {
+        let parts: Vec<String> = met
+            .iter()
+            .map(|(b, v)| format!("**{b}** ({})", v.join("; ")))
+            .collect();
+        t += &format!("The bounds met: {}. ", parts.join(", "));
+    }
+    let not_met: Vec<&str> = ["compile memory", "Zenoh sessions"]
+        .into_iter()
+        .filter(|b| !met.iter().any(|(m, _)| m == b))
+        .collect();
+    if !not_met.is_empty() {
+        t += &format!(
+            "Not met: {} — up to K = {most} agent processes joined one router in every run, the \
+             largest agent used {} MiB and the largest launch (world, router, the whole plan) \
+             {} MiB. ",
+            not_met.join(", "),
+            agent_rss.map_or("-".into(), |k| mib(k as f64)),
+            launch_rss.map_or("-".into(), |k| mib(k as f64)),
+        );
+    }
+    t += "Compile time and table size grow with the width of the separators between agents \
+          (*max sep*), which the coupling sets: independent agents have none, a chain passes \
+          one agent's shared state to the next, and a star's hub shares with every spoke, so \
+          its table grows with K.\n";
     t
 }
 
