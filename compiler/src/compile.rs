@@ -243,7 +243,7 @@ pub(crate) struct Conditioner<'a> {
     /// docs); empty for leaves.
     checks: Vec<Vec<Box<[u32]>>>,
     pub(crate) builders: Vec<DnnfBuilder>,
-    pub(crate) cache: Vec<HashMap<Box<[u16]>, NodeId>>,
+    pub(crate) cache: Vec<ContextCache>,
     /// When set, the distinct context values each leaf was compiled under (leaves are not
     /// cached; this only serves to measure what a cut through a leaf would exchange).
     pub(crate) leaf_contexts: Option<Vec<rustc_hash::FxHashSet<Box<[u16]>>>>,
@@ -283,7 +283,11 @@ impl<'a> Conditioner<'a> {
             alpha: vec![UNASSIGNED; enc.num_vars()],
             checks,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
-            cache: vec![HashMap::default(); dtree.nodes.len()],
+            cache: dtree
+                .nodes
+                .iter()
+                .map(|node| ContextCache::new(&enc.domain_sizes, &node.context))
+                .collect(),
             leaf_contexts: None,
             part_of,
             part_top,
@@ -322,19 +326,18 @@ impl<'a> Conditioner<'a> {
                 self.leaf(clause, self.part(n))
             }
             DtreeKind::Internal { left, right } => {
-                self.key.clear();
-                self.key
-                    .extend(node.context.iter().map(|&x| self.alpha[x as usize]));
-                if let Some(&hit) = self.cache[n].get(self.key.as_slice()) {
+                let key = self.cache[n].key(&node.context, &self.alpha, &mut self.key);
+                if let Some(hit) = self.cache[n].get(&key, &self.key) {
                     return hit;
                 }
-                let key: Box<[u16]> = self.key.as_slice().into();
                 let mut lits = Vec::with_capacity(node.separator.len() + 2);
                 let mut disjuncts = Vec::new();
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
                 let part = self.part(n);
                 let result = self.builders[part].or(&disjuncts);
-                self.cache[n].insert(key, result);
+                let wide = std::mem::take(&mut self.key);
+                self.cache[n].insert(key, &wide, result);
+                self.key = wide;
                 result
             }
         }
@@ -483,4 +486,139 @@ fn falsifiable_clauses(enc: &Encoding, dtree: &Dtree) -> Vec<Vec<Box<[u32]>>> {
             at.into_iter().map(Vec::into_boxed_slice).collect()
         })
         .collect()
+}
+
+/// The cache of one dtree node: `dnnf(N, α)` by the values α gives N's context. When the
+/// context's values fit in 64 bits (each variable in as many bits as its domain needs) the
+/// key is that word, which needs no allocation; a wider context keys by the values.
+pub(crate) enum ContextCache {
+    Packed {
+        /// Per context variable, its bit width, in context order.
+        bits: Box<[u8]>,
+        map: HashMap<u64, NodeId>,
+    },
+    Wide(HashMap<Box<[u16]>, NodeId>),
+}
+
+impl ContextCache {
+    fn new(domain_sizes: &[u16], context: &[u32]) -> ContextCache {
+        // UNASSIGNED never occurs in a context value: every context variable is set.
+        let bits: Vec<u8> = context
+            .iter()
+            .map(|&x| (u16::BITS - (domain_sizes[x as usize].max(2) - 1).leading_zeros()) as u8)
+            .collect();
+        if bits.iter().map(|&b| b as u32).sum::<u32>() <= 64 {
+            ContextCache::Packed {
+                bits: bits.into(),
+                map: HashMap::default(),
+            }
+        } else {
+            ContextCache::Wide(HashMap::default())
+        }
+    }
+
+    /// The packed key (0 for a wide cache, which reads the values from `wide`).
+    fn key(&self, context: &[u32], alpha: &[u16], wide: &mut Vec<u16>) -> u64 {
+        match self {
+            ContextCache::Packed { bits, .. } => context
+                .iter()
+                .zip(bits.iter())
+                .fold(0u64, |k, (&x, &b)| k << b | alpha[x as usize] as u64),
+            ContextCache::Wide(_) => {
+                wide.clear();
+                wide.extend(context.iter().map(|&x| alpha[x as usize]));
+                0
+            }
+        }
+    }
+
+    fn get(&self, key: &u64, wide: &[u16]) -> Option<NodeId> {
+        match self {
+            ContextCache::Packed { map, .. } => map.get(key).copied(),
+            ContextCache::Wide(map) => map.get(wide).copied(),
+        }
+    }
+
+    fn insert(&mut self, key: u64, wide: &[u16], value: NodeId) {
+        match self {
+            ContextCache::Packed { map, .. } => {
+                map.insert(key, value);
+            }
+            ContextCache::Wide(map) => {
+                map.insert(wide.into(), value);
+            }
+        }
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        match self {
+            ContextCache::Packed { map, .. } => map.len(),
+            ContextCache::Wide(map) => map.len(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every assignment of `context` over `sizes`, as α vectors.
+    fn assignments(sizes: &[u16], context: &[u32]) -> Vec<Vec<u16>> {
+        let mut out = vec![vec![UNASSIGNED; sizes.len()]];
+        for &x in context {
+            out = out
+                .into_iter()
+                .flat_map(|a| {
+                    (0..sizes[x as usize]).map(move |v| {
+                        let mut a = a.clone();
+                        a[x as usize] = v;
+                        a
+                    })
+                })
+                .collect();
+        }
+        out
+    }
+
+    #[test]
+    fn context_keys_tell_every_instance_apart() {
+        // Domain sizes 2, 3, 4, 5 need 1, 2, 2, 3 bits; a context of them packs.
+        let sizes = [2, 3, 4, 5, 7];
+        let context = [0, 1, 2, 3, 4];
+        let mut c = ContextCache::new(&sizes, &context);
+        assert!(matches!(c, ContextCache::Packed { .. }));
+        let mut scratch = Vec::new();
+        let all = assignments(&sizes, &context);
+        for (i, a) in all.iter().enumerate() {
+            let k = c.key(&context, a, &mut scratch);
+            assert_eq!(c.get(&k, &scratch), None, "a collision at {a:?}");
+            c.insert(k, &scratch, i as NodeId);
+        }
+        for (i, a) in all.iter().enumerate() {
+            let k = c.key(&context, a, &mut scratch);
+            assert_eq!(c.get(&k, &scratch), Some(i as NodeId));
+        }
+        assert_eq!(c.len(), 2 * 3 * 4 * 5 * 7);
+    }
+
+    #[test]
+    fn a_context_wider_than_64_bits_keys_by_its_values() {
+        // 33 ternary variables: 66 bits.
+        let sizes = vec![3u16; 33];
+        let context: Vec<u32> = (0..33).collect();
+        let mut c = ContextCache::new(&sizes, &context);
+        assert!(matches!(c, ContextCache::Wide(_)));
+        let mut scratch = Vec::new();
+        let mut a = vec![0u16; 33];
+        let k = c.key(&context, &a, &mut scratch);
+        c.insert(k, &scratch, 7);
+        a[32] = 2;
+        let k = c.key(&context, &a, &mut scratch);
+        assert_eq!(c.get(&k, &scratch), None);
+        c.insert(k, &scratch, 8);
+        a[32] = 0;
+        let k = c.key(&context, &a, &mut scratch);
+        assert_eq!(c.get(&k, &scratch), Some(7));
+        assert_eq!(c.len(), 2);
+    }
 }
