@@ -104,9 +104,11 @@ enum Command {
     Gen(gen::GenArgs),
     /// Run a multi-agent domain distributed: one agent process per agent over Zenoh,
     /// and a simulated world.
-    #[command(after_help = "Example:\n  \
+    #[command(after_help = "Examples:\n  \
         uplan launch domains/rovers.dom -n 5 --goal sent-r1=t,sent-r2=t --ticks 7 \\\n    \
-        --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free")]
+        --state pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free\n  \
+        uplan launch domains/rovers.dom -n 5 --goal sent-r1=t --ticks 0   \
+        # until Ctrl-C; steer it from Python (docs/python.md)")]
     Launch(Box<launch::LaunchArgs>),
     /// Measure: evaluation speed, or the paper's Table 1.
     #[command(subcommand)]
