@@ -301,18 +301,7 @@ impl Distribution {
     /// faults: tables up in post-order, choices down. Returns each part's decision.
     pub fn evaluate(&self, q: &Query) -> Vec<PartDecision> {
         let mut evals: Vec<PartEvaluator> = self.parts.iter().map(PartEvaluator::new).collect();
-        let mut tables: Vec<Vec<u64>> = vec![Vec::new(); self.parts.len()];
-        let mut order = Vec::new();
-        post_order(&self.parts, self.root, &mut order);
-        for &p in &order {
-            let kids: Vec<(PartId, &[u64])> = self.parts[p]
-                .children
-                .iter()
-                .map(|&c| (c, tables[c].as_slice()))
-                .collect();
-            let t = evals[p].table(&q.state, &q.goal, &kids);
-            tables[p] = t;
-        }
+        let tables = tables_up(&self.parts, self.root, &mut evals, q);
         let mut decisions = vec![PartDecision::default(); self.parts.len()];
         let root_entry = (tables[self.root][0] != INFINITE).then_some(0);
         let mut stack = vec![(self.root, root_entry)];
@@ -427,6 +416,28 @@ pub fn compare_alignment(
         cross_agent_volume(enc, &dist.dtree, &groups, agents, false),
         cross_agent_volume(enc, unaligned, &groups, agents, true),
     )
+}
+
+/// Every part's table for query `q`, as the agents compute them when nothing fails:
+/// children before parents, from `root` down. `evals[p]` evaluates `parts[p]`.
+pub fn tables_up(
+    parts: &[Part],
+    root: PartId,
+    evals: &mut [PartEvaluator],
+    q: &Query,
+) -> Vec<Vec<u64>> {
+    let mut order = Vec::new();
+    post_order(parts, root, &mut order);
+    let mut tables: Vec<Vec<u64>> = vec![Vec::new(); parts.len()];
+    for &p in &order {
+        let kids: Vec<(PartId, &[u64])> = parts[p]
+            .children
+            .iter()
+            .map(|&c| (c, tables[c].as_slice()))
+            .collect();
+        tables[p] = evals[p].table(&q.state, &q.goal, &kids);
+    }
+    tables
 }
 
 fn post_order(parts: &[Part], p: PartId, out: &mut Vec<PartId>) {

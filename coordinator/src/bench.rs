@@ -19,6 +19,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::eval::Evaluator;
 use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::{Error, Result};
@@ -196,23 +197,7 @@ fn bench_eval(
             Answer::Unreachable => u64::MAX,
         })
         .collect();
-    // The measured loop allocates nothing: propagate and drill down into reused buffers.
-    let mut rounds = 0u64;
-    let start = Instant::now();
-    let mut sink = 0u64;
-    while start.elapsed() < Duration::from_millis(300) || rounds < 3 {
-        for q in &queries {
-            let c = eval.propagate(q);
-            if c != u64::MAX {
-                eval.drill_down();
-                sink = sink.wrapping_add(eval.actions().len() as u64);
-            }
-            sink = sink.wrapping_add(c);
-        }
-        rounds += 1;
-    }
-    let dnnf_ns = start.elapsed().as_nanos() as f64 / (rounds as f64 * queries.len() as f64);
-    std::hint::black_box(sink);
+    let dnnf_ns = evaluator_ns(&mut eval, &queries, Duration::from_millis(300));
 
     // Search time varies with the query, so each one is timed: a real-time executive is
     // bounded by the slowest answer, not the mean.
@@ -476,4 +461,26 @@ fn emit(out: Option<PathBuf>, text: &str) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Mean ns per query of `eval` over `queries`, repeated for at least `min` and three
+/// rounds. The measured loop allocates nothing: propagate and drill down into reused
+/// buffers, with the answers folded into a sink so that none is optimised away.
+pub fn evaluator_ns(eval: &mut Evaluator, queries: &[Query], min: Duration) -> f64 {
+    let mut rounds = 0u64;
+    let start = Instant::now();
+    let mut sink = 0u64;
+    while start.elapsed() < min || rounds < 3 {
+        for q in queries {
+            let c = eval.propagate(q);
+            if c != u64::MAX {
+                eval.drill_down();
+                sink = sink.wrapping_add(eval.actions().len() as u64);
+            }
+            sink = sink.wrapping_add(c);
+        }
+        rounds += 1;
+    }
+    std::hint::black_box(sink);
+    start.elapsed().as_nanos() as f64 / (rounds as f64 * queries.len() as f64)
 }

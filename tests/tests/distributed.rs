@@ -216,11 +216,7 @@ fn sigterm_mid_run_stops_every_agent() {
         ],
         &[],
     );
-    let until = Instant::now() + Duration::from_secs(30);
-    while l.ticks_written() < 1 {
-        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    l.wait_ticks(1, Duration::from_secs(30));
     kill(l.child.id(), "-TERM");
     let st = l.wait(Duration::from_secs(15));
     assert_eq!(st.code(), Some(143), "{}", l.stderr());
@@ -247,11 +243,7 @@ fn agents_leave_when_the_coordinator_is_killed() {
         ],
         &[],
     );
-    let until = Instant::now() + Duration::from_secs(30);
-    while l.ticks_written() < 1 {
-        assert!(Instant::now() < until, "no ticks: {}", l.stderr());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    l.wait_ticks(1, Duration::from_secs(30));
     kill(l.child.id(), "-KILL");
     l.wait(Duration::from_secs(5));
     l.assert_nothing_left();

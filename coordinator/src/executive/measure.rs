@@ -232,7 +232,14 @@ pub fn measure(
         seed: args.seed,
         ..Default::default()
     };
-    let mut rows = Vec::new();
+    let mut series = Series {
+        file: file.to_string(),
+        name: name.to_string(),
+        goals_text: goals_text.to_string(),
+        goals: goals.iter().map(|g| show_goal(domain, g)).collect(),
+        states,
+        rows: Vec::new(),
+    };
     for n in 1..=args.max_n {
         let plan = UniversalPlan::compile(domain.clone(), n, Semantics::Forall, &opts)?;
         let covered = covered(&plan, &goals)?;
@@ -249,7 +256,7 @@ pub fn measure(
             100.0 * covered.iter().sum::<u64>() as f64 / (covered.len() as u64 * states) as f64,
             run.failures_per_1000()
         );
-        rows.push(Row {
+        series.rows.push(Row {
             n,
             nodes: plan.stats.nodes,
             edges: plan.stats.edges,
@@ -257,27 +264,11 @@ pub fn measure(
             covered,
             run,
         });
-        let series = Series {
-            file: file.to_string(),
-            name: name.to_string(),
-            goals_text: goals_text.to_string(),
-            goals: goals.iter().map(|g| show_goal(domain, g)).collect(),
-            states,
-            rows,
-        };
         if series.saturation().is_some() {
-            return Ok(series);
+            break;
         }
-        rows = series.rows;
     }
-    Ok(Series {
-        file: file.to_string(),
-        name: name.to_string(),
-        goals_text: goals_text.to_string(),
-        goals: goals.iter().map(|g| show_goal(domain, g)).collect(),
-        states,
-        rows,
-    })
+    Ok(series)
 }
 
 /// The (file, display name, goals) triples that `args` ask for.

@@ -1,94 +1,30 @@
 //! The picture of `bench coverage`: coverage (%) and failure signals per 1000 ticks against
-//! n, one line per domain, as SVG and PNG.
-//!
-//! plotters renders text with ab_glyph (pure Rust) from a TrueType font read at run time:
-//! `$UPLAN_FONT` when set, else the first of a few usual system paths (Debian's
-//! fonts-dejavu-core provides the first one). Nothing about fonts is needed to build.
+//! n, one line per domain, as SVG and PNG (fonts and backends: [`crate::plot`]).
 
 use super::measure::{CoverageArgs, Series};
+use crate::plot::{DrawResult, Figure, COLOURS};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-use uplan_compiler::{Error, Result};
-
-const FONT_PATHS: [&str; 6] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/truetype/freefont/FreeSans.ttf",
-    "/System/Library/Fonts/Supplemental/Arial.ttf",
-];
-
-/// Colour-blind-safe colours (Okabe–Ito), one per domain.
-const COLOURS: [RGBColor; 7] = [
-    RGBColor(0, 114, 178),
-    RGBColor(213, 94, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-    RGBColor(230, 159, 0),
-    RGBColor(86, 180, 233),
-    RGBColor(0, 0, 0),
-];
+use std::path::Path;
+use uplan_compiler::Result;
 
 const SIZE: (u32, u32) = (1280, 560);
 
-/// Find and register a font for "sans-serif", once per process.
-fn font() -> Result<()> {
-    static FONT: OnceLock<std::result::Result<PathBuf, String>> = OnceLock::new();
-    let found = FONT.get_or_init(|| {
-        let wanted = std::env::var_os("UPLAN_FONT").map(PathBuf::from);
-        let candidates: Vec<PathBuf> = match wanted {
-            Some(p) => vec![p],
-            None => FONT_PATHS.iter().map(PathBuf::from).collect(),
-        };
-        for p in &candidates {
-            let Ok(bytes) = std::fs::read(p) else {
-                continue;
-            };
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                return Ok(p.clone());
-            }
-        }
-        Err(format!(
-            "no usable TrueType font for the plot's text (tried {}); install one \
-             (Debian: apt-get install fonts-dejavu-core) or set UPLAN_FONT=FILE.ttf",
-            candidates
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        ))
-    });
-    found
-        .as_ref()
-        .map(|_| ())
-        .map_err(|e| Error::Invalid(e.clone()))
+struct Coverage<'a> {
+    series: &'a [Series],
+    args: &'a CoverageArgs,
+}
+
+impl Figure for Coverage<'_> {
+    fn render<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        render(root, self.series, self.args)
+    }
 }
 
 /// Draw the two panels into `path` (.svg or .png).
 pub fn draw(path: &Path, series: &[Series], args: &CoverageArgs) -> Result<()> {
-    font()?;
-    let shown = path.display().to_string();
-    let fail = |e: String| Error::io(&shown, std::io::Error::other(e));
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("svg") => {
-            let root = SVGBackend::new(path, SIZE).into_drawing_area();
-            render(&root, series, args).map_err(|e| fail(e.to_string()))?;
-            root.present().map_err(|e| fail(e.to_string()))
-        }
-        _ => {
-            let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-            render(&root, series, args).map_err(|e| fail(e.to_string()))?;
-            root.present().map_err(|e| fail(e.to_string()))
-        }
-    }
+    crate::plot::save(&Coverage { series, args }, path, SIZE)
 }
-
-type DrawResult<DB> =
-    std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 fn render<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,

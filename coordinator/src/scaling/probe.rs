@@ -114,22 +114,7 @@ fn central_ns(dist: &Distribution, first: &Query) -> f64 {
     let mut queries = crate::bench::random_queries(&dist.plan.domain, 31, 7);
     queries.push(first.clone());
     let mut eval = dist.plan.evaluator();
-    let mut sink = 0u64;
-    let mut rounds = 0u64;
-    let start = Instant::now();
-    while start.elapsed() < Duration::from_millis(200) || rounds < 3 {
-        for q in &queries {
-            let c = eval.propagate(q);
-            if c != u64::MAX {
-                eval.drill_down();
-                sink = sink.wrapping_add(eval.actions().len() as u64);
-            }
-            sink = sink.wrapping_add(c);
-        }
-        rounds += 1;
-    }
-    std::hint::black_box(sink);
-    start.elapsed().as_nanos() as f64 / (rounds * queries.len() as u64) as f64
+    crate::bench::evaluator_ns(&mut eval, &queries, Duration::from_millis(200))
 }
 
 /// A small deterministic generator (splitmix64), so the walk does not depend on `rand`'s

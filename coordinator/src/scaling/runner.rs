@@ -24,7 +24,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use uplan_agent::wire::{self, Body, Peer};
-use uplan_compiler::distribute::{Part, PartEvaluator};
+use uplan_compiler::distribute::{tables_up, Part, PartEvaluator};
 use uplan_compiler::query::Query;
 
 /// What every configuration shares.
@@ -653,8 +653,6 @@ pub fn dpop_bound(
         .iter()
         .position(|p| p.parent.is_none())
         .ok_or("no root part")?;
-    let mut order = Vec::new();
-    post_order(parts, root, &mut order);
     let mut evals: Vec<PartEvaluator> = parts.iter().map(PartEvaluator::new).collect();
     let mut bounds = Vec::new();
     let mut all = HashMap::new();
@@ -679,16 +677,7 @@ pub fn dpop_bound(
             g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
         )
         .map_err(|e| format!("world.jsonl tick {tick}: {e}"))?;
-        let mut tables: Vec<Vec<u64>> = vec![Vec::new(); parts.len()];
-        for &p in &order {
-            let kids: Vec<(usize, &[u64])> = parts[p]
-                .children
-                .iter()
-                .map(|&c| (c, tables[c].as_slice()))
-                .collect();
-            let t = evals[p].table(&q.state, &q.goal, &kids);
-            tables[p] = t;
-        }
+        let tables = tables_up(parts, root, &mut evals, &q);
         let mut bytes = 0;
         for (p, t) in tables.into_iter().enumerate() {
             if parts[p].parent.is_some() {
@@ -700,13 +689,6 @@ pub fn dpop_bound(
         bounds.push(bytes);
     }
     Ok((bounds, all))
-}
-
-fn post_order(parts: &[Part], p: usize, out: &mut Vec<usize>) {
-    for &c in &parts[p].children {
-        post_order(parts, c, out);
-    }
-    out.push(p);
 }
 
 /// The progress line of a finished configuration.
