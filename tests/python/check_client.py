@@ -28,7 +28,13 @@ def until(run, what, pred):
     raise AssertionError(f"{what}: not within {MAX_TICKS} ticks")
 
 
+def holds(r):
+    """Does the record's state satisfy its goal? Worked out here, not read from the run."""
+    return all(r["state"][v] == c for v, c in r["goal"].items())
+
+
 def check_record(r):
+    assert r["goal_holds"] == holds(r), r
     # A coordinated tick's joint plan costs what the centralized evaluation says.
     if r["coordinated"]:
         assert r["cost"] == r["centralized_cost"], r
@@ -62,7 +68,7 @@ def main(endpoint):
         t = run.set_goal(goal)
         at = until(run, "the goal's tick", lambda r: r["tick"] >= t)
         assert at["tick"] == t and at["goal"] == goal and at["goal_set_by_client"], at
-        reached = until(run, "the new goal reached", lambda r: r["goal_holds"])
+        reached = until(run, "the new goal reached", holds)
         assert reached["goal"] == goal
         found["goal_from_tick"], found["goal_reached_at"] = t, reached["tick"]
 
@@ -72,8 +78,8 @@ def main(endpoint):
         at = until(run, "the observation's tick", lambda r: r["tick"] >= t2)
         assert at["tick"] == t2, at
         assert at["state"]["sent-r1"] == "f" and at["observed"] == {"sent-r1": "f"}, at
-        assert not at["goal_holds"], at
-        again = until(run, "the goal reached again", lambda r: r["goal_holds"])
+        assert not holds(at), at
+        again = until(run, "the goal reached again", holds)
         found["observed_at"], found["reached_again_at"] = t2, again["tick"]
 
         # Bad requests: a clear error, nothing applied.

@@ -576,18 +576,27 @@ fn latency_fits(s: &Scaling) -> String {
     t
 }
 
-/// What a failure says bounds its series.
-fn bound_of(status: &str, why: &str) -> &'static str {
+/// What a failure says bounds its series: a name, and what it means.
+fn bound_of(status: &str, why: &str) -> (&'static str, &'static str) {
     match status {
-        "compile-timeout" => "compile time",
-        "compile-memory" => "compile memory",
-        "compile-error" if why.contains("entry points") => {
-            "table size: a part would need more than 65535 entries (its table to its parent)"
-        }
-        "compile-error" => "the compiler refused it",
-        _ if why.contains("join") => "Zenoh sessions: agents could not join the router",
-        _ if why.contains("did not end") => "time: the run overstayed",
-        _ => "the run failed",
+        "compile-timeout" => ("compile time", ""),
+        "compile-memory" => ("compile memory", ""),
+        "compile-error" if why.contains("entry points") => (
+            "table size",
+            "a part would need more than 65535 entries (its table to its parent)",
+        ),
+        "compile-error" => ("the compiler refused it", ""),
+        _ if why.contains("join") => ("Zenoh sessions", "agents could not join the router"),
+        _ if why.contains("did not end") => ("time", "the run overstayed"),
+        _ => ("the run failed", ""),
+    }
+}
+
+/// A bound as the limits table shows it: its name, and what it means when that says more.
+fn bound_text(status: &str, why: &str) -> String {
+    match bound_of(status, why) {
+        (name, "") => name.to_string(),
+        (name, meaning) => format!("{name}: {meaning}"),
     }
 }
 
@@ -604,8 +613,14 @@ fn limits_text(s: &Scaling) -> String {
     for l in &s.limits {
         let show = |k: Option<usize>| k.map_or("-".into(), |k| k.to_string());
         let (fail, bound) = match &l.first_failure {
-            Some((k, status, why)) => (format!("K = {k}: {status} ({why})"), bound_of(status, why)),
-            None => (format!("none up to K = {}", l.largest_tried), "not reached"),
+            Some((k, status, why)) => (
+                format!("K = {k}: {status} ({why})"),
+                bound_text(status, why),
+            ),
+            None => (
+                format!("none up to K = {}", l.largest_tried),
+                "not reached".to_string(),
+            ),
         };
         let best = s.runs.iter().find(|r| {
             r.config.coupling == l.coupling
@@ -652,8 +667,7 @@ fn limits_summary(s: &Scaling) -> String {
         let Some((k, status, why)) = &l.first_failure else {
             continue;
         };
-        let bound = bound_of(status, why);
-        let bound = bound.split(':').next().unwrap_or(bound).to_string();
+        let bound = bound_of(status, why).0.to_string();
         let at = format!("{} n = {} at K = {k}", l.coupling, l.levels);
         match met.iter_mut().find(|(b, _)| *b == bound) {
             Some((_, v)) => v.push(at),
