@@ -16,13 +16,12 @@
 //!   cached per dtree node under the context's values;
 //! * **node merging** — every node goes through the [`DnnfBuilder`]'s unique table.
 //!
-//! Two refinements do not change the result. An instance β that falsifies some clause
-//! below N would compile to False, so the instance enumeration assigns the separator one
-//! variable at a time and abandons a prefix as soon as a clause below N has every literal
-//! false; and a False left child skips the right one. Which clauses can become false when
-//! the k-th separator variable is assigned is known before compiling: those below N whose
-//! variables all lie in N's context and the separator's first k + 1 variables (α assigns
-//! nothing else below N), and that mention the k-th. Each is checked there and only there.
+//! Two refinements do not change the result. The instance enumeration assigns the
+//! separator one variable at a time and runs unit propagation over the clauses below N
+//! after each ([`crate::propagate`]); a prefix whose consequences falsify one of them is
+//! abandoned, and values that propagation has already ruled out are never tried. Such
+//! instances would have compiled to False and been dropped. And a False left child skips
+//! the right one.
 //!
 //! **Leaf omission** (paper, end of *Evaluating DNNF*): literals that the evaluator always
 //! prices at zero — an action that is *not* taken, and any state at an intermediate level
@@ -33,6 +32,7 @@
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions, DtreeWidth};
 use crate::encode::{Encoding, Lit, VarKind, FALSE};
+use crate::propagate::Units;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rustc_hash::FxHashMap as HashMap;
@@ -238,10 +238,6 @@ pub(crate) struct Conditioner<'a> {
     keep_zero_leaves: bool,
     /// α: the value of every variable conditioned on so far, or [`UNASSIGNED`].
     alpha: Vec<u16>,
-    /// For every internal dtree node N and every position k of its separator, the clauses
-    /// below N that assigning the k-th separator variable can falsify (see the module
-    /// docs); empty for leaves.
-    checks: Vec<Vec<Box<[u32]>>>,
     pub(crate) builders: Vec<DnnfBuilder>,
     pub(crate) cache: Vec<ContextCache>,
     /// When set, the distinct context values each leaf was compiled under (leaves are not
@@ -258,6 +254,8 @@ pub(crate) struct Conditioner<'a> {
     key: Vec<u16>,
     /// Scratch for a leaf's surviving literals.
     leaf_kids: Vec<NodeId>,
+    /// Live domains, narrowed by unit propagation ([`crate::propagate`]).
+    units: Units<'a>,
 }
 
 impl<'a> Conditioner<'a> {
@@ -275,13 +273,11 @@ impl<'a> Conditioner<'a> {
         part_top: Vec<Option<u32>>,
         parts: usize,
     ) -> Self {
-        let checks = falsifiable_clauses(enc, dtree);
         Conditioner {
             enc,
             dtree,
             keep_zero_leaves,
             alpha: vec![UNASSIGNED; enc.num_vars()],
-            checks,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
             cache: dtree
                 .nodes
@@ -295,7 +291,15 @@ impl<'a> Conditioner<'a> {
             overflow: false,
             key: Vec::new(),
             leaf_kids: Vec::new(),
+            units: Units::new(enc, dtree),
         }
+    }
+
+    /// The same conditioner without unit propagation: the paper's plain enumeration.
+    #[cfg(test)]
+    fn without_propagation(mut self) -> Self {
+        self.units.disable();
+        self
     }
 
     fn part(&self, n: DtreeId) -> usize {
@@ -407,24 +411,22 @@ impl<'a> Conditioner<'a> {
         }
         let x = sep[k];
         for value in 0..self.enc.domain_sizes[x as usize] {
+            // A value that propagation has ruled out, or whose consequences falsify a
+            // clause below N, cannot extend to a model there (module docs).
+            if !self.units.allows(x, value) {
+                continue;
+            }
             self.alpha[x as usize] = value;
-            if !self.falsifies(n, k) {
+            let mark = self.units.mark();
+            if self.units.assign(x, value, &self.dtree.nodes[n].leaves) {
                 let l = self.lit(part, Lit { var: x, value });
                 lits.push(l);
                 self.instances(n, k + 1, left, right, lits, disjuncts);
                 lits.pop();
             }
+            self.units.undo(mark);
         }
         self.alpha[x as usize] = UNASSIGNED;
-    }
-
-    /// Does α falsify a clause below `n` now that its `k`-th separator variable is set?
-    fn falsifies(&self, n: DtreeId, k: usize) -> bool {
-        self.checks[n][k].iter().any(|&c| {
-            self.enc.clauses[c as usize]
-                .iter()
-                .all(|l| self.alpha[l.var as usize] != l.value)
-        })
     }
 
     /// `dnnf(disj, α)`.
@@ -447,45 +449,6 @@ impl<'a> Conditioner<'a> {
         self.leaf_kids = kids;
         r
     }
-}
-
-/// For every internal node N and separator position k: the clauses below N whose
-/// variables all lie in N's context and N's separator up to k, the k-th among them. α
-/// assigns no other variable below N, so these, and only these, are fully assigned once
-/// the k-th separator variable is; each clause below N falls to at most one k.
-fn falsifiable_clauses(enc: &Encoding, dtree: &Dtree) -> Vec<Vec<Box<[u32]>>> {
-    const FREE: u32 = u32::MAX;
-    // rank[x]: 0 for N's context, k + 1 for its k-th separator variable, FREE otherwise.
-    let mut rank = vec![FREE; enc.num_vars()];
-    dtree
-        .nodes
-        .iter()
-        .map(|node| {
-            if matches!(node.kind, DtreeKind::Leaf { .. }) {
-                return Vec::new();
-            }
-            for &x in &node.context {
-                rank[x as usize] = 0;
-            }
-            for (k, &x) in node.separator.iter().enumerate() {
-                rank[x as usize] = k as u32 + 1;
-            }
-            let mut at: Vec<Vec<u32>> = vec![Vec::new(); node.separator.len()];
-            for &c in &dtree.leaf_order[node.leaves.start as usize..node.leaves.end as usize] {
-                let latest = enc.clauses[c as usize]
-                    .iter()
-                    .map(|l| rank[l.var as usize])
-                    .max();
-                if let Some(r) = latest.filter(|&r| r != FREE && r > 0) {
-                    at[r as usize - 1].push(c);
-                }
-            }
-            for &x in node.context.iter().chain(&node.separator) {
-                rank[x as usize] = FREE;
-            }
-            at.into_iter().map(Vec::into_boxed_slice).collect()
-        })
-        .collect()
 }
 
 /// The cache of one dtree node: `dnnf(N, α)` by the values α gives N's context. When the
@@ -561,6 +524,62 @@ impl ContextCache {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::domain::Semantics;
+    use crate::encode::encode;
+    use crate::parse::parse_domain;
+    use crate::query::{CostModel, Query};
+    use rand::Rng;
+
+    #[test]
+    fn unit_propagation_changes_nothing_but_the_work() {
+        let domains = [
+            ("paper.dom", include_str!("../../domains/paper.dom"), 3),
+            ("robot.dom", include_str!("../../domains/robot.dom"), 3),
+            ("coffee.dom", include_str!("../../domains/coffee.dom"), 2),
+            ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
+            ("rovers.dom", include_str!("../../domains/rovers.dom"), 2),
+        ];
+        let mut rng = StdRng::seed_from_u64(7);
+        for (name, text, levels) in domains {
+            let domain = parse_domain(name, text).unwrap();
+            for semantics in [Semantics::Forall, Semantics::Sequential] {
+                let enc = encode(&domain, levels, semantics);
+                let dtree = Dtree::build(&enc, &DtreeOptions::default(), &mut rng);
+                let compiled = |propagate: bool| {
+                    let mut c = Conditioner::new(&enc, &dtree, false);
+                    if !propagate {
+                        c = c.without_propagation();
+                    }
+                    let root = c.node(dtree.root);
+                    let cache: usize = c.cache.iter().map(|m| m.len()).sum();
+                    (c.builders.pop().unwrap().finish(root), cache)
+                };
+                let ((with, cache_with), (plain, cache_plain)) = (compiled(true), compiled(false));
+                assert_eq!(with.node_count(), plain.node_count(), "{name}");
+                assert_eq!(with.edge_count(), plain.edge_count(), "{name}");
+                assert!(cache_with <= cache_plain, "{name}: propagation adds work");
+                // And the same costs: the same function of every query.
+                let costs: Vec<u64> = domain.operators.iter().map(|o| o.cost).collect();
+                let model = CostModel::new(&domain, levels).unwrap();
+                let mut a = crate::eval::Evaluator::new(&with, &enc, &costs, model);
+                let mut b = crate::eval::Evaluator::new(&plain, &enc, &costs, model);
+                for _ in 0..200 {
+                    let value = |rng: &mut StdRng, v: usize| {
+                        rng.gen_range(0..domain.variables[v].values.len()) as u16
+                    };
+                    let q = Query {
+                        state: (0..domain.variables.len())
+                            .map(|v| value(&mut rng, v))
+                            .collect(),
+                        goal: (0..domain.variables.len())
+                            .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
+                            .collect(),
+                    };
+                    assert_eq!(a.propagate(&q), b.propagate(&q), "{name}");
+                }
+            }
+        }
+    }
 
     /// Every assignment of `context` over `sizes`, as α vectors.
     fn assignments(sizes: &[u16], context: &[u32]) -> Vec<Vec<u16>> {

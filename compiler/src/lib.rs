@@ -15,6 +15,7 @@
 //! | hypergraph min-cut | [`partition`] | *CNF to DNNF*: partitioning |
 //! | partition tree | [`dtree`] | *CNF to DNNF*: the equation tree and `N.Sep` |
 //! | conditioning | [`compile`] | *CNF to DNNF*: the `dnnf(N, α)` equations |
+//! | unit propagation | `propagate` | — (c2d's unit resolution, to prune instances) |
 //! | the DAG | [`dnnf`] | Definition 2 |
 //! | evaluation | [`eval`] | *Evaluating DNNF* |
 //! | the product | [`universal`] | Definition 1 |
@@ -47,6 +48,7 @@ pub mod export;
 pub mod parse;
 pub mod partition;
 pub mod planfile;
+mod propagate;
 pub mod query;
 pub mod sas;
 pub mod search;
