@@ -246,11 +246,12 @@ fn simulate(task: &SasTask, ops: &[String]) -> Result<u64, String> {
 }
 
 /// The small PDDL tasks: (domain, problem, how many levels beyond the optimal length to try).
-const TASKS: [(&str, &str, u32); 4] = [
+const TASKS: [(&str, &str, u32); 5] = [
     ("blocksworld-domain.pddl", "blocksworld-3.pddl", 1),
     ("blocksworld-domain.pddl", "blocksworld-4.pddl", 0),
     ("gripper-domain.pddl", "gripper-2.pddl", 1),
     ("gripper-domain.pddl", "gripper-3.pddl", 0),
+    ("gripper-domain.pddl", "gripper-3-all.pddl", 0),
 ];
 
 #[test]
