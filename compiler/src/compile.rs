@@ -131,31 +131,10 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
     };
     // Candidates are independent: compile them on every core, then keep the smallest
     // (nodes + edges; the earliest on ties, so the result does not depend on threads).
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(candidates.len());
-    let mut results: Vec<(usize, Dnnf, usize, usize)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|t| {
-                let (trees, candidates) = (&trees, &candidates);
-                scope.spawn(move || {
-                    candidates
-                        .iter()
-                        .skip(t)
-                        .step_by(threads)
-                        .map(|&i| {
-                            let (dnnf, cache, made) =
-                                compile_dtree(enc, &trees[i], opts.keep_zero_leaves);
-                            (i, dnnf, cache, made)
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("compile thread"))
-            .collect()
+    let mut results: Vec<(usize, Dnnf, usize, usize)> = on_every_core(candidates.len(), |j| {
+        let i = candidates[j];
+        let (dnnf, cache, made) = compile_dtree(enc, &trees[i], opts.keep_zero_leaves);
+        (i, dnnf, cache, made)
     });
     for (i, d, cache, _) in &results {
         tracing::debug!(
@@ -194,6 +173,34 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
         "compiled a universal(n) plan"
     );
     Compiled { dnnf, dtree, stats }
+}
+
+/// `f(0), .., f(count - 1)`, spread over the available cores (each thread takes every
+/// threads-th index), returned in index order.
+pub(crate) fn on_every_core<T: Send>(count: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(count)
+        .max(1);
+    let f = &f;
+    let mut out: Vec<(usize, T)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                scope.spawn(move || {
+                    (t..count)
+                        .step_by(threads)
+                        .map(|i| (i, f(i)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("compile thread"))
+            .collect()
+    });
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, t)| t).collect()
 }
 
 /// Compile one dtree. Returns the DNNF, the number of cache entries and of nodes made.

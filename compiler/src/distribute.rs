@@ -28,7 +28,7 @@
 //! exactly those of evaluating the whole DNNF, since every entry literal costs exactly
 //! what the node it replaces would have.
 
-use crate::compile::{CompileOptions, Conditioner};
+use crate::compile::{on_every_core, CompileOptions, Conditioner};
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::domain::{AgentId, Domain, OpId, Semantics};
 use crate::dtree::{Dtree, DtreeKind, DtreeOptions};
@@ -237,13 +237,19 @@ impl Distribution {
             groups: Some(groups.clone()),
             ..opts.dtree.clone()
         };
-        // Keep the smallest of several agent-aligned dtrees, as the monolithic compiler does.
+        // Keep the smallest of several agent-aligned dtrees, as the monolithic compiler
+        // does: built in sequence (one random stream), compiled on every core, the
+        // earliest of equal sizes kept.
         let mut rng = StdRng::seed_from_u64(opts.seed);
+        let trees: Vec<Dtree> = (0..opts.tries.max(1))
+            .map(|_| Dtree::build(&enc, &dtree_opts, &mut rng))
+            .collect();
+        let compiled = on_every_core(trees.len(), |i| {
+            compile_parts(&domain, &enc, &trees[i], &groups, opts.keep_zero_leaves)
+        });
         let mut best: Option<(usize, Dtree, Vec<Part>, Dnnf)> = None;
-        for _ in 0..opts.tries.max(1) {
-            let dtree = Dtree::build(&enc, &dtree_opts, &mut rng);
-            let (parts, whole) =
-                compile_parts(&domain, &enc, &dtree, &groups, opts.keep_zero_leaves)?;
+        for (dtree, result) in trees.into_iter().zip(compiled) {
+            let (parts, whole) = result?;
             let size: usize = parts
                 .iter()
                 .map(|p| p.dnnf.node_count() + p.dnnf.edge_count())
