@@ -20,8 +20,11 @@
 //! separator one variable at a time and runs unit propagation over the clauses below N
 //! after each ([`crate::propagate`]); a prefix whose consequences falsify one of them is
 //! abandoned, and values that propagation has already ruled out are never tried. Such
-//! instances would have compiled to False and been dropped. And a False left child skips
-//! the right one.
+//! instances would have compiled to False and been dropped. Long clauses do not
+//! propagate; each is checked once, at the separator position that assigns the last of
+//! its variables (known before compiling: those below N whose variables all lie in N's
+//! context and the separator's first k + 1, and that mention the k-th). And a False left
+//! child skips the right one.
 //!
 //! **Leaf omission** (paper, end of *Evaluating DNNF*): literals that the evaluator always
 //! prices at zero — an action that is *not* taken, and any state at an intermediate level
@@ -32,7 +35,7 @@
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions, DtreeWidth};
 use crate::encode::{Encoding, Lit, VarKind, FALSE};
-use crate::propagate::Units;
+use crate::propagate::{Units, LONG_CLAUSE};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rustc_hash::FxHashMap as HashMap;
@@ -245,6 +248,10 @@ pub(crate) struct Conditioner<'a> {
     keep_zero_leaves: bool,
     /// α: the value of every variable conditioned on so far, or [`UNASSIGNED`].
     alpha: Vec<u16>,
+    /// For every internal dtree node N and every position k of its separator, the long
+    /// clauses below N that assigning the k-th separator variable can falsify (see the
+    /// module docs); empty for leaves.
+    checks: Vec<Vec<Box<[u32]>>>,
     pub(crate) builders: Vec<DnnfBuilder>,
     pub(crate) cache: Vec<ContextCache>,
     /// When set, the distinct context values each leaf was compiled under (leaves are not
@@ -280,11 +287,13 @@ impl<'a> Conditioner<'a> {
         part_top: Vec<Option<u32>>,
         parts: usize,
     ) -> Self {
+        let checks = falsifiable_clauses(enc, dtree);
         Conditioner {
             enc,
             dtree,
             keep_zero_leaves,
             alpha: vec![UNASSIGNED; enc.num_vars()],
+            checks,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
             cache: dtree
                 .nodes
@@ -424,6 +433,9 @@ impl<'a> Conditioner<'a> {
                 continue;
             }
             self.alpha[x as usize] = value;
+            if self.falsifies(n, k) {
+                continue;
+            }
             let mark = self.units.mark();
             if self.units.assign(x, value, &self.dtree.nodes[n].leaves) {
                 let l = self.lit(part, Lit { var: x, value });
@@ -434,6 +446,15 @@ impl<'a> Conditioner<'a> {
             self.units.undo(mark);
         }
         self.alpha[x as usize] = UNASSIGNED;
+    }
+
+    /// Does α falsify a clause below `n` now that its `k`-th separator variable is set?
+    fn falsifies(&self, n: DtreeId, k: usize) -> bool {
+        self.checks[n][k].iter().any(|&c| {
+            self.enc.clauses[c as usize]
+                .iter()
+                .all(|l| self.alpha[l.var as usize] != l.value)
+        })
     }
 
     /// `dnnf(disj, α)`.
@@ -456,6 +477,49 @@ impl<'a> Conditioner<'a> {
         self.leaf_kids = kids;
         r
     }
+}
+
+/// For every internal node N and separator position k: the long clauses (more than
+/// [`LONG_CLAUSE`] literals, which do not propagate) below N whose variables all lie in
+/// N's context and N's separator up to k, the k-th among them. α assigns no other
+/// variable below N, so these, and only these, are fully assigned once the k-th separator
+/// variable is; each clause below N falls to at most one k.
+fn falsifiable_clauses(enc: &Encoding, dtree: &Dtree) -> Vec<Vec<Box<[u32]>>> {
+    const FREE: u32 = u32::MAX;
+    // rank[x]: 0 for N's context, k + 1 for its k-th separator variable, FREE otherwise.
+    let mut rank = vec![FREE; enc.num_vars()];
+    dtree
+        .nodes
+        .iter()
+        .map(|node| {
+            if matches!(node.kind, DtreeKind::Leaf { .. }) {
+                return Vec::new();
+            }
+            for &x in &node.context {
+                rank[x as usize] = 0;
+            }
+            for (k, &x) in node.separator.iter().enumerate() {
+                rank[x as usize] = k as u32 + 1;
+            }
+            let mut at: Vec<Vec<u32>> = vec![Vec::new(); node.separator.len()];
+            for &c in &dtree.leaf_order[node.leaves.start as usize..node.leaves.end as usize] {
+                if enc.clauses[c as usize].len() <= LONG_CLAUSE {
+                    continue;
+                }
+                let latest = enc.clauses[c as usize]
+                    .iter()
+                    .map(|l| rank[l.var as usize])
+                    .max();
+                if let Some(r) = latest.filter(|&r| r != FREE && r > 0) {
+                    at[r as usize - 1].push(c);
+                }
+            }
+            for &x in node.context.iter().chain(&node.separator) {
+                rank[x as usize] = FREE;
+            }
+            at.into_iter().map(Vec::into_boxed_slice).collect()
+        })
+        .collect()
 }
 
 /// The cache of one dtree node: `dnnf(N, α)` by the values α gives N's context. When the

@@ -22,17 +22,34 @@
 //! it mentions. So the domains that reach a node are a function of its context values,
 //! like the node's cached result.
 //!
-//! Domains are bit masks, so propagation is off when a variable has more than 64 values.
+//! Only clauses of at most [`LONG_CLAUSE`] literals propagate; the conditioner checks
+//! longer ones once the enumeration has assigned all their variables.
+//!
+//! Domains are bit masks. A variable of 64 values or more, which no mask holds, is only
+//! ever free or set: its clauses still propagate to the others and are still found
+//! falsified, but nothing narrows it.
 
 use crate::dtree::Dtree;
 use crate::encode::Encoding;
 use std::ops::Range;
 
+/// Clauses longer than this do not propagate: rescanning one whenever one of its
+/// variables narrows costs its length, and such clauses (the frame axioms of a variable
+/// with many values and writers) seldom become unit. The conditioner only checks them
+/// once they are fully assigned. (3blocks n = 4: its frame clauses are 9–16 literals long
+/// and must propagate; a 70-value variable's are ~140 long and made compiling 15x
+/// slower.)
+pub(crate) const LONG_CLAUSE: usize = 16;
+
+/// Marks the domain of a variable too wide for a mask (64 values or more).
+const WIDE: u64 = 1 << 63;
+
 /// The live domains of every CNF variable, with an undo trail.
 pub(crate) struct Units<'a> {
     enc: &'a Encoding,
     enabled: bool,
-    /// Allowed values of every variable, one bit per value.
+    /// Allowed values of every variable, one bit per value; for a variable of 64 values or
+    /// more, [`WIDE`] plus the value it is set to plus one, or plus 0 while it is free.
     domain: Vec<u64>,
     /// The clauses that mention each variable.
     occurs: Vec<Box<[u32]>>,
@@ -45,14 +62,16 @@ pub(crate) struct Units<'a> {
 
 impl<'a> Units<'a> {
     pub(crate) fn new(enc: &'a Encoding, dtree: &Dtree) -> Self {
-        let enabled = enc.domain_sizes.iter().all(|&d| d <= 64);
         let domain = enc
             .domain_sizes
             .iter()
-            .map(|&d| if d >= 64 { u64::MAX } else { (1u64 << d) - 1 })
+            .map(|&d| if d >= 64 { WIDE } else { (1u64 << d) - 1 })
             .collect();
         let mut occurs: Vec<Vec<u32>> = vec![Vec::new(); enc.num_vars()];
         for (c, clause) in enc.clauses.iter().enumerate() {
+            if clause.len() > LONG_CLAUSE {
+                continue;
+            }
             let mut last = None;
             for l in clause {
                 // Literals are sorted, so one variable's literals are adjacent.
@@ -68,7 +87,7 @@ impl<'a> Units<'a> {
         }
         Units {
             enc,
-            enabled,
+            enabled: true,
             domain,
             occurs: occurs.into_iter().map(Vec::into_boxed_slice).collect(),
             position,
@@ -85,7 +104,20 @@ impl<'a> Units<'a> {
 
     /// May `x` still take `value`?
     pub(crate) fn allows(&self, x: u32, value: u16) -> bool {
-        !self.enabled || self.domain[x as usize] & (1 << value) != 0
+        self.holds(x, value)
+    }
+
+    fn holds(&self, x: u32, value: u16) -> bool {
+        let d = self.domain[x as usize];
+        if d & WIDE == 0 {
+            d & (1 << value) != 0
+        } else {
+            d == WIDE || d == WIDE + value as u64 + 1
+        }
+    }
+
+    fn is_wide(&self, x: u32) -> bool {
+        self.domain[x as usize] & WIDE != 0
     }
 
     /// A point to [`Self::undo`] to.
@@ -106,7 +138,12 @@ impl<'a> Units<'a> {
         if !self.enabled {
             return true;
         }
-        self.narrow(x, 1 << value);
+        let to = if self.is_wide(x) {
+            WIDE + value as u64 + 1
+        } else {
+            1 << value
+        };
+        self.narrow(x, to);
         while let Some(v) = self.queue.pop() {
             for i in 0..self.occurs[v as usize].len() {
                 let c = self.occurs[v as usize][i];
@@ -118,6 +155,7 @@ impl<'a> Units<'a> {
                         self.queue.clear();
                         return false;
                     }
+                    Survivors::One(y, _) if self.is_wide(y) => {}
                     Survivors::One(y, mask) => {
                         let narrowed = self.domain[y as usize] & mask;
                         if narrowed != self.domain[y as usize] {
@@ -142,7 +180,7 @@ impl<'a> Units<'a> {
         let mut var = u32::MAX;
         let mut mask = 0u64;
         for l in &self.enc.clauses[c as usize] {
-            if self.domain[l.var as usize] & (1 << l.value) == 0 {
+            if !self.holds(l.var, l.value) {
                 continue;
             }
             if var != l.var {
@@ -151,7 +189,8 @@ impl<'a> Units<'a> {
                 }
                 var = l.var;
             }
-            mask |= 1 << l.value;
+            // (A wide variable's values may not fit; its mask is never used.)
+            mask |= 1u64.checked_shl(l.value as u32).unwrap_or(0);
         }
         if var == u32::MAX {
             Survivors::None
@@ -165,4 +204,52 @@ enum Survivors {
     None,
     One(u32, u64),
     Many,
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::parse::parse_domain;
+    use crate::query::{Answer, Query};
+    use crate::universal::UniversalPlan;
+
+    /// A variable with more values than a mask holds is never narrowed, but its clauses
+    /// still prune: the plan compiles at once and is the search baseline's.
+    #[test]
+    fn a_variable_of_more_than_64_values_still_prunes() {
+        let values: Vec<String> = (0..70).map(|i| format!("p{i}")).collect();
+        let mut text = format!(
+            "(make-var :name at :values ({}))\n(make-var :name lamp :values (off on))\n",
+            values.join(" ")
+        );
+        for i in 0..69 {
+            text += &format!(
+                "(make-op :name step{i} :prec (at=p{i} lamp=on) :post (at=p{}))\n",
+                i + 1
+            );
+        }
+        text += "(make-op :name switch :prec (lamp=off) :post (lamp=on) :cost 2)\n";
+        let domain = parse_domain("wide.dom", &text).unwrap();
+        let plan =
+            UniversalPlan::compile(domain, 3, Default::default(), &Default::default()).unwrap();
+        let search = plan.search();
+        let mut eval = plan.evaluator();
+        for (state, goal) in [
+            ("at=p3,lamp=off", "at=p5"),
+            ("at=p3,lamp=on", "at=p6"),
+            ("at=p3,lamp=off", "at=p6"),
+            ("at=p68,lamp=on", "at=p69"),
+            ("at=p0,lamp=on", "at=p0,lamp=off"),
+        ] {
+            let q = Query::parse(&plan.domain, state, goal).unwrap();
+            let cost = |a: Answer| match a {
+                Answer::Plan(p) => Some(p.combined),
+                Answer::Unreachable => None,
+            };
+            let want = cost(search.answer(&q));
+            assert_eq!(cost(eval.evaluate(&q)), want, "{state} -> {goal}");
+        }
+        // And the middle one needs four steps: not within three levels.
+        let q = Query::parse(&plan.domain, "at=p3,lamp=off", "at=p6").unwrap();
+        assert_eq!(eval.evaluate(&q), Answer::Unreachable);
+    }
 }
