@@ -104,10 +104,6 @@ impl<'a> Units<'a> {
 
     /// May `x` still take `value`?
     pub(crate) fn allows(&self, x: u32, value: u16) -> bool {
-        self.holds(x, value)
-    }
-
-    fn holds(&self, x: u32, value: u16) -> bool {
         let d = self.domain[x as usize];
         if d & WIDE == 0 {
             d & (1 << value) != 0
@@ -180,7 +176,7 @@ impl<'a> Units<'a> {
         let mut var = u32::MAX;
         let mut mask = 0u64;
         for l in &self.enc.clauses[c as usize] {
-            if !self.holds(l.var, l.value) {
+            if !self.allows(l.var, l.value) {
                 continue;
             }
             if var != l.var {
@@ -213,9 +209,10 @@ mod tests {
     use crate::universal::UniversalPlan;
 
     /// A variable with more values than a mask holds is never narrowed, but its clauses
-    /// still prune: the plan compiles at once and is the search baseline's.
+    /// still prune (without that this compile runs out of memory), and the plan is the
+    /// search baseline's.
     #[test]
-    fn a_variable_of_more_than_64_values_still_prunes() {
+    fn a_variable_of_more_than_64_values_compiles_and_agrees_with_search() {
         let values: Vec<String> = (0..70).map(|i| format!("p{i}")).collect();
         let mut text = format!(
             "(make-var :name at :values ({}))\n(make-var :name lamp :values (off on))\n",

@@ -395,8 +395,13 @@ fn claims(s: &Scaling) -> String {
             Some(m) => {
                 let cpu = m.agent_cpu_us_per_tick.unwrap_or(0.0)
                     + m.launch_cpu_us_per_tick.unwrap_or(0.0);
+                let table = r
+                    .sizes
+                    .as_ref()
+                    .and_then(|z| z.edge_entries.iter().max().copied())
+                    .unwrap_or(0);
                 over_p50.push(format!(
-                    "{} K = {} n = {} ({:.1} ms of CPU per tick)",
+                    "{} K = {} n = {} ({:.1} ms of CPU per tick, tables up to {table} entries)",
                     r.config.coupling,
                     r.config.agents,
                     r.config.levels,
@@ -430,11 +435,12 @@ fn claims(s: &Scaling) -> String {
                 String::new()
             } else {
                 format!(
-                    " The median is over the bound in: {}, each with the CPU time that \
+                    " The median is over the bound in: {}. Each comes with the CPU time that \
                      the agents and the launch used per tick together, to set against the \
-                     bound's wall time on {} cores: K = 16 processes, or tables of tens of \
-                     thousands of entries (star, n ≥ 3), load the host more than one message \
-                     per level does.",
+                     bound's wall time on {} cores, and with the largest table on a tree edge: \
+                     where K processes outnumber the cores, or a table has thousands of \
+                     entries to evaluate, encode and decode, the host's CPU, not the network, \
+                     sets the latency.",
                     over_p50.join("; "),
                     s.cores
                 )
