@@ -49,7 +49,7 @@
 //! the child's last table stands in for it.
 //!
 //! **Robustness.** Every message is a CBOR [`wire::Envelope`] with the protocol version,
-//! run id, plan fingerprint, tick and sender. Anything malformed, foreign (another run or
+//! a tag of the run id and the plan fingerprint ([`wire::Tag`]), the tick and the sender. Anything malformed, foreign (another run or
 //! plan, an unexpected sender, a tick further ahead than the world's clock allows) or
 //! stale (an old tick, a second copy) is dropped and counted, never trusted, never a
 //! crash ([`machine`]); the first of each kind is logged. Protocol messages are published

@@ -55,8 +55,9 @@ pub enum Out {
         tick: u64,
         entry: Option<u32>,
     },
-    /// For the world; the runtime fills in the counters just before sending.
-    Decision { tick: u64, decision: Decision },
+    /// For the world; the runtime fills in the counters just before sending. Boxed: a
+    /// decision with its counters is several times the size of the other variants.
+    Decision { tick: u64, decision: Box<Decision> },
     /// The world said `Stop`.
     Exit,
 }
@@ -492,7 +493,10 @@ impl<'p> Agent<'p> {
             stale_children: cur.stale_children.clone(),
             counters: Counters::default(),
         };
-        out.push(Out::Decision { tick, decision });
+        out.push(Out::Decision {
+            tick,
+            decision: Box::new(decision),
+        });
         out
     }
 }

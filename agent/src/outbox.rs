@@ -8,7 +8,7 @@
 //! decisions.
 
 use crate::faults::inject::{Injector, Send};
-use crate::wire::Counters;
+use crate::wire::{Counters, Sent};
 use std::collections::HashMap;
 use std::sync::Arc;
 use tracing::warn;
@@ -55,6 +55,7 @@ impl Outbox {
         to: Option<usize>,
         tick: u64,
         bytes: Vec<u8>,
+        what: Sent,
         c: &mut Counters,
     ) {
         let Some(p) = self.pubs.get(key) else {
@@ -64,18 +65,17 @@ impl Outbox {
         let sends = match (&mut self.inject, to) {
             (Some(inj), Some(to)) => inj.outgoing(to, tick, bytes, c),
             // The fault-free path: straight out.
-            _ => return put(&self.name, p, key, bytes, c).await,
+            _ => return put(&self.name, p, key, bytes, what, c).await,
         };
         if sends.iter().all(|s| s.after.is_zero()) {
             for s in sends {
-                put(&self.name, p, key, s.bytes, c).await;
+                put(&self.name, p, key, s.bytes, what, c).await;
             }
             return;
         }
         // Counted now: the message is on its way, it just takes longer.
         for s in &sends {
-            c.sent_messages += 1;
-            c.sent_bytes += s.bytes.len() as u64;
+            c.sent(what, s.bytes.len() as u64);
         }
         let (p, name, key) = (p.clone(), self.name.clone(), key.to_string());
         let start = tokio::time::Instant::now();
@@ -91,13 +91,17 @@ impl Outbox {
     }
 }
 
-async fn put(name: &str, p: &Publisher<'static>, key: &str, bytes: Vec<u8>, c: &mut Counters) {
+async fn put(
+    name: &str,
+    p: &Publisher<'static>,
+    key: &str,
+    bytes: Vec<u8>,
+    what: Sent,
+    c: &mut Counters,
+) {
     let len = bytes.len() as u64;
     match p.put(bytes).await {
-        Ok(()) => {
-            c.sent_messages += 1;
-            c.sent_bytes += len;
-        }
+        Ok(()) => c.sent(what, len),
         Err(e) => warn!("{name}: send on {key} failed: {e}"),
     }
 }

@@ -26,7 +26,7 @@ use crate::faults::Spec;
 use crate::keys;
 use crate::machine::{Agent, Channel, Out};
 use crate::outbox::Outbox;
-use crate::wire::{self, Body, Envelope, LogOnce, Peer, Reject, PROTOCOL};
+use crate::wire::{self, Body, Envelope, LogOnce, Peer, Reject, Sent, Tag, PROTOCOL};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
@@ -154,6 +154,7 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     let me = part.agent;
     let run = opts.run.clone();
     let fp = part.fingerprint.clone();
+    let tag = Tag::new(&run, &fp);
     // The spec was checked by whoever started us; a bad one is still refused here, in
     // case an agent is started by hand.
     let inject = match &opts.faults {
@@ -191,13 +192,12 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         (keys::choice(&run, me), Channel::Choice),
     ] {
         let tx = tx.clone();
-        let (run, fp) = (run.clone(), fp.clone());
         let s = session
             .declare_subscriber(key)
             .callback(move |s| {
                 // Contiguous payloads (all small ones) decode without a copy.
                 let bytes = s.payload().to_bytes();
-                let e = wire::decode(&bytes, &run, &fp);
+                let e = wire::decode(&bytes, tag);
                 let _ = tx.send(Event::Msg(ch, Box::new(e)));
             })
             .await
@@ -355,19 +355,19 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                         decision.latency_us
                     );
                     decision.counters = agent.counters;
-                    (keys::decision(&run), None, tick, Body::Decision(decision))
+                    (keys::decision(&run), None, tick, Body::Decision(*decision))
                 }
             };
+            let what = Sent::of(&body);
             let bytes = wire::encode(&Envelope {
                 protocol: PROTOCOL,
-                run: run.clone(),
-                fp: fp.clone(),
+                tag,
                 tick,
                 sender: Peer::Agent(me as u32),
                 body,
             });
             outbox
-                .send(&key, to, tick, bytes, &mut agent.counters)
+                .send(&key, to, tick, bytes, what, &mut agent.counters)
                 .await;
         }
         if stop {

@@ -1,21 +1,54 @@
 //! The wire format: every message is one CBOR [`Envelope`] (serde + ciborium).
 //!
-//! An envelope names the run, the plan's fingerprint, the tick and the sender (SPEC §5).
-//! Receivers decode with [`decode`], which never panics: bytes that are not an envelope of
-//! this protocol version, or that are larger than [`MAX_MESSAGE`], are *malformed*; an
-//! envelope of another run or another plan is *foreign*. Whether a message is *stale* (an
-//! old tick, a duplicate) depends on the receiver's state and is decided there. All three
-//! are dropped and counted ([`Counters`]), never trusted.
+//! An envelope names the run and the plan (one 64-bit [`Tag`] of both), the tick and the
+//! sender (SPEC §5). Receivers decode with [`decode`], which never panics: bytes that are
+//! not an envelope of this protocol version, or that are larger than [`MAX_MESSAGE`], are
+//! *malformed*; an envelope of another run or another plan is *foreign*. Whether a message
+//! is *stale* (an old tick, a duplicate) depends on the receiver's state and is decided
+//! there. All three are dropped and counted ([`Counters`]), never trusted.
+//!
+//! ## Encoding (protocol 3)
+//!
+//! An envelope is a CBOR array `[protocol, tag, tick, sender, body]`: `sender` is `null`
+//! for the world and the agent's index otherwise; `body` is a one-entry map from a
+//! one-letter kind to its fields (`k` tick, `t` table, `c` choice, `d` decision, `s`
+//! stop), fields named by one letter too. A table of `E` entries travels as
+//! `{"t": {"c": [E costs]}}` inside the array: 19 to 24 bytes of envelope around the
+//! costs, where protocol 2 (maps keyed by field names, the run id and the hexadecimal
+//! fingerprint in full) spent about 110. Tables are the traffic that the DPOP bound
+//! measures (docs/scaling.md), and with small tables the envelope *was* the volume.
+//!
+//! The run and the plan are one tag rather than two strings: a receiver only ever asks
+//! "is this of my run and my plan?", and both are fixed for a run's lifetime, so 64 bits
+//! of a hash of both answer it (a false match needs a 2^-64 coincidence; keeping hostile
+//! senders out is the router's job, not the tag's — docs/faults.md). The run id stays
+//! readable in every key expression.
 
 use serde::{Deserialize, Serialize};
 
 /// Bumped on any incompatible change of [`Envelope`] or [`Body`].
-pub const PROTOCOL: u32 = 2;
+pub const PROTOCOL: u32 = 3;
 
 /// Larger messages are refused before decoding: no honest message comes near it (the
 /// largest is a table of one `u64` per entry, and parts have at most 65535 entries), and it
 /// bounds what a hostile sender can make a receiver allocate.
 pub const MAX_MESSAGE: usize = 1 << 20;
+
+/// The run and the plan fingerprint a message belongs to, as one number: FNV-1a (64 bit)
+/// of `run`, a 0xff separator (no run id or hexadecimal fingerprint contains it) and
+/// `fp`. FNV is fixed by its definition, so every build — and any other implementation —
+/// computes the same tag.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Tag(pub u64);
+
+impl Tag {
+    pub fn new(run: &str, fp: &str) -> Tag {
+        const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+        const PRIME: u64 = 0x0000_0100_0000_01b3;
+        let bytes = run.bytes().chain([0xff]).chain(fp.bytes());
+        Tag(bytes.fold(OFFSET, |h, b| (h ^ b as u64).wrapping_mul(PRIME)))
+    }
+}
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -27,12 +60,12 @@ pub enum Peer {
 }
 
 /// The envelope that every message travels in.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Envelope {
     pub protocol: u32,
-    pub run: String,
-    /// The distribution's fingerprint: parts of another compile never mix.
-    pub fp: String,
+    /// The run and the distribution's fingerprint: other runs, and parts of another
+    /// compile, never mix.
+    pub tag: Tag,
     pub tick: u64,
     pub sender: Peer,
     pub body: Body,
@@ -62,6 +95,22 @@ impl Mode {
 pub struct Counters {
     pub sent_messages: u64,
     pub sent_bytes: u64,
+    /// Of those, tables (messages, bytes, and the bytes of their cost arrays alone —
+    /// what the DPOP bound counts, [`costs_len`]), choices and decisions.
+    #[serde(default)]
+    pub sent_tables: u64,
+    #[serde(default)]
+    pub sent_table_bytes: u64,
+    #[serde(default)]
+    pub sent_table_payload: u64,
+    #[serde(default)]
+    pub sent_choices: u64,
+    #[serde(default)]
+    pub sent_choice_bytes: u64,
+    #[serde(default)]
+    pub sent_decisions: u64,
+    #[serde(default)]
+    pub sent_decision_bytes: u64,
     /// Could not be decoded, too large, or inconsistent with the plan (a table of the
     /// wrong length, a value out of range).
     pub malformed: u64,
@@ -87,6 +136,13 @@ impl Counters {
     pub fn add(&mut self, o: &Counters) {
         self.sent_messages += o.sent_messages;
         self.sent_bytes += o.sent_bytes;
+        self.sent_tables += o.sent_tables;
+        self.sent_table_bytes += o.sent_table_bytes;
+        self.sent_table_payload += o.sent_table_payload;
+        self.sent_choices += o.sent_choices;
+        self.sent_choice_bytes += o.sent_choice_bytes;
+        self.sent_decisions += o.sent_decisions;
+        self.sent_decision_bytes += o.sent_decision_bytes;
         self.malformed += o.malformed;
         self.foreign += o.foreign;
         self.stale += o.stale;
@@ -97,6 +153,28 @@ impl Counters {
         self.fault_reordered += o.fault_reordered;
     }
 
+    /// One message of `bytes` went out.
+    pub fn sent(&mut self, what: Sent, bytes: u64) {
+        self.sent_messages += 1;
+        self.sent_bytes += bytes;
+        match what {
+            Sent::Table { payload } => {
+                self.sent_tables += 1;
+                self.sent_table_bytes += bytes;
+                self.sent_table_payload += payload;
+            }
+            Sent::Choice => {
+                self.sent_choices += 1;
+                self.sent_choice_bytes += bytes;
+            }
+            Sent::Decision => {
+                self.sent_decisions += 1;
+                self.sent_decision_bytes += bytes;
+            }
+            Sent::Other => {}
+        }
+    }
+
     pub fn count(&mut self, why: Reject) {
         match why {
             Reject::Malformed => self.malformed += 1,
@@ -104,6 +182,48 @@ impl Counters {
             Reject::Stale => self.stale += 1,
         }
     }
+}
+
+/// What a sent message was, for [`Counters::sent`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sent {
+    /// A table whose cost array takes `payload` bytes ([`costs_len`]).
+    Table {
+        payload: u64,
+    },
+    Choice,
+    Decision,
+    /// Ticks and stops.
+    Other,
+}
+
+impl Sent {
+    pub fn of(body: &Body) -> Sent {
+        match body {
+            Body::Table { costs } => Sent::Table {
+                payload: costs_len(costs),
+            },
+            Body::Choice { .. } => Sent::Choice,
+            Body::Decision(_) => Sent::Decision,
+            Body::Tick { .. } | Body::Stop => Sent::Other,
+        }
+    }
+}
+
+/// Bytes of an unsigned integer (or an array header of that length) in CBOR.
+pub fn cbor_uint_len(v: u64) -> u64 {
+    match v {
+        0..=23 => 1,
+        24..=0xff => 2,
+        0x100..=0xffff => 3,
+        0x1_0000..=0xffff_ffff => 5,
+        _ => 9,
+    }
+}
+
+/// Bytes of a table's cost array on the wire: its header and each cost.
+pub fn costs_len(costs: &[u64]) -> u64 {
+    cbor_uint_len(costs.len() as u64) + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>()
 }
 
 /// An agent's decision for one tick, as reported to the world.
@@ -128,22 +248,36 @@ pub struct Decision {
     pub counters: Counters,
 }
 
-/// What a message says.
+/// What a message says. On the wire each kind and field is one letter (module docs).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Body {
     /// World → all: a new tick. The state is the true one: it is what the agents observe.
+    #[serde(rename = "k")]
     Tick {
+        #[serde(rename = "d")]
         deadline_ms: u32,
+        #[serde(rename = "s")]
         state: Vec<u16>,
+        #[serde(rename = "g")]
         goal: Vec<Option<u16>>,
     },
     /// Child → parent: the min cost of each of the child's entries (u64::MAX: infinite).
-    Table { costs: Vec<u64> },
+    #[serde(rename = "t")]
+    Table {
+        #[serde(rename = "c")]
+        costs: Vec<u64>,
+    },
     /// Parent → child: the entry chosen for the child (`None`: stay idle).
-    Choice { entry: Option<u32> },
+    #[serde(rename = "c")]
+    Choice {
+        #[serde(rename = "e")]
+        entry: Option<u32>,
+    },
     /// Agent → world.
+    #[serde(rename = "d")]
     Decision(Decision),
     /// World → all: the run is over; exit.
+    #[serde(rename = "s")]
     Stop,
 }
 
@@ -207,27 +341,49 @@ impl LogOnce {
     }
 }
 
+/// The envelope as it travels: an array, not a map (module docs).
+#[derive(Serialize)]
+struct Out<'a>(u32, u64, u64, Option<u32>, &'a Body);
+
+#[derive(Deserialize)]
+struct In(u32, u64, u64, Option<u32>, Body);
+
+fn sender(p: Peer) -> Option<u32> {
+    match p {
+        Peer::World => None,
+        Peer::Agent(a) => Some(a),
+    }
+}
+
 /// Encode an envelope.
 pub fn encode(e: &Envelope) -> Vec<u8> {
     let mut out = Vec::with_capacity(64);
-    ciborium::into_writer(e, &mut out).expect("in-memory CBOR of plain data");
+    let wire = Out(e.protocol, e.tag.0, e.tick, sender(e.sender), &e.body);
+    ciborium::into_writer(&wire, &mut out).expect("in-memory CBOR of plain data");
     out
 }
 
 /// Decode and authenticate-by-tag: the envelope must be of this protocol, this run and
-/// this plan. Never panics, whatever the bytes.
-pub fn decode(bytes: &[u8], run: &str, fp: &str) -> Result<Envelope, Reject> {
+/// this plan (`tag`). Never panics, whatever the bytes.
+pub fn decode(bytes: &[u8], tag: Tag) -> Result<Envelope, Reject> {
     if bytes.len() > MAX_MESSAGE {
         return Err(Reject::Malformed);
     }
-    let e: Envelope = ciborium::from_reader(bytes).map_err(|_| Reject::Malformed)?;
-    if e.protocol != PROTOCOL {
+    let In(protocol, t, tick, from, body) =
+        ciborium::from_reader(bytes).map_err(|_| Reject::Malformed)?;
+    if protocol != PROTOCOL {
         return Err(Reject::Malformed);
     }
-    if e.run != run || e.fp != fp {
+    if t != tag.0 {
         return Err(Reject::Foreign);
     }
-    Ok(e)
+    Ok(Envelope {
+        protocol,
+        tag,
+        tick,
+        sender: from.map_or(Peer::World, Peer::Agent),
+        body,
+    })
 }
 
 #[cfg(test)]
@@ -237,8 +393,7 @@ mod tests {
     fn env(body: Body) -> Envelope {
         Envelope {
             protocol: PROTOCOL,
-            run: "r".into(),
-            fp: "f".into(),
+            tag: Tag::new("r", "f"),
             tick: 3,
             sender: Peer::Agent(1),
             body,
@@ -251,32 +406,103 @@ mod tests {
             costs: vec![0, 7, u64::MAX],
         });
         let b = encode(&e);
-        assert_eq!(decode(&b, "r", "f"), Ok(e));
-        assert_eq!(decode(&b, "other", "f"), Err(Reject::Foreign));
-        assert_eq!(decode(&b, "r", "other"), Err(Reject::Foreign));
+        assert_eq!(decode(&b, Tag::new("r", "f")), Ok(e));
+        assert_eq!(decode(&b, Tag::new("other", "f")), Err(Reject::Foreign));
+        assert_eq!(decode(&b, Tag::new("r", "other")), Err(Reject::Foreign));
+    }
+
+    const RF: Tag = Tag(0x8821_d019_5f70_f028);
+
+    #[test]
+    fn the_tag_is_fnv1a_of_run_and_fingerprint() {
+        // FNV-1a 64 of the bytes "r", 0xff, "f", computed by hand from its definition:
+        // other implementations must agree, so the value is pinned.
+        assert_eq!(Tag::new("r", "f"), RF);
+        // The separator keeps ("ab", "c") and ("a", "bc") apart.
+        assert_ne!(Tag::new("ab", "c"), Tag::new("a", "bc"));
+    }
+
+    #[test]
+    fn a_table_costs_its_cost_array_and_at_most_24_bytes_more() {
+        for (tick, sender, entries) in [(0, 0, 1), (3, 7, 8), (70_000, 63, 3025)] {
+            let costs: Vec<u64> = (0..entries).map(|i| i * 3).collect();
+            let e = Envelope {
+                protocol: PROTOCOL,
+                tag: RF,
+                tick,
+                sender: Peer::Agent(sender),
+                body: Body::Table {
+                    costs: costs.clone(),
+                },
+            };
+            let over = encode(&e).len() as u64 - costs_len(&costs);
+            assert!((19..=24).contains(&over), "{over} bytes around {entries}");
+        }
+    }
+
+    #[test]
+    fn costs_len_is_what_ciborium_writes() {
+        let table = |costs: Vec<u64>| {
+            encode(&Envelope {
+                protocol: PROTOCOL,
+                tag: RF,
+                tick: 0,
+                sender: Peer::World,
+                body: Body::Table { costs },
+            })
+            .len() as u64
+        };
+        let empty = table(vec![]);
+        for v in [0u64, 23, 24, 255, 256, 65535, 65536, 1 << 32, u64::MAX] {
+            assert_eq!(table(vec![v]) - empty, cbor_uint_len(v), "{v}");
+        }
+        // 24 entries: the array header grows by a byte.
+        let costs: Vec<u64> = (0..24).map(|i| i * 1000).collect();
+        assert_eq!(table(costs.clone()) - empty + 1, costs_len(&costs));
+    }
+
+    #[test]
+    fn protocol_2_envelopes_are_malformed() {
+        // What protocol 2 sent: a map keyed by field names.
+        #[derive(Serialize)]
+        struct V2 {
+            protocol: u32,
+            run: String,
+            fp: String,
+            tick: u64,
+        }
+        let mut b = Vec::new();
+        let v2 = V2 {
+            protocol: 2,
+            run: "r".into(),
+            fp: "f".into(),
+            tick: 1,
+        };
+        ciborium::into_writer(&v2, &mut b).unwrap();
+        assert_eq!(decode(&b, RF), Err(Reject::Malformed));
     }
 
     #[test]
     fn garbage_is_malformed_never_a_panic() {
         let good = encode(&env(Body::Choice { entry: Some(2) }));
-        assert_eq!(decode(&[], "r", "f"), Err(Reject::Malformed));
-        assert_eq!(decode(b"hello", "r", "f"), Err(Reject::Malformed));
+        assert_eq!(decode(&[], RF), Err(Reject::Malformed));
+        assert_eq!(decode(b"hello", RF), Err(Reject::Malformed));
         for cut in 0..good.len() {
-            assert_eq!(decode(&good[..cut], "r", "f"), Err(Reject::Malformed));
+            assert_eq!(decode(&good[..cut], RF), Err(Reject::Malformed));
         }
         // Every single-byte corruption decodes to something or is refused; none panics.
         for i in 0..good.len() {
             for x in [0x00u8, 0xff, 0x1b, 0x9f, 0xbf] {
                 let mut b = good.clone();
                 b[i] = x;
-                let _ = decode(&b, "r", "f");
+                let _ = decode(&b, Tag::new("r", "f"));
             }
         }
         let mut big = good.clone();
         big.resize(MAX_MESSAGE + 1, 0);
-        assert_eq!(decode(&big, "r", "f"), Err(Reject::Malformed));
+        assert_eq!(decode(&big, RF), Err(Reject::Malformed));
         let mut old = env(Body::Stop);
         old.protocol = 0;
-        assert_eq!(decode(&encode(&old), "r", "f"), Err(Reject::Malformed));
+        assert_eq!(decode(&encode(&old), RF), Err(Reject::Malformed));
     }
 }

@@ -46,26 +46,25 @@ fn quick_scaling_holds_its_structural_claims() {
             k - 1,
             "{tag}"
         );
-        // On the wire: one table and one choice per edge per tick, each table the one the
-        // parts compute for that tick's state.
+        // As the senders counted: one table and one choice per edge per tick, one
+        // decision per agent, and the tables' cost arrays add up to the tables the parts
+        // compute for each tick's state (the DPOP bound), to the byte.
         let w = &m["wire"];
         assert!(w["observed_ticks"].as_u64().unwrap() >= 1, "{tag}");
         assert_eq!(w["tables_as_recomputed"], true, "{tag}");
         assert_eq!(f(&w["tables"]), (k - 1) as f64, "{tag}");
         assert_eq!(f(&w["choices"]), (k - 1) as f64, "{tag}");
         assert_eq!(f(&w["decisions"]), k as f64, "{tag}");
-        // The tables' cost payload is within 1.5 × the DPOP bound.
         let bound = f(&m["dpop_bound_bytes_per_tick"]);
         let payload = f(&w["table_payload_bytes"]);
-        if k == 1 {
-            assert_eq!(bound, 0.0, "{tag}");
-            assert_eq!(payload, 0.0, "{tag}");
-        } else {
-            assert!(
-                bound > 0.0 && payload <= 1.5 * bound,
-                "{tag}: {payload} vs {bound}"
-            );
-        }
+        assert_eq!(payload, bound, "{tag}");
+        assert_eq!(bound > 0.0, k > 1, "{tag}");
+        // Around each table's costs, an envelope of at most 24 bytes (agent::wire).
+        let envelopes = f(&w["table_bytes"]) - payload;
+        assert!(
+            envelopes <= 24.0 * (k - 1) as f64,
+            "{tag}: {envelopes} bytes of envelope"
+        );
         // Memory was measured, one figure per agent process.
         assert_eq!(
             m["agent_rss_kib"].as_array().unwrap().len() as u64,

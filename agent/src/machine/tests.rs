@@ -1,7 +1,7 @@
 //! The state machines of all agents of a distribution, wired together in memory.
 
 use super::*;
-use crate::wire::PROTOCOL;
+use crate::wire::{Tag, PROTOCOL};
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::Semantics;
@@ -21,8 +21,7 @@ fn dist(name: &str, levels: u32) -> Distribution {
 fn env(tick: u64, sender: Peer, body: Body) -> Envelope {
     Envelope {
         protocol: PROTOCOL,
-        run: "r".into(),
-        fp: "f".into(),
+        tag: Tag::new("r", "f"),
         tick,
         sender,
         body,
@@ -74,7 +73,7 @@ fn run_tick(
                 Channel::Choice,
             ),
             Out::Decision { decision, .. } => {
-                decisions[from] = Some(decision);
+                decisions[from] = Some(*decision);
                 continue;
             }
             Out::Exit => unreachable!(),

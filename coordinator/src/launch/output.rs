@@ -176,6 +176,17 @@ impl Stats {
             "tick_latency_us_p99": percentile(&self.tick_latencies, 99),
             "messages_sent": c.sent_messages,
             "bytes_sent": c.sent_bytes,
+            // By kind, as each sender counted them (the world's own sends are its ticks
+            // and the final stop).
+            "tick_messages": w.counters.sent_messages,
+            "tick_bytes": w.counters.sent_bytes,
+            "table_messages": c.sent_tables,
+            "table_bytes": c.sent_table_bytes,
+            "table_payload_bytes": c.sent_table_payload,
+            "choice_messages": c.sent_choices,
+            "choice_bytes": c.sent_choice_bytes,
+            "decision_messages": c.sent_decisions,
+            "decision_bytes": c.sent_decision_bytes,
             "dropped_malformed": c.malformed,
             "dropped_foreign": c.foreign,
             "dropped_stale": c.stale,

@@ -27,7 +27,7 @@ use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 use uplan_agent::wire::{
-    self, Body, Counters, Decision, Envelope, LogOnce, Mode, Peer, Reject, PROTOCOL,
+    self, Body, Counters, Decision, Envelope, LogOnce, Mode, Peer, Reject, Sent, Tag, PROTOCOL,
 };
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::{Domain, OpId, VarId};
@@ -117,8 +117,8 @@ pub fn check(
 
 pub struct World<'a> {
     pub dist: &'a Distribution,
-    pub run: String,
-    pub fp: String,
+    /// Of the run id and the plan fingerprint: what every envelope of this run carries.
+    tag: Tag,
     pub state: Vec<u16>,
     pub goal: Vec<Option<u16>>,
     pub tick_ms: u64,
@@ -164,9 +164,8 @@ impl<'a> World<'a> {
     ) -> World<'a> {
         let n = dist.parts.len();
         World {
-            fp: dist.fingerprint(),
+            tag: Tag::new(&run, &dist.fingerprint()),
             dist,
-            run,
             state: query.state,
             goal: query.goal,
             tick_ms,
@@ -202,18 +201,14 @@ impl<'a> World<'a> {
     pub async fn publish(&mut self, tick: u64, body: Body) {
         let bytes = wire::encode(&Envelope {
             protocol: PROTOCOL,
-            run: self.run.clone(),
-            fp: self.fp.clone(),
+            tag: self.tag,
             tick,
             sender: Peer::World,
             body,
         });
         let len = bytes.len() as u64;
         match self.tick_pub.put(bytes).await {
-            Ok(()) => {
-                self.counters.sent_messages += 1;
-                self.counters.sent_bytes += len;
-            }
+            Ok(()) => self.counters.sent(Sent::Other, len),
             Err(e) => tracing::warn!("publishing tick {tick}: {e}"),
         }
     }
@@ -454,8 +449,7 @@ impl<'a> World<'a> {
         self.killed(a);
         if let Some((c, bytes)) = self.reported[a].take() {
             self.retired.add(&c);
-            self.retired.sent_messages += 1;
-            self.retired.sent_bytes += bytes;
+            self.retired.sent(Sent::Decision, bytes);
         }
         self.presence[a] = Presence::Rejoining { since: t };
     }
@@ -482,7 +476,7 @@ impl<'a> World<'a> {
     }
 
     fn on_decision(&mut self, t: u64, bytes: &[u8], start: Instant, got: &mut [Option<Received>]) {
-        let e = match wire::decode(bytes, &self.run, &self.fp) {
+        let e = match wire::decode(bytes, self.tag) {
             Ok(e) => e,
             Err(why) => return self.counters.count(why),
         };
@@ -519,8 +513,7 @@ impl<'a> World<'a> {
         c.add(&self.retired);
         for (r, bytes) in self.reported.iter().flatten() {
             c.add(r);
-            c.sent_messages += 1;
-            c.sent_bytes += bytes;
+            c.sent(Sent::Decision, *bytes);
         }
         c
     }

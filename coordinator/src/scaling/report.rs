@@ -491,28 +491,39 @@ fn claims(s: &Scaling) -> String {
         env_msgs += m.wire.tables;
     }
     let envelope = env_bytes / f64::max(env_msgs, 1.0);
-    let mut payload_ok = 0;
+    let mut exact = 0;
     let mut tables_ok = 0;
     let mut edged = 0;
+    let mut single = 0;
     for r in &s.runs {
-        let Some(d) = &r.derived else { continue };
-        if let (Some(p), Some(tb)) = (d.payload_per_bound, d.tables_per_bound) {
+        let (Some(d), Some(m)) = (&r.derived, &r.run) else {
+            continue;
+        };
+        if let Some(tb) = d.tables_per_bound {
             edged += 1;
-            payload_ok += (p <= 1.5) as usize;
+            exact += m.wire.tables_as_recomputed as usize;
             tables_ok += (tb <= 1.5) as usize;
+            let one = r
+                .sizes
+                .as_ref()
+                .is_some_and(|z| z.edge_entries.iter().all(|&e| e == 1));
+            single += (one && tb > 1.5) as usize;
         }
     }
     writeln!(
         t,
         "The bound of a tick is the sum over agent-tree edges of the child's table for that \
-         tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, the \
-         tables' cost arrays on the wire are within 1.5 × the bound in **{payload_ok}**, and whole \
-         table messages (envelope included) in **{tables_ok}**. Every message also carries a fixed \
-         envelope (protocol, run id, plan fingerprint, tick, sender, CBOR map keys: {envelope:.0} \
-         bytes per table message here), so where tables are small — every table of coupling none has one entry — the \
-         envelope, not the table, is the volume; the columns *tables ÷ bound* and *payload ÷ \
-         bound* show both. Choices (one per edge), the world's tick and the agents' decisions \
-         come on top (*B/tick all*)."
+         tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, \
+         the tables' cost arrays that the agents sent add up to the bound to the byte in \
+         **{exact}** (one table per edge per tick, checked against the recomputation), and whole \
+         table messages, envelope included, are within 1.5 × the bound in **{tables_ok}**. The \
+         envelope (protocol 3: protocol, one tag of run and plan, tick, sender, body kind) takes \
+         {envelope:.0} bytes per table message here, where protocol 2's maps took about 110. Where \
+         tables are small the envelope is still the volume: {single} of the runs over 1.5 × have \
+         one-entry tables only (coupling none: an empty separator), whose costs take 2 bytes per \
+         edge — no message that names its run, plan, tick and sender comes within 1.5 × of that. \
+         Choices (one per edge), the world's tick and the agents' decisions come on top (*B/tick \
+         all*)."
     )
     .unwrap();
     t
@@ -737,7 +748,7 @@ processes together, and of the launch process (world and router), per tick, samp
 /proc at 10 ms resolution over the ticks, less what the same processes use while idle between \
 ticks (\"-\": too little to tell); *B/tick all*: every message of the run \
 (summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
-tables*: table messages seen on the wire; *DPOP bound*: see above; *payload*: the tables' cost \
+tables*: table messages, as the agents counted them; *DPOP bound*: see above; *payload*: the tables' cost \
 arrays alone; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \
 coordinated with the joint cost equal to the centralized evaluation's.\n";
 
@@ -749,11 +760,15 @@ const METHOD: &str = "## How it is measured
 - Compile: a child process compiles the distribution as `uplan launch` does (same seed and
   tries; the fingerprints are compared) and is killed at the time budget or the memory cap.
 - Run: the real `uplan launch` with `--tick-ms max(200, 25·K)` (K processes share the cores; the
-  agents' deadline is half the tick), K `uplan-agent` processes, one embedded router. A passive
-  Zenoh client on the router decodes every message; only ticks whose Tick it saw are counted.
+  agents' deadline is half the tick), K `uplan-agent` processes, one embedded router. Messages
+  and bytes by kind are what each sender counted (summary.json): a listener to every message
+  would cost the router a delivery and this process a decode of each, on the same cores, and
+  slow down what it measures. A passive Zenoh client receives the world's ticks alone, to time
+  the CPU accounting.
 - Memory: summary.json's `agent_peak_rss_kib` when the launch writes it, else VmHWM sampled from
   /proc every 50 ms while the agents run.
 - No test asserts a time. `tests/tests/scaling.rs` runs `--quick` and asserts the structural
   claims: every tick coordinated at the centralized cost, linear size for independent agents,
-  and the tables' cost payload within 1.5 × the DPOP bound.
+  and the tables' cost arrays adding up to the DPOP bound with at most 24 bytes of envelope
+  each.
 ";

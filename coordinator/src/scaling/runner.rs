@@ -1,24 +1,27 @@
 //! One configuration of `bench scaling`: generate, compile ([`super::probe`]), run the real
 //! `uplan launch` with K agent processes, and measure.
 //!
-//! While the launch runs, a passive Zenoh client connected to its router subscribes to
-//! `uplan/**` and decodes every protocol message with the agents' own decoder: per tick,
-//! the number and the bytes of ticks, tables (and their cost payload), choices and
-//! decisions. Only ticks whose `Tick` message it saw are counted, so a late connection
-//! cannot undercount a tick. The agents' peak resident memory is `summary.json`'s
+//! Messages and bytes by kind — ticks, tables (and their cost payload), choices, decisions
+//! — are what each sender counted (`summary.json`), not what a listener saw: a passive
+//! client receiving every message would cost the router one more delivery of each and
+//! this process a decode, on the same 2 cores, and so slow down the latency it measures
+//! (by 15–20 % at K = 16, measured). The one passive client here subscribes to the
+//! world's ticks alone — one message per tick — to know when each tick starts, for the
+//! CPU accounting. The agents' peak resident memory is `summary.json`'s
 //! `agent_peak_rss_kib` when the launch writes it, else sampled here from `/proc/PID/status`
 //! (`VmHWM`) for the pids in `agents.json` while they run.
 //!
 //! The DPOP lower bound of a tick ([`dpop_bound`]) is recomputed from the parts the run
 //! wrote and the tick's state in `world.jsonl`: for every agent-tree edge, the child's
-//! table of that tick in its CBOR encoding (the array header and each cost). The tables seen on the wire are
-//! checked against the same recomputation.
+//! table of that tick in its CBOR encoding (the array header and each cost). What the
+//! agents counted is checked against the same recomputation: one table per tree edge per
+//! tick, whose cost arrays add up to the bound to the byte.
 
 use super::probe::{self, Failure, Sizes};
 use super::{Config, Record};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -38,9 +41,11 @@ pub struct Env {
     pub memory_kib: u64,
 }
 
-/// Per tick, on the wire (means over the observed ticks).
+/// Per tick, as the senders counted (means over the run's ticks; `tick_*` includes the
+/// final `Stop`).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Wire {
+    /// Ticks whose `Tick` the passive client saw (the CPU accounting's clock).
     pub observed_ticks: u64,
     pub tick_messages: f64,
     pub tick_bytes: f64,
@@ -52,8 +57,8 @@ pub struct Wire {
     pub choice_bytes: f64,
     pub decisions: f64,
     pub decision_bytes: f64,
-    /// Every table seen equals the one recomputed from the parts for that tick's state, and
-    /// every observed tick carried one table per tree edge (true with no edge).
+    /// The agents sent one table per tree edge per tick, and their cost arrays add up to
+    /// the tables recomputed from the parts for each tick's state, to the byte.
     pub tables_as_recomputed: bool,
 }
 
@@ -82,7 +87,7 @@ pub struct Measured {
     pub bytes_per_tick: f64,
     pub wire: Wire,
     /// Σ over tree edges of the edge's table CBOR-encoded: its array header and each cost
-    /// (mean over the observed ticks).
+    /// (mean over the ticks).
     pub dpop_bound_bytes_per_tick: f64,
     /// Σ over tree edges of entries × 9 bytes (every cost at its widest, a u64).
     pub dpop_fixed_width_bytes_per_tick: f64,
@@ -208,35 +213,10 @@ fn listening(port: u16) -> bool {
     })
 }
 
-/// What the observer gathered.
+/// When the passive client saw each tick's `Tick`.
 #[derive(Default)]
 struct Seen {
-    ticks: BTreeMap<u64, [u64; 9]>,
-    /// (tick, sender) → the costs of its table.
-    tables: HashMap<(u64, u32), Vec<u64>>,
-    first_tick_at: Option<Instant>,
-}
-
-// Slots of `Seen::ticks`.
-const TICK: usize = 0;
-const TICK_BYTES: usize = 1;
-const TABLES: usize = 2;
-const TABLE_BYTES: usize = 3;
-const PAYLOAD: usize = 4;
-const CHOICES: usize = 5;
-const CHOICE_BYTES: usize = 6;
-const DECISIONS: usize = 7;
-const DECISION_BYTES: usize = 8;
-
-/// Bytes of an unsigned integer (or an array header of that length) in CBOR.
-pub fn cbor_uint_len(v: u64) -> u64 {
-    match v {
-        0..=23 => 1,
-        24..=0xff => 2,
-        0x100..=0xffff => 3,
-        0x1_0000..=0xffff_ffff => 5,
-        _ => 9,
-    }
+    ticks: BTreeMap<u64, Instant>,
 }
 
 impl Seen {
@@ -245,67 +225,35 @@ impl Seen {
         let (Some("uplan"), Some(run)) = (chunks.next(), chunks.next()) else {
             return;
         };
-        let Ok(e) = wire::decode(bytes, run, fp) else {
-            return;
-        };
-        let len = bytes.len() as u64;
-        let slot = self.ticks.entry(e.tick).or_default();
-        match (&e.body, e.sender) {
-            (Body::Tick { .. }, _) => {
-                slot[TICK] += 1;
-                slot[TICK_BYTES] += len;
-                self.first_tick_at.get_or_insert_with(Instant::now);
+        if let Ok(e) = wire::decode(bytes, wire::Tag::new(run, fp)) {
+            if matches!(e.body, Body::Tick { .. }) && e.sender == Peer::World {
+                self.ticks.entry(e.tick).or_insert_with(Instant::now);
             }
-            (Body::Table { costs }, Peer::Agent(a)) => {
-                slot[TABLES] += 1;
-                slot[TABLE_BYTES] += len;
-                slot[PAYLOAD] += cbor_uint_len(costs.len() as u64)
-                    + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>();
-                self.tables.insert((e.tick, a), costs.clone());
-            }
-            (Body::Choice { .. }, _) => {
-                slot[CHOICES] += 1;
-                slot[CHOICE_BYTES] += len;
-            }
-            (Body::Decision(_), _) => {
-                slot[DECISIONS] += 1;
-                slot[DECISION_BYTES] += len;
-            }
-            _ => {}
         }
     }
 
     /// How many ticks' `Tick` messages were seen (of the first `ticks`).
     fn observed(&self, ticks: u64) -> u64 {
-        self.ticks
-            .iter()
-            .filter(|(&t, s)| t < ticks && s[TICK] > 0)
-            .count() as u64
+        self.ticks.range(..ticks).count() as u64
     }
+}
 
-    /// Means per observed tick (those whose `Tick` was seen).
-    fn wire(&self, ticks: u64) -> Wire {
-        let seen: Vec<&[u64; 9]> = self
-            .ticks
-            .iter()
-            .filter(|(&t, s)| t < ticks && s[TICK] > 0)
-            .map(|(_, s)| s)
-            .collect();
-        let n = seen.len().max(1) as f64;
-        let mean = |i: usize| seen.iter().map(|s| s[i]).sum::<u64>() as f64 / n;
-        Wire {
-            observed_ticks: seen.len() as u64,
-            tick_messages: mean(TICK),
-            tick_bytes: mean(TICK_BYTES),
-            tables: mean(TABLES),
-            table_bytes: mean(TABLE_BYTES),
-            table_payload_bytes: mean(PAYLOAD),
-            choices: mean(CHOICES),
-            choice_bytes: mean(CHOICE_BYTES),
-            decisions: mean(DECISIONS),
-            decision_bytes: mean(DECISION_BYTES),
-            tables_as_recomputed: false,
-        }
+/// Means per tick of what the senders counted (`summary.json`).
+fn wire_of(summary: &Value, observed_ticks: u64) -> Wire {
+    let ticks = summary["ticks"].as_u64().unwrap_or(0).max(1) as f64;
+    let per = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN) / ticks;
+    Wire {
+        observed_ticks,
+        tick_messages: per("tick_messages"),
+        tick_bytes: per("tick_bytes"),
+        tables: per("table_messages"),
+        table_bytes: per("table_bytes"),
+        table_payload_bytes: per("table_payload_bytes"),
+        choices: per("choice_messages"),
+        choice_bytes: per("choice_bytes"),
+        decisions: per("decision_messages"),
+        decision_bytes: per("decision_bytes"),
+        tables_as_recomputed: false,
     }
 }
 
@@ -323,7 +271,7 @@ fn cpu_us(pid: u32) -> Option<u64> {
 #[derive(Clone, Copy)]
 struct CpuSample {
     at: Instant,
-    /// Ticks seen so far, the latest tick, and whether all its decisions are in.
+    /// Ticks seen so far, the latest tick, and whether its deadline has passed.
     observed: u64,
     latest: u64,
     done: bool,
@@ -333,8 +281,8 @@ struct CpuSample {
 
 /// CPU used by the ticks themselves. Between the first and the last tick seen, the
 /// processes also spend CPU while idle (Zenoh keep-alives, timers), more the longer the
-/// tick period; that background rate is measured between samples where a tick's
-/// decisions were all in and the next tick had not started, and taken off.
+/// tick period; that background rate is measured between samples taken after a tick's
+/// deadline (by which every agent has decided) and before the next tick, and taken off.
 #[derive(Default)]
 struct CpuWindow {
     first: Option<CpuSample>,
@@ -345,14 +293,9 @@ struct CpuWindow {
 }
 
 impl CpuWindow {
-    fn sample(&mut self, seen: &Seen, ticks: u64, agents: &[u32], launch: u32) {
+    fn sample(&mut self, seen: &Seen, ticks: u64, deadline: Duration, agents: &[u32], launch: u32) {
         let observed = seen.observed(ticks);
-        let Some((&latest, slot)) = seen
-            .ticks
-            .iter()
-            .rev()
-            .find(|(&t, s)| t < ticks && s[TICK] > 0)
-        else {
+        let Some((&latest, &at)) = seen.ticks.range(..ticks).next_back() else {
             return;
         };
         let a: Option<u64> = agents.iter().map(|&p| cpu_us(p)).sum();
@@ -363,7 +306,7 @@ impl CpuWindow {
             at: Instant::now(),
             observed,
             latest,
-            done: slot[DECISIONS] >= agents.len() as u64,
+            done: at.elapsed() > deadline,
             agents: a,
             launch: l,
         };
@@ -403,8 +346,8 @@ impl CpuWindow {
 }
 
 /// A passive client on the launch's router, or `None` while it is not up yet. It listens
-/// to the agents' protocol only: the client API's records (`uplan/R/client/...`) are not
-/// part of a decision, and no one asks for them in these runs, so they never travel.
+/// to the world's ticks only (module docs): the protocol's other messages, and the client
+/// API's records (`uplan/R/client/...`, which then never travel), are not delivered to it.
 async fn observe(
     endpoint: &str,
     tx: mpsc::UnboundedSender<(String, Vec<u8>)>,
@@ -415,12 +358,7 @@ async fn observe(
         .ok()?
         .ok()?;
     let mut subs = Vec::new();
-    for key in [
-        "uplan/*/tick",
-        "uplan/*/table/*",
-        "uplan/*/choice/*",
-        "uplan/*/decision",
-    ] {
+    for key in ["uplan/*/tick"] {
         let tx = tx.clone();
         let sub = session
             .declare_subscriber(key)
@@ -472,6 +410,8 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
     let (tx, mut rx) = mpsc::unbounded_channel();
     let mut observer = None;
     let mut seen = Seen::default();
+    // `uplan launch`'s default deadline: by then every agent of the tick has decided.
+    let decided_within = Duration::from_millis(tick_ms.div_ceil(2));
     let mut pids: Option<Vec<u32>> = None;
     let mut hwm: Vec<u64> = vec![0; c.agents];
     let mut launch_hwm = None;
@@ -503,7 +443,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         }
         launch_hwm = probe::proc_kib(child.id(), "VmHWM:").or(launch_hwm);
         if let Some(p) = &pids {
-            cpu.sample(&seen, env.ticks, p, child.id());
+            cpu.sample(&seen, env.ticks, decided_within, p, child.id());
         }
         let pause = if observer.is_some() { 50 } else { 10 };
         tokio::time::sleep(Duration::from_millis(pause)).await;
@@ -555,33 +495,16 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .lines()
         .filter_map(|l| serde_json::from_str(l).ok())
         .collect();
-    let mut wire = seen.wire(env.ticks);
+    let mut wire = wire_of(&summary, seen.observed(env.ticks));
     let parts = read_parts(&run, c.agents)?;
-    let (bounds, recomputed) = dpop_bound(&parts, &lines)?;
-    let observed: Vec<u64> = seen
-        .ticks
-        .iter()
-        .filter(|(_, s)| s[TICK] > 0)
-        .map(|(&t, _)| t)
-        .collect();
-    let over: Vec<f64> = bounds
-        .iter()
-        .enumerate()
-        .filter(|(t, _)| observed.is_empty() || observed.contains(&(*t as u64)))
-        .map(|(_, &b)| b as f64)
-        .collect();
+    let bounds = dpop_bound(&parts, &lines)?;
     let edges = parts.iter().filter(|p| p.parent.is_some()).count() as u64;
-    wire.tables_as_recomputed = seen
-        .tables
-        .iter()
-        .all(|(key, costs)| recomputed.get(key) == Some(costs))
-        && seen
-            .ticks
-            .iter()
-            .filter(|(&t, s)| t < env.ticks && s[TICK] > 0)
-            .all(|(_, s)| s[TABLES] == edges);
-    let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     let ticks = summary["ticks"].as_u64().unwrap_or(0);
+    let counted = |k: &str| summary[k].as_u64();
+    wire.tables_as_recomputed = bounds.len() as u64 == ticks
+        && counted("table_messages") == Some(edges * ticks)
+        && counted("table_payload_bytes") == Some(bounds.iter().sum());
+    let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     let per_tick = |x: f64| x / ticks.max(1) as f64;
     let (agent_rss_kib, rss_source) = match summary["agent_peak_rss_kib"].as_object() {
         Some(m) => (
@@ -616,7 +539,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         messages_per_tick: per_tick(f("messages_sent")),
         bytes_per_tick: per_tick(f("bytes_sent")),
         wire,
-        dpop_bound_bytes_per_tick: over.iter().sum::<f64>() / over.len().max(1) as f64,
+        dpop_bound_bytes_per_tick: bounds.iter().sum::<u64>() as f64 / bounds.len().max(1) as f64,
         dpop_fixed_width_bytes_per_tick: 9.0 * sizes.edge_entries.iter().sum::<usize>() as f64,
         agent_rss_kib,
         rss_source: rss_source.into(),
@@ -624,7 +547,9 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         agent_cpu_us_per_tick: cpu.per_tick().0,
         launch_cpu_us_per_tick: cpu.per_tick().1,
         startup_ms: seen
-            .first_tick_at
+            .ticks
+            .values()
+            .next()
             .map(|t| t.duration_since(started).as_secs_f64() * 1e3),
         wall_s,
     })
@@ -639,14 +564,10 @@ fn read_parts(run: &Path, agents: usize) -> Result<Vec<Part>, String> {
         .collect()
 }
 
-/// Per tick of `world.jsonl`: the DPOP bound in bytes, and every table by (tick, sender).
-#[allow(clippy::type_complexity)]
-pub fn dpop_bound(
-    parts: &[Part],
-    world: &[Value],
-) -> Result<(Vec<u64>, HashMap<(u64, u32), Vec<u64>>), String> {
+/// Per tick of `world.jsonl`: the DPOP bound in bytes.
+pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<Vec<u64>, String> {
     let Some(first) = parts.first() else {
-        return Ok((Vec::new(), HashMap::new()));
+        return Ok(Vec::new());
     };
     let d = &first.domain;
     let root = parts
@@ -655,7 +576,6 @@ pub fn dpop_bound(
         .ok_or("no root part")?;
     let mut evals: Vec<PartEvaluator> = parts.iter().map(PartEvaluator::new).collect();
     let mut bounds = Vec::new();
-    let mut all = HashMap::new();
     for line in world {
         let tick = line["tick"]
             .as_u64()
@@ -678,17 +598,15 @@ pub fn dpop_bound(
         )
         .map_err(|e| format!("world.jsonl tick {tick}: {e}"))?;
         let tables = tables_up(parts, root, &mut evals, &q);
-        let mut bytes = 0;
-        for (p, t) in tables.into_iter().enumerate() {
-            if parts[p].parent.is_some() {
-                bytes += cbor_uint_len(t.len() as u64)
-                    + t.iter().map(|&c| cbor_uint_len(c)).sum::<u64>();
-                all.insert((tick, p as u32), t);
-            }
-        }
+        let bytes = tables
+            .iter()
+            .enumerate()
+            .filter(|(p, _)| parts[*p].parent.is_some())
+            .map(|(_, t)| wire::costs_len(t))
+            .sum();
         bounds.push(bytes);
     }
-    Ok((bounds, all))
+    Ok(bounds)
 }
 
 /// The progress line of a finished configuration.
@@ -715,38 +633,5 @@ pub fn line(r: &Record) -> String {
             r.status,
             r.reason.clone().unwrap_or_default()
         ),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::cbor_uint_len;
-
-    #[test]
-    fn cbor_lengths_match_ciborium() {
-        for v in [0u64, 23, 24, 255, 256, 65535, 65536, 1 << 32, u64::MAX] {
-            let mut b = Vec::new();
-            ciborium_len(v, &mut b);
-            assert_eq!(cbor_uint_len(v), b.len() as u64, "{v}");
-        }
-    }
-
-    /// CBOR of an unsigned integer as the agents' encoder writes it (serde_json is not
-    /// CBOR; the wire encoder is): an envelope-free check through `uplan_agent::wire`.
-    fn ciborium_len(v: u64, out: &mut Vec<u8>) {
-        use uplan_agent::wire::{encode, Body, Envelope, Peer, PROTOCOL};
-        let e = |costs: Vec<u64>| {
-            encode(&Envelope {
-                protocol: PROTOCOL,
-                run: "r".into(),
-                fp: "f".into(),
-                tick: 0,
-                sender: Peer::World,
-                body: Body::Table { costs },
-            })
-        };
-        let with = e(vec![v]).len();
-        let without = e(vec![]).len();
-        out.resize(with - without, 0);
     }
 }

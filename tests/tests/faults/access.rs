@@ -19,7 +19,7 @@ use crate::scenarios::TICK_MS;
 use crate::serial;
 use std::time::Duration;
 use uplan_agent::keys;
-use uplan_agent::wire::{encode, Body, Envelope, Peer, PROTOCOL};
+use uplan_agent::wire::{encode, Body, Envelope, Peer, Tag, PROTOCOL};
 use uplan_compiler::distribute::Part;
 use uplan_tests::domain;
 use uplan_tests::launch::Launch;
@@ -75,8 +75,7 @@ fn without_credentials_a_client_can_neither_join_nor_inject() {
     let fp = Part::read(&l.out.join("parts/0.part")).unwrap().fingerprint;
     let stop = encode(&Envelope {
         protocol: PROTOCOL,
-        run: run.clone(),
-        fp,
+        tag: Tag::new(&run, &fp),
         tick: 3,
         sender: Peer::World,
         body: Body::Stop,

@@ -14,7 +14,7 @@ use crate::serial;
 use serde_json::Value;
 use std::time::{Duration, Instant};
 use uplan_agent::keys;
-use uplan_agent::wire::{encode, Body, Envelope, Peer, MAX_MESSAGE, PROTOCOL};
+use uplan_agent::wire::{encode, Body, Envelope, Peer, Tag, MAX_MESSAGE, PROTOCOL};
 use uplan_compiler::distribute::Part;
 use uplan_tests::domain;
 use uplan_tests::invariants::{self, Expect};
@@ -65,8 +65,7 @@ pub fn run_id(l: &Launch) -> String {
 fn envelope(run: &str, fp: &str, tick: u64, sender: Peer, body: Body) -> Vec<u8> {
     encode(&Envelope {
         protocol: PROTOCOL,
-        run: run.into(),
-        fp: fp.into(),
+        tag: Tag::new(run, fp),
         tick,
         sender,
         body,
