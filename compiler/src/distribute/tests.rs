@@ -102,3 +102,52 @@ fn part_files_round_trip_and_refuse_garbage() {
 fn bundled_multi_agent_domain_splits_exactly() {
     check_costs(bundled("rovers.dom"), 2);
 }
+
+/// Every entry of every part is reached from the root: through the root part's DAG, the
+/// entry literals it reaches, the DAGs of those entries, and so on down. No table slot is
+/// sent for a cost that no one reads. (The conditioner registers a child's entry before
+/// the other child of the same conjunction is compiled, so a False there could leave one
+/// behind; with propagation none is left in any domain measured — these, and `uplan gen`
+/// chain and star at K = 8, n = 2, 3 — and this checks it stays so.)
+#[test]
+fn every_entry_is_reached_from_the_root() {
+    use crate::dnnf::Node;
+    for (name, levels) in [("rovers.dom", 2), ("rovers.dom", 3), ("satellites.dom", 2)] {
+        let d = bundled(name);
+        let dist = Distribution::compile(d.clone(), levels, Semantics::Forall, &Default::default())
+            .unwrap();
+        let nv = dist.parts[0].encoding.num_vars() as u32;
+        let mut reached: Vec<Vec<bool>> = dist
+            .parts
+            .iter()
+            .map(|p| vec![false; p.entries()])
+            .collect();
+        reached[dist.root][0] = true;
+        let mut todo = vec![dist.root];
+        while let Some(p) = todo.pop() {
+            let part = &dist.parts[p];
+            let roots: Vec<NodeId> = (0..part.entries())
+                .filter(|&k| reached[p][k])
+                .map(|k| part.entries[k])
+                .collect();
+            for n in &part.dnnf.restrict(&roots).0.nodes {
+                if let Node::Lit(l) = n {
+                    if l.var >= nv {
+                        reached[(l.var - nv) as usize][l.value as usize] = true;
+                    }
+                }
+            }
+            todo.extend(part.children.iter().copied());
+        }
+        for (p, r) in reached.iter().enumerate() {
+            let dead = r.iter().filter(|&&x| !x).count();
+            assert_eq!(
+                dead,
+                0,
+                "{name} n={levels}: part {p} has {dead} of {}",
+                r.len()
+            );
+        }
+        check_costs(d, levels);
+    }
+}
