@@ -140,6 +140,9 @@ impl Stats {
     ///   tables; `recovery` lists, for every tick at which a fault ended with none other
     ///   active, the first such tick after it.
     /// - `unsafe_actions`: operators refused by the world's check (see `world`).
+    /// - `messages_sent`, `bytes_sent`: every protocol message, by every process;
+    ///   `tick_*`, `table_*` (with `table_payload_bytes`, the cost arrays alone),
+    ///   `choice_*`, `decision_*`: the same by kind, as each sender counted them.
     /// - `dropped_*`: messages received and dropped, by every process; `injected_*`:
     ///   what `--faults` did to messages; `withheld_ops`: see `Counters::withheld`.
     /// - `goal`, `goal_reached_at`: the last goal (a client may have set it) and the first
