@@ -11,8 +11,8 @@
 //!
 //! An envelope is a CBOR array `[protocol, tag, tick, sender, body]`: `sender` is `null`
 //! for the world and the agent's index otherwise; `body` is a one-entry map from a
-//! one-letter kind to its fields (`k` tick, `t` table, `c` choice, `d` decision, `s`
-//! stop), fields named by one letter too. A table of `E` entries travels as
+//! one-letter kind to its fields (`k` tick, `t` table, `c` choice, `d` decision), fields
+//! named by one letter too, or the string `s` for stop. A table of `E` entries travels as
 //! `{"t": {"c": [E costs]}}` inside the array: 19 to 24 bytes of envelope around the
 //! costs, where protocol 2 (maps keyed by field names, the run id and the hexadecimal
 //! fingerprint in full) spent about 110. Tables are the traffic that the DPOP bound
@@ -20,7 +20,7 @@
 //!
 //! The run and the plan are one tag rather than two strings: a receiver only ever asks
 //! "is this of my run and my plan?", and both are fixed for a run's lifetime, so 64 bits
-//! of a hash of both answer it (a false match needs a 2^-64 coincidence; keeping hostile
+//! of a hash of both answer it (a false match needs a coincidence of about 2^-64; keeping hostile
 //! senders out is the router's job, not the tag's — docs/faults.md). The run id stays
 //! readable in every key expression.
 
@@ -38,7 +38,7 @@ pub const MAX_MESSAGE: usize = 1 << 20;
 /// of `run`, a 0xff separator (no run id or hexadecimal fingerprint contains it) and
 /// `fp`. FNV is fixed by its definition, so every build — and any other implementation —
 /// computes the same tag.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Tag(pub u64);
 
 impl Tag {
