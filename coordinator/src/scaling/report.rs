@@ -216,7 +216,7 @@ fn run_rows(s: &Scaling) -> String {
     let mut t = String::from(
         "| coupling | n | K | depth | tick latency p50 / p99 µs | bound 3·D·RTT µs | p99 ÷ D·RTT | \
          CPU ms/tick agents, launch | B/tick all | B/tick tables | DPOP bound B | tables ÷ bound | \
-         payload ÷ bound | agent RSS MiB (mean, max) | ticks ok |\n|",
+         envelope B/table | agent RSS MiB (mean, max) | ticks ok |\n|",
     );
     t += &"---|".repeat(15);
     t.push('\n');
@@ -234,10 +234,17 @@ fn run_rows(s: &Scaling) -> String {
                 mib(max as f64)
             ),
         };
+        let envelope = match m.wire.tables {
+            0.0 => "-".to_string(),
+            n => format!(
+                "{:.0}",
+                (m.wire.table_bytes - m.wire.table_payload_bytes) / n
+            ),
+        };
         writeln!(
             t,
             "| {} | {} | {} | {} | {:.0} / {:.0} | {:.0} | {:.2} | {}, {} | {:.0} | {:.0} | {:.0} | \
-             {} | {} | {rss} | {}/{} |",
+             {} | {envelope} | {rss} | {}/{} |",
             c.coupling,
             c.levels,
             c.agents,
@@ -252,7 +259,6 @@ fn run_rows(s: &Scaling) -> String {
             m.wire.table_bytes,
             m.dpop_bound_bytes_per_tick,
             ratio(d.tables_per_bound),
-            ratio(d.payload_per_bound),
             m.cost_matches,
             m.ticks,
         )
@@ -748,8 +754,8 @@ processes together, and of the launch process (world and router), per tick, samp
 /proc at 10 ms resolution over the ticks, less what the same processes use while idle between \
 ticks (\"-\": too little to tell); *B/tick all*: every message of the run \
 (summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
-tables*: table messages, as the agents counted them; *DPOP bound*: see above; *payload*: the tables' cost \
-arrays alone; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \
+tables*: table messages, as the agents counted them; *DPOP bound*: see above; *envelope*: the bytes of a \
+table message around its cost array; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \
 coordinated with the joint cost equal to the centralized evaluation's.\n";
 
 const METHOD: &str = "## How it is measured
