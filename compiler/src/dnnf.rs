@@ -223,60 +223,47 @@ impl DnnfBuilder {
     /// Keep only what `roots` reach, renumbered in topological order; returns the DNNF
     /// (rooted at the first of them) and every root's new index.
     pub fn finish_many(self, roots: &[NodeId]) -> (Dnnf, Vec<NodeId>) {
-        compact(&self.nodes, &self.children, roots)
-    }
-}
-
-impl Dnnf {
-    /// The sub-DAG that `roots` reach, renumbered in topological order, as
-    /// [`DnnfBuilder::finish_many`] does.
-    pub fn restrict(&self, roots: &[NodeId]) -> (Dnnf, Vec<NodeId>) {
-        compact(&self.nodes, &self.children, roots)
-    }
-}
-
-/// Keep only what `roots` reach of a topologically ordered DAG, renumbered.
-fn compact(nodes: &[Node], children: &[NodeId], roots: &[NodeId]) -> (Dnnf, Vec<NodeId>) {
-    let mut reach = vec![false; nodes.len()];
-    for &r in roots {
-        reach[r as usize] = true;
-    }
-    // Creation order is topological, so one backward sweep marks everything reachable.
-    for i in (0..nodes.len()).rev() {
-        if !reach[i] {
-            continue;
+        let mut reach = vec![false; self.nodes.len()];
+        for &r in roots {
+            reach[r as usize] = true;
         }
-        if let Node::And { start, len } | Node::Or { start, len } = nodes[i] {
-            for &c in &children[start as usize..(start + len) as usize] {
-                reach[c as usize] = true;
+        // Creation order is topological, so one backward sweep marks everything reachable.
+        for i in (0..self.nodes.len()).rev() {
+            if !reach[i] {
+                continue;
             }
-        }
-    }
-    let mut new_id = vec![u32::MAX; nodes.len()];
-    let mut out = Dnnf::default();
-    for (i, n) in nodes.iter().enumerate() {
-        if !reach[i] {
-            continue;
-        }
-        new_id[i] = out.nodes.len() as u32;
-        out.nodes.push(match *n {
-            Node::And { start, len } | Node::Or { start, len } => {
-                let s = out.children.len() as u32;
-                for &c in &children[start as usize..(start + len) as usize] {
-                    out.children.push(new_id[c as usize]);
-                }
-                if matches!(n, Node::And { .. }) {
-                    Node::And { start: s, len }
-                } else {
-                    Node::Or { start: s, len }
+            if let Node::And { start, len } | Node::Or { start, len } = self.nodes[i] {
+                for &c in &self.children[start as usize..(start + len) as usize] {
+                    reach[c as usize] = true;
                 }
             }
-            other => other,
-        });
+        }
+        let mut new_id = vec![u32::MAX; self.nodes.len()];
+        let mut out = Dnnf::default();
+        for (i, n) in self.nodes.iter().enumerate() {
+            if !reach[i] {
+                continue;
+            }
+            new_id[i] = out.nodes.len() as u32;
+            out.nodes.push(match *n {
+                Node::And { start, len } | Node::Or { start, len } => {
+                    let s = out.children.len() as u32;
+                    for &c in &self.children[start as usize..(start + len) as usize] {
+                        out.children.push(new_id[c as usize]);
+                    }
+                    if matches!(n, Node::And { .. }) {
+                        Node::And { start: s, len }
+                    } else {
+                        Node::Or { start: s, len }
+                    }
+                }
+                other => other,
+            });
+        }
+        let roots: Vec<NodeId> = roots.iter().map(|&r| new_id[r as usize]).collect();
+        out.root = roots.first().copied().unwrap_or(0);
+        (out, roots)
     }
-    let roots: Vec<NodeId> = roots.iter().map(|&r| new_id[r as usize]).collect();
-    out.root = roots.first().copied().unwrap_or(0);
-    (out, roots)
 }
 
 #[cfg(test)]

@@ -126,12 +126,19 @@ fn every_entry_is_reached_from_the_root() {
         let mut todo = vec![dist.root];
         while let Some(p) = todo.pop() {
             let part = &dist.parts[p];
-            let roots: Vec<NodeId> = (0..part.entries())
-                .filter(|&k| reached[p][k])
-                .map(|k| part.entries[k])
-                .collect();
-            for n in &part.dnnf.restrict(&roots).0.nodes {
-                if let Node::Lit(l) = n {
+            // Children precede parents: one backward sweep from the reached entries.
+            let mut live = vec![false; part.dnnf.nodes.len()];
+            for k in (0..part.entries()).filter(|&k| reached[p][k]) {
+                live[part.entries[k] as usize] = true;
+            }
+            for n in (0..live.len()).rev() {
+                if !live[n] {
+                    continue;
+                }
+                for &c in part.dnnf.kids(n as NodeId) {
+                    live[c as usize] = true;
+                }
+                if let Node::Lit(l) = part.dnnf.nodes[n] {
                     if l.var >= nv {
                         reached[(l.var - nv) as usize][l.value as usize] = true;
                     }
