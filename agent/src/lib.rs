@@ -49,13 +49,13 @@
 //! the child's last table stands in for it.
 //!
 //! **Robustness.** Every message is a CBOR [`wire::Envelope`] with the protocol version,
-//! a tag of the run id and the plan fingerprint ([`wire::Tag`]), the tick and the sender. Anything malformed, foreign (another run or
-//! plan, an unexpected sender, a tick further ahead than the world's clock allows) or
-//! stale (an old tick, a second copy) is dropped and counted, never trusted, never a
-//! crash ([`machine`]); the first of each kind is logged. Protocol messages are published
-//! with blocking congestion control, so Zenoh never drops them to relieve congestion.
-//! Before acting, an agent checks each operator's precondition against what it observes
-//! (`Counters::withheld`). A well-formed message for the current tick from someone who
+//! a tag of the run id and the plan fingerprint ([`wire::Tag`]), the tick and the
+//! sender. Anything malformed, foreign (another run or plan, an unexpected sender, a tick
+//! further ahead than the world's clock allows) or stale (an old tick, a second copy) is
+//! dropped and counted, never trusted, never a crash ([`machine`]); the first of each
+//! kind is logged. Protocol messages are published with blocking congestion control, so
+//! Zenoh never drops them to relieve congestion. Before acting, an agent checks each
+//! operator's precondition against what it observes (`Counters::withheld`). A well-formed message for the current tick from someone who
 //! knows the run and the fingerprint cannot be told from an honest one: keeping such
 //! clients out is the router's job (user/password authentication and access control
 //! through `--zenoh-config`; see docs/faults.md).

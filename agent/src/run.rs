@@ -355,17 +355,17 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                         decision.latency_us
                     );
                     decision.counters = agent.counters;
-                    (keys::decision(&run), None, tick, Body::Decision(*decision))
+                    (keys::decision(&run), None, tick, Body::Decision(decision))
                 }
             };
-            let what = Sent::of(&body);
-            let bytes = wire::encode(&Envelope {
+            let e = Envelope {
                 protocol: PROTOCOL,
                 tag,
                 tick,
                 sender: Peer::Agent(me as u32),
                 body,
-            });
+            };
+            let (what, bytes) = (Sent::of(&e), wire::encode(&e));
             outbox
                 .send(&key, to, tick, bytes, what, &mut agent.counters)
                 .await;

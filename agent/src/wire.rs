@@ -20,9 +20,9 @@
 //!
 //! The run and the plan are one tag rather than two strings: a receiver only ever asks
 //! "is this of my run and my plan?", and both are fixed for a run's lifetime, so 64 bits
-//! of a hash of both answer it (a false match needs a coincidence of about 2^-64; keeping hostile
-//! senders out is the router's job, not the tag's — docs/faults.md). The run id stays
-//! readable in every key expression.
+//! of a hash of both answer it (a false match needs a coincidence of about 2^-64;
+//! keeping hostile senders out is the router's job, not the tag's — docs/faults.md). The
+//! run id stays readable in every key expression.
 
 use serde::{Deserialize, Serialize};
 
@@ -43,10 +43,8 @@ pub struct Tag(pub u64);
 
 impl Tag {
     pub fn new(run: &str, fp: &str) -> Tag {
-        const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-        const PRIME: u64 = 0x0000_0100_0000_01b3;
         let bytes = run.bytes().chain([0xff]).chain(fp.bytes());
-        Tag(bytes.fold(OFFSET, |h, b| (h ^ b as u64).wrapping_mul(PRIME)))
+        Tag(bytes.fold(FNV_OFFSET, fnv))
     }
 }
 
@@ -97,19 +95,15 @@ pub struct Counters {
     pub sent_bytes: u64,
     /// Of those, tables (messages, bytes, and the bytes of their cost arrays alone —
     /// what the DPOP bound counts, [`costs_len`]), choices and decisions.
-    #[serde(default)]
     pub sent_tables: u64,
-    #[serde(default)]
     pub sent_table_bytes: u64,
-    #[serde(default)]
     pub sent_table_payload: u64,
-    #[serde(default)]
+    /// The wrapping sum of [`table_digest`] over the tables sent: with no faults, what
+    /// anyone who recomputes every tick's tables from the parts must find too.
+    pub sent_table_digest: u64,
     pub sent_choices: u64,
-    #[serde(default)]
     pub sent_choice_bytes: u64,
-    #[serde(default)]
     pub sent_decisions: u64,
-    #[serde(default)]
     pub sent_decision_bytes: u64,
     /// Could not be decoded, too large, or inconsistent with the plan (a table of the
     /// wrong length, a value out of range).
@@ -139,6 +133,7 @@ impl Counters {
         self.sent_tables += o.sent_tables;
         self.sent_table_bytes += o.sent_table_bytes;
         self.sent_table_payload += o.sent_table_payload;
+        self.sent_table_digest = self.sent_table_digest.wrapping_add(o.sent_table_digest);
         self.sent_choices += o.sent_choices;
         self.sent_choice_bytes += o.sent_choice_bytes;
         self.sent_decisions += o.sent_decisions;
@@ -158,10 +153,11 @@ impl Counters {
         self.sent_messages += 1;
         self.sent_bytes += bytes;
         match what {
-            Sent::Table { payload } => {
+            Sent::Table { payload, digest } => {
                 self.sent_tables += 1;
                 self.sent_table_bytes += bytes;
                 self.sent_table_payload += payload;
+                self.sent_table_digest = self.sent_table_digest.wrapping_add(digest);
             }
             Sent::Choice => {
                 self.sent_choices += 1;
@@ -187,9 +183,11 @@ impl Counters {
 /// What a sent message was, for [`Counters::sent`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Sent {
-    /// A table whose cost array takes `payload` bytes ([`costs_len`]).
+    /// A table whose cost array takes `payload` bytes ([`costs_len`]), with its
+    /// [`table_digest`].
     Table {
         payload: u64,
+        digest: u64,
     },
     Choice,
     Decision,
@@ -198,20 +196,22 @@ pub enum Sent {
 }
 
 impl Sent {
-    pub fn of(body: &Body) -> Sent {
-        match body {
-            Body::Table { costs } => Sent::Table {
+    pub fn of(e: &Envelope) -> Sent {
+        match (&e.body, e.sender) {
+            (Body::Table { costs }, Peer::Agent(from)) => Sent::Table {
                 payload: costs_len(costs),
+                digest: table_digest(e.tick, from, costs),
             },
-            Body::Choice { .. } => Sent::Choice,
-            Body::Decision(_) => Sent::Decision,
-            Body::Tick { .. } | Body::Stop => Sent::Other,
+            (Body::Table { .. }, Peer::World) => Sent::Other,
+            (Body::Choice { .. }, _) => Sent::Choice,
+            (Body::Decision(_), _) => Sent::Decision,
+            (Body::Tick { .. } | Body::Stop, _) => Sent::Other,
         }
     }
 }
 
 /// Bytes of an unsigned integer (or an array header of that length) in CBOR.
-pub fn cbor_uint_len(v: u64) -> u64 {
+fn cbor_uint_len(v: u64) -> u64 {
     match v {
         0..=23 => 1,
         24..=0xff => 2,
@@ -224,6 +224,20 @@ pub fn cbor_uint_len(v: u64) -> u64 {
 /// Bytes of a table's cost array on the wire: its header and each cost.
 pub fn costs_len(costs: &[u64]) -> u64 {
     cbor_uint_len(costs.len() as u64) + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>()
+}
+
+/// FNV-1a (64 bit, as [`Tag`]) of a table's tick, sender and costs, each as 8
+/// little-endian bytes: a check that the tables sent are the ones a recomputation finds,
+/// without anyone listening to them.
+pub fn table_digest(tick: u64, from: u32, costs: &[u64]) -> u64 {
+    let words = [tick, from as u64].into_iter().chain(costs.iter().copied());
+    words.flat_map(u64::to_le_bytes).fold(FNV_OFFSET, fnv)
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+fn fnv(h: u64, b: u8) -> u64 {
+    (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
 }
 
 /// An agent's decision for one tick, as reported to the world.
@@ -273,9 +287,9 @@ pub enum Body {
         #[serde(rename = "e")]
         entry: Option<u32>,
     },
-    /// Agent → world.
+    /// Agent → world. Boxed: with its counters it is several times the other bodies.
     #[serde(rename = "d")]
-    Decision(Decision),
+    Decision(Box<Decision>),
     /// World → all: the run is over; exit.
     #[serde(rename = "s")]
     Stop,
@@ -415,8 +429,9 @@ mod tests {
 
     #[test]
     fn the_tag_is_fnv1a_of_run_and_fingerprint() {
-        // FNV-1a 64 of the bytes "r", 0xff, "f", computed by hand from its definition:
-        // other implementations must agree, so the value is pinned.
+        // FNV-1a 64 of the bytes "r", 0xff, "f", computed apart from this code (a few
+        // lines of Python from the definition): other implementations must agree, so
+        // the value is pinned.
         assert_eq!(Tag::new("r", "f"), RF);
         // The separator keeps ("ab", "c") and ("a", "bc") apart.
         assert_ne!(Tag::new("ab", "c"), Tag::new("a", "bc"));
@@ -462,6 +477,28 @@ mod tests {
     }
 
     #[test]
+    fn a_table_digest_changes_with_its_tick_sender_and_every_cost() {
+        let d = table_digest(4, 2, &[0, 7, u64::MAX]);
+        assert_ne!(d, table_digest(5, 2, &[0, 7, u64::MAX]));
+        assert_ne!(d, table_digest(4, 3, &[0, 7, u64::MAX]));
+        assert_ne!(d, table_digest(4, 2, &[7, 0, u64::MAX]));
+        assert_ne!(d, table_digest(4, 2, &[0, 7]));
+        // Counted as sent: the digests add up, whoever counts.
+        let mut c = Counters::default();
+        let e = |tick, from, costs: Vec<u64>| Envelope {
+            protocol: PROTOCOL,
+            tag: RF,
+            tick,
+            sender: Peer::Agent(from),
+            body: Body::Table { costs },
+        };
+        c.sent(Sent::of(&e(4, 2, vec![0, 7, u64::MAX])), 30);
+        c.sent(Sent::of(&e(4, 1, vec![3])), 20);
+        let want = d.wrapping_add(table_digest(4, 1, &[3]));
+        assert_eq!((c.sent_tables, c.sent_table_digest), (2, want));
+    }
+
+    #[test]
     fn protocol_2_envelopes_are_malformed() {
         // What protocol 2 sent: a map keyed by field names.
         #[derive(Serialize)]
@@ -495,7 +532,7 @@ mod tests {
             for x in [0x00u8, 0xff, 0x1b, 0x9f, 0xbf] {
                 let mut b = good.clone();
                 b[i] = x;
-                let _ = decode(&b, Tag::new("r", "f"));
+                let _ = decode(&b, RF);
             }
         }
         let mut big = good.clone();

@@ -141,9 +141,9 @@ pub struct Derived {
     pub latency_within_bound: bool,
     /// Tick latency p50 ÷ the centralized evaluation of one query.
     pub latency_per_central_eval: f64,
-    /// Measured bytes per tick ÷ the DPOP bound: table payload, table messages, every
-    /// agent-to-agent message, everything (world included). `None` with no tree edge.
-    pub payload_per_bound: Option<f64>,
+    /// Measured bytes per tick ÷ the DPOP bound: table messages, every agent-to-agent
+    /// message, everything (world included). `None` with no tree edge. (The tables' cost
+    /// arrays alone equal the bound: `Wire::tables_as_recomputed`.)
     pub tables_per_bound: Option<f64>,
     pub agent_to_agent_per_bound: Option<f64>,
     pub total_per_bound: Option<f64>,
@@ -434,7 +434,6 @@ fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
         latency_p99_per_depth_rtt: m.tick_latency_us_p99 / unit,
         latency_within_bound: m.tick_latency_us_p99 <= 3.0 * unit,
         latency_per_central_eval: m.tick_latency_us_p50 * 1000.0 / s.central_ns_per_query.max(1.0),
-        payload_per_bound: per(m.wire.table_payload_bytes),
         tables_per_bound: per(m.wire.table_bytes),
         agent_to_agent_per_bound: per(m.wire.table_bytes + m.wire.choice_bytes),
         total_per_bound: per(m.bytes_per_tick),

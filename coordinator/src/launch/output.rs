@@ -141,8 +141,9 @@ impl Stats {
     ///   active, the first such tick after it.
     /// - `unsafe_actions`: operators refused by the world's check (see `world`).
     /// - `messages_sent`, `bytes_sent`: every protocol message, by every process;
-    ///   `tick_*`, `table_*` (with `table_payload_bytes`, the cost arrays alone),
-    ///   `choice_*`, `decision_*`: the same by kind, as each sender counted them.
+    ///   `tick_*`, `table_*` (with `table_payload_bytes`, the cost arrays alone, and
+    ///   `table_digest`, see `wire::table_digest`), `choice_*`, `decision_*`: the same by
+    ///   kind, as each sender counted them.
     /// - `dropped_*`: messages received and dropped, by every process; `injected_*`:
     ///   what `--faults` did to messages; `withheld_ops`: see `Counters::withheld`.
     /// - `goal`, `goal_reached_at`: the last goal (a client may have set it) and the first
@@ -186,6 +187,7 @@ impl Stats {
             "table_messages": c.sent_tables,
             "table_bytes": c.sent_table_bytes,
             "table_payload_bytes": c.sent_table_payload,
+            "table_digest": c.sent_table_digest,
             "choice_messages": c.sent_choices,
             "choice_bytes": c.sent_choice_bytes,
             "decision_messages": c.sent_decisions,

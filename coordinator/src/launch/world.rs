@@ -501,7 +501,7 @@ impl<'a> World<'a> {
         }
         self.reported[a] = Some((d.counters, bytes.len() as u64));
         got[a] = Some(Received {
-            decision: d,
+            decision: *d,
             arrival_us: start.elapsed().as_micros() as u64,
         });
     }

@@ -15,7 +15,8 @@
 //! wrote and the tick's state in `world.jsonl`: for every agent-tree edge, the child's
 //! table of that tick in its CBOR encoding (the array header and each cost). What the
 //! agents counted is checked against the same recomputation: one table per tree edge per
-//! tick, whose cost arrays add up to the bound to the byte.
+//! tick, whose cost arrays add up to the bound to the byte, and whose contents — tick,
+//! sender and every cost — hash to the same digest.
 
 use super::probe::{self, Failure, Sizes};
 use super::{Config, Record};
@@ -57,8 +58,9 @@ pub struct Wire {
     pub choice_bytes: f64,
     pub decisions: f64,
     pub decision_bytes: f64,
-    /// The agents sent one table per tree edge per tick, and their cost arrays add up to
-    /// the tables recomputed from the parts for each tick's state, to the byte.
+    /// The agents sent one table per tree edge per tick, and those tables are the ones
+    /// recomputed from the parts for each tick's state: cost arrays adding up to the same
+    /// bytes, and the same digest of every (tick, sender, costs).
     pub tables_as_recomputed: bool,
 }
 
@@ -497,13 +499,14 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .collect();
     let mut wire = wire_of(&summary, seen.observed(env.ticks));
     let parts = read_parts(&run, c.agents)?;
-    let bounds = dpop_bound(&parts, &lines)?;
+    let (bounds, digest) = dpop_bound(&parts, &lines)?;
     let edges = parts.iter().filter(|p| p.parent.is_some()).count() as u64;
     let ticks = summary["ticks"].as_u64().unwrap_or(0);
     let counted = |k: &str| summary[k].as_u64();
     wire.tables_as_recomputed = bounds.len() as u64 == ticks
         && counted("table_messages") == Some(edges * ticks)
-        && counted("table_payload_bytes") == Some(bounds.iter().sum());
+        && counted("table_payload_bytes") == Some(bounds.iter().sum())
+        && counted("table_digest") == Some(digest);
     let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     let per_tick = |x: f64| x / ticks.max(1) as f64;
     let (agent_rss_kib, rss_source) = match summary["agent_peak_rss_kib"].as_object() {
@@ -564,10 +567,11 @@ fn read_parts(run: &Path, agents: usize) -> Result<Vec<Part>, String> {
         .collect()
 }
 
-/// Per tick of `world.jsonl`: the DPOP bound in bytes.
-pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<Vec<u64>, String> {
+/// Per tick of `world.jsonl`: the DPOP bound in bytes; and the wrapping sum of every
+/// recomputed table's [`wire::table_digest`], to set against the agents' own.
+pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<(Vec<u64>, u64), String> {
     let Some(first) = parts.first() else {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), 0));
     };
     let d = &first.domain;
     let root = parts
@@ -576,6 +580,7 @@ pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<Vec<u64>, String> {
         .ok_or("no root part")?;
     let mut evals: Vec<PartEvaluator> = parts.iter().map(PartEvaluator::new).collect();
     let mut bounds = Vec::new();
+    let mut digest = 0u64;
     for line in world {
         let tick = line["tick"]
             .as_u64()
@@ -598,15 +603,16 @@ pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<Vec<u64>, String> {
         )
         .map_err(|e| format!("world.jsonl tick {tick}: {e}"))?;
         let tables = tables_up(parts, root, &mut evals, &q);
-        let bytes = tables
-            .iter()
-            .enumerate()
-            .filter(|(p, _)| parts[*p].parent.is_some())
-            .map(|(_, t)| wire::costs_len(t))
-            .sum();
+        let mut bytes = 0;
+        for (p, t) in tables.iter().enumerate() {
+            if parts[p].parent.is_some() {
+                bytes += wire::costs_len(t);
+                digest = digest.wrapping_add(wire::table_digest(tick, p as u32, t));
+            }
+        }
         bounds.push(bytes);
     }
-    Ok(bounds)
+    Ok((bounds, digest))
 }
 
 /// The progress line of a finished configuration.
