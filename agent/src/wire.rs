@@ -226,18 +226,24 @@ pub fn costs_len(costs: &[u64]) -> u64 {
     cbor_uint_len(costs.len() as u64) + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>()
 }
 
-/// FNV-1a (64 bit, as [`Tag`]) of a table's tick, sender and costs, each as 8
-/// little-endian bytes: a check that the tables sent are the ones a recomputation finds,
-/// without anyone listening to them.
+/// A digest of a table's tick, sender and costs — FNV-1a's step taken a whole 64-bit word
+/// at a time, one multiply per cost, since it runs on every table an agent sends: a
+/// check that the tables sent are the ones a recomputation finds, without anyone
+/// listening to them. (Not a defence against forgery; nothing here is.)
 pub fn table_digest(tick: u64, from: u32, costs: &[u64]) -> u64 {
-    let words = [tick, from as u64].into_iter().chain(costs.iter().copied());
-    words.flat_map(u64::to_le_bytes).fold(FNV_OFFSET, fnv)
+    let words = [tick, from as u64, costs.len() as u64];
+    let step = |h: u64, w: u64| (h ^ w).wrapping_mul(FNV_PRIME);
+    costs
+        .iter()
+        .copied()
+        .fold(words.into_iter().fold(FNV_OFFSET, step), step)
 }
 
 const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
 
 fn fnv(h: u64, b: u8) -> u64 {
-    (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    (h ^ b as u64).wrapping_mul(FNV_PRIME)
 }
 
 /// An agent's decision for one tick, as reported to the world.
