@@ -47,8 +47,8 @@ fn quick_scaling_holds_its_structural_claims() {
             "{tag}"
         );
         // As the senders counted: one table and one choice per edge per tick, one
-        // decision per agent, and the tables' cost arrays add up to the tables the parts
-        // compute for each tick's state (the DPOP bound), to the byte.
+        // decision per agent, and the tables are the ones the parts compute for each
+        // tick's state (same digest; cost arrays adding up to the DPOP bound, to the byte).
         let w = &m["wire"];
         assert!(w["observed_ticks"].as_u64().unwrap() >= 1, "{tag}");
         assert_eq!(w["tables_as_recomputed"], true, "{tag}");

@@ -754,9 +754,10 @@ processes together, and of the launch process (world and router), per tick, samp
 /proc at 10 ms resolution over the ticks, less what the same processes use while idle between \
 ticks (\"-\": too little to tell); *B/tick all*: every message of the run \
 (summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
-tables*: table messages, as the agents counted them; *DPOP bound*: see above; *envelope*: the bytes of a \
-table message around its cost array; *agent RSS*: peak resident memory (VmHWM) per agent process; *ticks ok*: ticks \
-coordinated with the joint cost equal to the centralized evaluation's.\n";
+tables*: table messages, as the agents counted them; *DPOP bound*: see above; *envelope*: \
+the bytes of a table message around its cost array; *agent RSS*: peak resident memory (VmHWM) \
+per agent process; *ticks ok*: ticks coordinated with the joint cost equal to the centralized \
+evaluation's.\n";
 
 const METHOD: &str = "## How it is measured
 
