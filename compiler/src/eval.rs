@@ -43,9 +43,12 @@ pub struct Evaluator<'a> {
     goal_lits: Vec<(NodeId, VarId, ValueId)>,
     /// Taken-action literals: node → (level, operator).
     action_of: Vec<Option<(u32, OpId)>>,
-    /// Entry literals of a distributed part: (node, child part, entry). Their costs come
-    /// from the child's table ([`Self::set_table`]).
-    entry_lits: Vec<(NodeId, u32, u16)>,
+    /// Entry literals of a distributed part: (child part, entry, node), sorted, so that
+    /// each child's are one run. Their costs come from the child's table
+    /// ([`Self::set_table`]).
+    entry_lits: Vec<(u32, u16, NodeId)>,
+    /// Entry literal nodes: node → (child part, entry), for the drill-down.
+    entry_of: Vec<Option<(u32, u16)>>,
     /// Entry literals met by the last drill-down: (child part, entry).
     chosen_entries: Vec<(u32, u16)>,
     cost: Vec<u64>,
@@ -65,6 +68,7 @@ impl<'a> Evaluator<'a> {
             goal_lits: Vec::new(),
             action_of: vec![None; dnnf.nodes.len()],
             entry_lits: Vec::new(),
+            entry_of: vec![None; dnnf.nodes.len()],
             chosen_entries: Vec::new(),
             cost: vec![0; dnnf.nodes.len()],
             stack: Vec::new(),
@@ -76,7 +80,8 @@ impl<'a> Evaluator<'a> {
                 Node::True => e.cost[i] = 0,
                 Node::Lit(l) if l.var as usize >= enc.num_vars() => {
                     let part = l.var - enc.num_vars() as u32;
-                    e.entry_lits.push((i as NodeId, part, l.value));
+                    e.entry_lits.push((part, l.value, i as NodeId));
+                    e.entry_of[i] = Some((part, l.value));
                     e.cost[i] = INFINITE;
                 }
                 Node::Lit(l) => match enc.kind(l.var) {
@@ -104,6 +109,7 @@ impl<'a> Evaluator<'a> {
                 }),
             }
         }
+        e.entry_lits.sort_unstable();
         e
     }
 
@@ -151,10 +157,10 @@ impl<'a> Evaluator<'a> {
     /// A distributed part: price the entry literals of child part `part` by its `table`
     /// (entries beyond the table are infinite). Call before [`Self::propagate`].
     pub fn set_table(&mut self, part: u32, table: &[u64]) {
-        for &(n, p, k) in &self.entry_lits {
-            if p == part {
-                self.cost[n as usize] = table.get(k as usize).copied().unwrap_or(INFINITE);
-            }
+        let from = self.entry_lits.partition_point(|&(p, ..)| p < part);
+        let to = self.entry_lits.partition_point(|&(p, ..)| p <= part);
+        for &(_, k, n) in &self.entry_lits[from..to] {
+            self.cost[n as usize] = table.get(k as usize).copied().unwrap_or(INFINITE);
         }
     }
 
@@ -187,9 +193,7 @@ impl<'a> Evaluator<'a> {
                 Node::Lit(l) => {
                     if let Some(a) = self.action_of[n as usize] {
                         self.actions.push(a);
-                    } else if let Some(&(_, p, k)) =
-                        self.entry_lits.iter().find(|&&(m, _, _)| m == n)
-                    {
+                    } else if let Some((p, k)) = self.entry_of[n as usize] {
                         debug_assert_eq!(l.value, k);
                         self.chosen_entries.push((p, k));
                     }
