@@ -7,16 +7,18 @@
 //! is *stale* (an old tick, a duplicate) depends on the receiver's state and is decided
 //! there. All three are dropped and counted ([`Counters`]), never trusted.
 //!
-//! ## Encoding (protocol 3)
+//! ## Encoding (protocol 4)
 //!
 //! An envelope is a CBOR array `[protocol, tag, tick, sender, body]`: `sender` is `null`
 //! for the world and the agent's index otherwise; `body` is a one-entry map from a
 //! one-letter kind to its fields (`k` tick, `t` table, `c` choice, `d` decision), fields
 //! named by one letter too, or the string `s` for stop. A table of `E` entries travels as
-//! `{"t": {"c": [E costs]}}` inside the array: 19 to 24 bytes of envelope around the
-//! costs, where protocol 2 (maps keyed by field names, the run id and the hexadecimal
-//! fingerprint in full) spent about 110. Tables are the traffic that the DPOP bound
-//! measures (docs/scaling.md), and with small tables the envelope *was* the volume.
+//! `{"t": {"c": h'costs'}}` inside the array, the costs a byte string holding their CBOR
+//! sequence ([`costs`]): 19 to 24 bytes of envelope around them, where protocol 2 (maps
+//! keyed by field names, the run id and the hexadecimal fingerprint in full) spent about
+//! 110. Tables are the traffic that the DPOP bound measures (docs/scaling.md), and with
+//! small tables the envelope *was* the volume. Protocol 3 sent the same integers as a
+//! CBOR array, which ciborium decodes one element at a time, far slower.
 //!
 //! The run and the plan are one tag rather than two strings: a receiver only ever asks
 //! "is this of my run and my plan?", and both are fixed for a run's lifetime, so 64 bits
@@ -26,8 +28,10 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod costs;
+
 /// Bumped on any incompatible change of [`Envelope`] or [`Body`].
-pub const PROTOCOL: u32 = 3;
+pub const PROTOCOL: u32 = 4;
 
 /// Larger messages are refused before decoding: no honest message comes near it (the
 /// largest is a table of one `u64` per entry, and parts have at most 65535 entries), and it
@@ -210,20 +214,10 @@ impl Sent {
     }
 }
 
-/// Bytes of an unsigned integer (or an array header of that length) in CBOR.
-fn cbor_uint_len(v: u64) -> u64 {
-    match v {
-        0..=23 => 1,
-        24..=0xff => 2,
-        0x100..=0xffff => 3,
-        0x1_0000..=0xffff_ffff => 5,
-        _ => 9,
-    }
-}
-
-/// Bytes of a table's cost array on the wire: its header and each cost.
+/// Bytes of a table's costs on the wire: the byte string's header and each cost.
 pub fn costs_len(costs: &[u64]) -> u64 {
-    cbor_uint_len(costs.len() as u64) + costs.iter().map(|&c| cbor_uint_len(c)).sum::<u64>()
+    let sequence = costs::sequence_len(costs);
+    costs::uint_len(sequence) + sequence
 }
 
 /// A digest of a table's tick, sender and costs — FNV-1a's step taken a whole 64-bit word
@@ -284,7 +278,7 @@ pub enum Body {
     /// Child → parent: the min cost of each of the child's entries (u64::MAX: infinite).
     #[serde(rename = "t")]
     Table {
-        #[serde(rename = "c")]
+        #[serde(rename = "c", with = "costs")]
         costs: Vec<u64>,
     },
     /// Parent → child: the entry chosen for the child (`None`: stay idle).
@@ -475,9 +469,9 @@ mod tests {
         };
         let empty = table(vec![]);
         for v in [0u64, 23, 24, 255, 256, 65535, 65536, 1 << 32, u64::MAX] {
-            assert_eq!(table(vec![v]) - empty, cbor_uint_len(v), "{v}");
+            assert_eq!(table(vec![v]) - empty, costs_len(&[v]) - 1, "{v}");
         }
-        // 24 entries: the array header grows by a byte.
+        // 72 bytes of costs: the byte string's header grows by a byte.
         let costs: Vec<u64> = (0..24).map(|i| i * 1000).collect();
         assert_eq!(table(costs.clone()) - empty + 1, costs_len(&costs));
     }
@@ -502,6 +496,29 @@ mod tests {
         c.sent(Sent::of(&e(4, 1, vec![3])), 20);
         let want = d.wrapping_add(table_digest(4, 1, &[3]));
         assert_eq!((c.sent_tables, c.sent_table_digest), (2, want));
+    }
+
+    #[test]
+    fn a_cost_array_is_malformed() {
+        // Protocol 3's table: the costs as a CBOR array, not a byte string.
+        #[derive(Serialize)]
+        enum V3 {
+            #[serde(rename = "t")]
+            Table {
+                #[serde(rename = "c")]
+                costs: Vec<u64>,
+            },
+        }
+        let mut b = Vec::new();
+        let v3 = (
+            PROTOCOL,
+            RF.0,
+            1u64,
+            Some(1u32),
+            V3::Table { costs: vec![0, 7] },
+        );
+        ciborium::into_writer(&v3, &mut b).unwrap();
+        assert_eq!(decode(&b, RF), Err(Reject::Malformed));
     }
 
     #[test]

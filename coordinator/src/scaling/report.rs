@@ -520,10 +520,10 @@ fn claims(s: &Scaling) -> String {
         t,
         "The bound of a tick is the sum over agent-tree edges of the child's table for that \
          tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, \
-         the tables' cost arrays that the agents sent add up to the bound to the byte in \
+         the tables' costs that the agents sent add up to the bound to the byte in \
          **{exact}** (one table per edge per tick, checked against the recomputation), and whole \
          table messages, envelope included, are within 1.5 × the bound in **{tables_ok}**. The \
-         envelope (protocol 3: protocol, one tag of run and plan, tick, sender, body kind) takes \
+         envelope (protocol 4: protocol, one tag of run and plan, tick, sender, body kind) takes \
          {envelope:.0} bytes per table message here, where protocol 2's maps took about 110. Where \
          tables are small the envelope is still the volume: {single} of the runs over 1.5 × have \
          one-entry tables only (coupling none: an empty separator), whose costs take 2 bytes per \
@@ -755,7 +755,7 @@ processes together, and of the launch process (world and router), per tick, samp
 ticks (\"-\": too little to tell); *B/tick all*: every message of the run \
 (summary.json's `bytes_sent` ÷ ticks: ticks, tables, choices, decisions, the final Stop); *B/tick \
 tables*: table messages, as the agents counted them; *DPOP bound*: see above; *envelope*: \
-the bytes of a table message around its cost array; *agent RSS*: peak resident memory (VmHWM) \
+the bytes of a table message around its costs; *agent RSS*: peak resident memory (VmHWM) \
 per agent process; *ticks ok*: ticks coordinated with the joint cost equal to the centralized \
 evaluation's.\n";
 
@@ -776,6 +776,6 @@ const METHOD: &str = "## How it is measured
   /proc every 50 ms while the agents run.
 - No test asserts a time. `tests/tests/scaling.rs` runs `--quick` and asserts the structural
   claims: every tick coordinated at the centralized cost, linear size for independent agents,
-  and the tables' cost arrays adding up to the DPOP bound with at most 24 bytes of envelope
+  and the tables' costs adding up to the DPOP bound with at most 24 bytes of envelope
   each.
 ";

@@ -13,9 +13,9 @@
 //!
 //! The DPOP lower bound of a tick ([`dpop_bound`]) is recomputed from the parts the run
 //! wrote and the tick's state in `world.jsonl`: for every agent-tree edge, the child's
-//! table of that tick in its CBOR encoding (the array header and each cost). What the
-//! agents counted is checked against the same recomputation: one table per tree edge per
-//! tick, whose cost arrays add up to the bound to the byte, and whose contents — tick,
+//! table of that tick in its wire encoding (the byte string's header and each cost as a
+//! CBOR integer). What the agents counted is checked against the same recomputation: one
+//! table per tree edge per tick, whose costs add up to the bound to the byte, and whose contents — tick,
 //! sender and every cost — hash to the same digest.
 
 use super::probe::{self, Failure, Sizes};
@@ -52,14 +52,14 @@ pub struct Wire {
     pub tick_bytes: f64,
     pub tables: f64,
     pub table_bytes: f64,
-    /// The CBOR arrays of costs inside the tables.
+    /// The costs inside the tables (their byte strings, headers included).
     pub table_payload_bytes: f64,
     pub choices: f64,
     pub choice_bytes: f64,
     pub decisions: f64,
     pub decision_bytes: f64,
     /// The agents sent one table per tree edge per tick, and those tables are the ones
-    /// recomputed from the parts for each tick's state: cost arrays adding up to the same
+    /// recomputed from the parts for each tick's state: costs adding up to the same
     /// bytes, and the same digest of every (tick, sender, costs).
     pub tables_as_recomputed: bool,
 }
@@ -88,7 +88,8 @@ pub struct Measured {
     pub messages_per_tick: f64,
     pub bytes_per_tick: f64,
     pub wire: Wire,
-    /// Σ over tree edges of the edge's table CBOR-encoded: its array header and each cost
+    /// Σ over tree edges of the edge's table as the wire encodes it: the byte string's
+    /// header and each cost
     /// (mean over the ticks).
     pub dpop_bound_bytes_per_tick: f64,
     /// Σ over tree edges of entries × 9 bytes (every cost at its widest, a u64).
