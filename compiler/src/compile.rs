@@ -96,6 +96,11 @@ pub struct CompileStats {
     /// Which try was kept, from 0.
     pub chosen_try: usize,
     pub compile_ms: f64,
+    /// Set when what no query selects was removed ([`crate::prune`]); `nodes` and
+    /// `edges` then count what is left. Absent in plan files written before pruning
+    /// existed.
+    #[serde(default)]
+    pub pruned: Option<crate::prune::Pruning>,
 }
 
 /// A compiled DNNF with the dtree it came from.
@@ -166,6 +171,7 @@ pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
         tries,
         chosen_try: chosen,
         compile_ms: start.elapsed().as_secs_f64() * 1e3,
+        pruned: None,
     };
     tracing::info!(
         nodes = stats.nodes,

@@ -17,6 +17,7 @@
 //! | conditioning | [`compile`] | *CNF to DNNF*: the `dnnf(N, α)` equations |
 //! | unit propagation | `propagate` | — (c2d's unit resolution, to prune instances) |
 //! | the DAG | [`dnnf`] | Definition 2 |
+//! | never-selected nodes | [`prune`] | *Future Work*: removing what no query selects |
 //! | evaluation | [`eval`] | *Evaluating DNNF* |
 //! | the product | [`universal`] | Definition 1 |
 //! | plan files | [`planfile`] | — |
@@ -49,6 +50,7 @@ pub mod parse;
 pub mod partition;
 pub mod planfile;
 mod propagate;
+pub mod prune;
 pub mod query;
 pub mod sas;
 pub mod search;

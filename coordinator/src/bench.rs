@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::domain::{Domain, Semantics};
 use uplan_compiler::eval::Evaluator;
+use uplan_compiler::prune;
 use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::{Error, Result};
@@ -297,10 +298,11 @@ fn report(dir: &Path, count: usize, budget: Duration) -> Result<String> {
         "| domain | n | nodes | edges | reachable | dnnf ns/query | ns/edge | search ns/query | search p99 ns | speed-up (mean) | speed-up (p99) | disagree |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    let mut pruned_rows = String::new();
     for (file, name, ..) in PAPER {
         let domain = read_domain(&dir.join(file))?;
         for n in 1..=4u32 {
-            let plan = UniversalPlan::compile(
+            let mut plan = UniversalPlan::compile(
                 domain.clone(),
                 n,
                 Semantics::Forall,
@@ -316,8 +318,39 @@ fn report(dir: &Path, count: usize, budget: Duration) -> Result<String> {
                 f("search_p99_ns"), f("speedup"), f("speedup_p99"), r["mismatches"]
             )
             .unwrap();
+            // The same plan with what no query selects removed, timed afresh against the
+            // same queries (and a fresh search baseline, in the same run).
+            let t0 = Instant::now();
+            prune::prune_unselected(&mut plan)?;
+            let prune_s = t0.elapsed().as_secs_f64();
+            let p = bench_eval(&plan, count, 1, budget);
+            let g = |k: &str| p[k].as_f64().unwrap_or(0.0);
+            writeln!(
+                pruned_rows,
+                "| {name} | {n} | {} → {} | {} → {} | {:.1} | {:.0} | {:.1}x | {:.1}x | {} |",
+                r["nodes"],
+                p["nodes"],
+                r["edges"],
+                p["edges"],
+                prune_s,
+                g("dnnf_ns_per_query"),
+                g("speedup"),
+                g("speedup_p99"),
+                p["mismatches"]
+            )
+            .unwrap();
         }
     }
+    t.push_str(
+        "\n## With `--prune-unselected`\n\n\
+         The same plans after removing every node and OR edge that no query's drill-down takes \
+         (the paper's *Future Work*; `compiler/src/prune.rs`), found by running all \
+         states × partial goals. Every answer is unchanged (tested exhaustively); the speed-up \
+         is measured again in the same way.\n\n\
+         | domain | n | nodes | edges | pruning s | dnnf ns/query | speed-up (mean) | speed-up (p99) | disagree |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
+    );
+    t.push_str(&pruned_rows);
     t.push_str(PERFORMANCE_NOTES);
     Ok(t)
 }
@@ -334,6 +367,11 @@ const PERFORMANCE_NOTES: &str = "
   query mix as much as of the engines.
 - `disagree` counts queries on which the two engines' optimal combined costs differ; it
   must be 0 (the command fails otherwise).
+- Pruning removes up to about a third of the edges at n = 3, 4 (never-selected later-level
+  actions, as the paper's Future Work predicts) and the query time follows the edges. It
+  does not close the gap to a 100× speed-up on 3blocks: at 1–3 ns per edge, 5000 edges
+  are 5–15 µs, while search answers these random queries in tens of µs on the mean.
+- The machine is shared: compare the ratios within a row, not times across runs.
 ";
 
 /// The paper's Table 1: domain file, name, vars, ops, nodes for n = 1..4.

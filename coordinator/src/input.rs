@@ -7,7 +7,7 @@ use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::domain::{Domain, Semantics};
 use uplan_compiler::query::Query;
 use uplan_compiler::universal::UniversalPlan;
-use uplan_compiler::{parse, planfile, sas, Error, Result};
+use uplan_compiler::{parse, planfile, prune, sas, Error, Result};
 
 /// What kind of file an input path names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -69,6 +69,15 @@ pub fn compile_options(a: &SourceArgs) -> CompileOptions {
 
 /// Compile the domain, or load the plan file, that `a` names.
 pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
+    let mut plan = load_unpruned(a)?;
+    if a.prune_unselected && plan.stats.pruned.is_none() {
+        let _spinner = Spinner::start("pruning: running every query".into());
+        prune::prune_unselected(&mut plan)?;
+    }
+    Ok(plan)
+}
+
+fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
     let sem = semantics(&a.semantics)?;
     match kind(&a.input) {
         Source::PlanFile => {

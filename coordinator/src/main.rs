@@ -135,6 +135,10 @@ pub struct SourceArgs {
     /// Keep the always-zero leaves (false actions, intermediate states).
     #[arg(long)]
     pub keep_zero_leaves: bool,
+    /// Then remove what no query selects, found by running every query (small domains
+    /// only; the paper's Future Work, docs/design.md). Answers stay the same.
+    #[arg(long)]
+    pub prune_unselected: bool,
 }
 
 fn main() -> ExitCode {

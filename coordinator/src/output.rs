@@ -126,6 +126,7 @@ pub fn stats_value(plan: &UniversalPlan) -> Value {
         "chosen_try": s.chosen_try,
         "seed": plan.seed,
         "compile_ms": s.compile_ms,
+        "pruned": s.pruned,
         "peak_rss_kib": peak_rss_kib(),
         "fingerprint": plan.fingerprint(),
     })

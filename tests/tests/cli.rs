@@ -290,3 +290,62 @@ fn encode_with_version(mut v: ciborium::Value, version: u64) -> Vec<u8> {
     ciborium::into_writer(&v, &mut out).unwrap();
     out
 }
+
+#[test]
+fn pruned_plans_answer_the_same_and_say_so() {
+    let s = Scratch::new("cli-prune");
+    let dom = s.file("paper.dom", PAPER);
+    let unp = s.path("paper.unp");
+    let unp = unp.to_str().unwrap();
+    let o = uplan(
+        &["compile", &dom, "-n", "3", "--prune-unselected", "-o", unp],
+        "",
+    );
+    assert!(o.status.success(), "{:?}", text(&o));
+    let o = uplan(&["stats", unp, "--json"], "");
+    let st: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let pruned = &st["pruned"];
+    // 2 states × 3 partial goals.
+    assert_eq!(pruned["queries"], 6, "{st}");
+    assert!(
+        st["nodes"].as_u64() < pruned["nodes_before"].as_u64(),
+        "{st}"
+    );
+    let ask = |file: &str| {
+        let o = uplan(
+            &[
+                "plan", file, "-n", "3", "--state", "at=a", "--goal", "at=b", "--json",
+            ],
+            "",
+        );
+        assert!(o.status.success(), "{:?}", text(&o));
+        serde_json::from_slice::<Value>(&o.stdout).unwrap()
+    };
+    assert_eq!(ask(unp), ask(&dom));
+    // An unpruned plan says so too.
+    let o = uplan(&["stats", &dom, "-n", "3", "--json"], "");
+    let st: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(st["pruned"].is_null(), "{st}");
+    // Too many queries to run them all: refused as invalid input, nothing written.
+    let wide: String = (0..16)
+        .map(|i| format!("(make-op :name o{i} :prec (v{i}=a) :post (v{i}=b))\n"))
+        .collect();
+    let wide = s.file("wide.dom", &wide);
+    let out = s.path("wide.unp");
+    invalid(
+        uplan(
+            &[
+                "compile",
+                &wide,
+                "-n",
+                "1",
+                "--prune-unselected",
+                "-o",
+                out.to_str().unwrap(),
+            ],
+            "",
+        ),
+        &["every query"],
+    );
+    assert!(!out.exists());
+}
