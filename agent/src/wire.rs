@@ -7,7 +7,7 @@
 //! is *stale* (an old tick, a duplicate) depends on the receiver's state and is decided
 //! there. All three are dropped and counted ([`Counters`]), never trusted.
 //!
-//! ## Encoding (protocol 4)
+//! ## Encoding (protocol 5)
 //!
 //! An envelope is a CBOR array `[protocol, tag, tick, sender, body]`: `sender` is `null`
 //! for the world and the agent's index otherwise; `body` is a one-entry map from a
@@ -18,7 +18,9 @@
 //! keyed by field names, the run id and the hexadecimal fingerprint in full) spent about
 //! 110. Tables are the traffic that the DPOP bound measures (docs/scaling.md), and with
 //! small tables the envelope *was* the volume. Protocol 3 sent the same integers as a
-//! CBOR array, which ciborium decodes one element at a time, far slower.
+//! CBOR array, which ciborium decodes one element at a time, far slower. A decision's
+//! fields are one letter too and its [`Counters`] one positional array (protocol 5;
+//! protocol 4 spelled out the counters' names, some 300 bytes a decision).
 //!
 //! The run and the plan are one tag rather than two strings: a receiver only ever asks
 //! "is this of my run and my plan?", and both are fixed for a run's lifetime, so 64 bits
@@ -31,7 +33,7 @@ use serde::{Deserialize, Serialize};
 pub mod costs;
 
 /// Bumped on any incompatible change of [`Envelope`] or [`Body`].
-pub const PROTOCOL: u32 = 4;
+pub const PROTOCOL: u32 = 5;
 
 /// Larger messages are refused before decoding: no honest message comes near it (the
 /// largest is a table of one `u64` per entry, and parts have at most 65535 entries), and it
@@ -77,9 +79,11 @@ pub struct Envelope {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Mode {
     /// From the joint drill-down of this tick: the whole tree took part.
+    #[serde(rename = "c")]
     Coordinated,
     /// Local, after the deadline passed without a coordinated choice: private operators
     /// only (SPEC §5).
+    #[serde(rename = "f")]
     Fallback,
 }
 
@@ -92,8 +96,11 @@ impl Mode {
     }
 }
 
-/// Per-process message accounting, reported to the world with every decision.
+/// Per-process message accounting, reported to the world with every decision. On the
+/// wire it is one array of its numbers in the order declared here ([`CountersWire`]):
+/// field names made a decision ten times the size of its content.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "CountersWire", into = "CountersWire")]
 pub struct Counters {
     pub sent_messages: u64,
     pub sent_bytes: u64,
@@ -129,6 +136,50 @@ pub struct Counters {
     pub fault_delayed: u64,
     pub fault_reordered: u64,
 }
+
+/// [`Counters`] as it travels: its fields, positionally.
+pub type CountersWire = [u64; 18];
+
+/// Both conversions from one list of the fields, destructured, so that a field added to
+/// [`Counters`] and not here fails to compile rather than being left off the wire.
+macro_rules! counters_wire {
+    ($($field:ident),* $(,)?) => {
+        impl From<Counters> for CountersWire {
+            fn from(c: Counters) -> CountersWire {
+                let Counters { $($field),* } = c;
+                [$($field),*]
+            }
+        }
+
+        impl From<CountersWire> for Counters {
+            fn from(w: CountersWire) -> Counters {
+                let [$($field),*] = w;
+                Counters { $($field),* }
+            }
+        }
+    };
+}
+
+counters_wire!(
+    sent_messages,
+    sent_bytes,
+    sent_tables,
+    sent_table_bytes,
+    sent_table_payload,
+    sent_table_digest,
+    sent_choices,
+    sent_choice_bytes,
+    sent_decisions,
+    sent_decision_bytes,
+    malformed,
+    foreign,
+    stale,
+    withheld,
+    fault_dropped,
+    fault_duplicated,
+    fault_delayed,
+    fault_reordered,
+);
 
 impl Counters {
     pub fn add(&mut self, o: &Counters) {
@@ -243,22 +294,30 @@ fn fnv(h: u64, b: u8) -> u64 {
 /// An agent's decision for one tick, as reported to the world.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Decision {
+    #[serde(rename = "m")]
     pub mode: Mode,
     /// The level-0 operators this agent executes now.
+    #[serde(rename = "o")]
     pub ops: Vec<u32>,
     /// Every (level, operator) that this part's share of the joint model takes. With no
     /// faults, the union over all agents is the joint plan.
+    #[serde(rename = "a")]
     pub actions: Vec<(u32, u32)>,
     /// The entry the agent decided from (`None`: idle).
+    #[serde(rename = "e")]
     pub entry: Option<u32>,
     /// The combined cost of that entry (`None`: idle or unreachable). The root's is the
     /// joint plan's cost.
+    #[serde(rename = "c")]
     pub cost: Option<u64>,
     /// From receiving the tick to deciding, in µs.
+    #[serde(rename = "l")]
     pub latency_us: u64,
     /// Children whose table for this tick was replaced by an older one (they were gone).
+    #[serde(rename = "s")]
     pub stale_children: Vec<u32>,
     /// This agent's accounting up to, not including, this message.
+    #[serde(rename = "n")]
     pub counters: Counters,
 }
 
@@ -496,6 +555,40 @@ mod tests {
         c.sent(Sent::of(&e(4, 1, vec![3])), 20);
         let want = d.wrapping_add(table_digest(4, 1, &[3]));
         assert_eq!((c.sent_tables, c.sent_table_digest), (2, want));
+    }
+
+    #[test]
+    fn a_decision_is_a_few_dozen_bytes() {
+        let counters = Counters {
+            sent_messages: 3000,
+            sent_bytes: 250_000,
+            sent_tables: 1000,
+            sent_table_bytes: 60_000,
+            sent_table_payload: 40_000,
+            sent_table_digest: u64::MAX / 3,
+            stale: 2,
+            ..Counters::default()
+        };
+        let e = Envelope {
+            protocol: PROTOCOL,
+            tag: RF,
+            tick: 1000,
+            sender: Peer::Agent(7),
+            body: Body::Decision(Box::new(Decision {
+                mode: Mode::Coordinated,
+                ops: vec![3],
+                actions: vec![(0, 3), (1, 12)],
+                entry: Some(300),
+                cost: Some(4_000_017),
+                latency_us: 2500,
+                stale_children: vec![],
+                counters,
+            })),
+        };
+        let bytes = encode(&e);
+        // 97 bytes: about a third of what names took, big counters and digest included.
+        assert!(bytes.len() <= 100, "{} bytes", bytes.len());
+        assert_eq!(decode(&bytes, RF), Ok(e));
     }
 
     #[test]

@@ -165,6 +165,10 @@ pub struct Scaling {
     pub fits: Vec<report::Fit>,
     pub limits: Vec<report::Limit>,
     pub wall_s: f64,
+    /// The agents' wire protocol ([`uplan_agent::wire::PROTOCOL`]); absent in results
+    /// saved before it was recorded (protocol 3 and earlier).
+    #[serde(default)]
+    pub protocol: Option<u32>,
 }
 
 /// Parse `-n`: `2`, `1,3` or `1..3`.
@@ -404,6 +408,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         fits,
         limits,
         wall_s: started.elapsed().as_secs_f64(),
+        protocol: Some(uplan_agent::wire::PROTOCOL),
     };
     if let Some(dir) = &a.out {
         write_docs(dir, &result)?;

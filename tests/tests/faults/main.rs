@@ -211,16 +211,18 @@ pub struct Overhead {
     pub on_runs: Vec<u64>,
 }
 
-/// The fault machinery costs nothing when nothing fails. The pooled p50s of these
-/// sub-millisecond latencies differ by up to ±15 % between identical runs on a shared
-/// machine, so the guard allows 10 % or 50 µs, whichever is more; docs/faults.md has the
-/// careful measurement.
+/// The fault machinery costs nothing when nothing fails: the same messages (checked in
+/// [`overhead`]) and no slower decisions. The pooled p50s of these sub-millisecond
+/// latencies differ by up to ±15 % between identical runs on a shared machine (and a
+/// guard of 10 % failed on noise alone: 682 against 767 µs), so this one allows 25 % or
+/// 100 µs, whichever is more: it catches a fault layer that sleeps, blocks or copies per
+/// message, not a few percent. docs/faults.md has the careful measurement.
 #[test]
 fn idle_fault_machinery_costs_nothing() {
     let _g = serial();
     let o = overhead(3);
     let (a, b) = (p50(&o.off), p50(&o.on));
-    assert!(b <= a + (a / 10).max(50), "p50 {a} µs without, {b} µs with");
+    assert!(b <= a + (a / 4).max(100), "p50 {a} µs without, {b} µs with");
 }
 
 fn pct(part: &Value, whole: &Value) -> String {
