@@ -448,8 +448,10 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         if let Some(p) = &pids {
             cpu.sample(&seen, env.ticks, decided_within, p, child.id());
         }
-        let pause = if observer.is_some() { 50 } else { 10 };
-        tokio::time::sleep(Duration::from_millis(pause)).await;
+        // 50 ms either way: before the router listens this loop reads /proc/net/tcp,
+        // which at 10 ms took a tenth of a core from the compile running beside it (perf),
+        // and the agents join long before the first tick, so connecting later costs none.
+        tokio::time::sleep(Duration::from_millis(50)).await;
     };
     if status.is_none() {
         // Overstayed: SIGTERM stops its agents in order; then kill it and any agent left.
