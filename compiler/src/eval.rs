@@ -185,10 +185,8 @@ impl<'a> Evaluator<'a> {
                     );
                 }
                 Node::Or { start, len } => {
-                    let want = self.cost[n as usize];
-                    let ks = &self.dnnf.children[start as usize..(start + len) as usize];
-                    let k = ks.iter().find(|&&k| self.cost[k as usize] == want).unwrap();
-                    self.stack.push(*k);
+                    let e = self.chosen_edge(n, start, len);
+                    self.stack.push(self.dnnf.children[e]);
                 }
                 Node::Lit(l) => {
                     if let Some(a) = self.action_of[n as usize] {
@@ -204,6 +202,21 @@ impl<'a> Evaluator<'a> {
         self.actions.sort_unstable();
     }
 
+    /// Step 3's rule at the OR node `or` (whose children are `start..start + len` of
+    /// [`Dnnf::children`]), after [`Self::propagate`]: the first child whose cost is the
+    /// OR's — the deterministic tie-break. Returns the edge's index in [`Dnnf::children`].
+    /// Only called on ORs a drill-down reaches, whose cost is finite and so one of their
+    /// children's.
+    pub fn chosen_edge(&self, or: NodeId, start: u32, len: u32) -> usize {
+        let want = self.cost[or as usize];
+        let run = start as usize..(start + len) as usize;
+        let at = self.dnnf.children[run.clone()]
+            .iter()
+            .position(|&k| self.cost[k as usize] == want)
+            .expect("an OR's cost is one of its children's");
+        run.start + at
+    }
+
     /// The actions found by the last [`Self::drill_down`].
     pub fn actions(&self) -> &[(u32, OpId)] {
         &self.actions
@@ -214,7 +227,8 @@ impl<'a> Evaluator<'a> {
         &self.chosen_entries
     }
 
-    /// Propagated cost of every node from the last query (for pictures and parts).
+    /// Propagated cost of every node from the last query (for pictures, parts and
+    /// pruning).
     pub fn costs(&self) -> &[u64] {
         &self.cost
     }

@@ -150,7 +150,7 @@ fn mark(plan: &UniversalPlan, sizes: &[usize], t: u64, step: u64) -> Marks {
             return;
         }
         m.with_plan += 1;
-        let cost = eval.costs();
+        // The drill-down's walk, marking as it goes (its OR rule is the evaluator's own).
         stack.push(dnnf.root);
         while let Some(n) = stack.pop() {
             m.node[n as usize] = true;
@@ -159,15 +159,9 @@ fn mark(plan: &UniversalPlan, sizes: &[usize], t: u64, step: u64) -> Marks {
                     stack.extend_from_slice(&dnnf.children[start as usize..(start + len) as usize]);
                 }
                 Node::Or { start, len } => {
-                    // The drill-down's rule: the first child of least cost.
-                    let want = cost[n as usize];
-                    let run = start as usize..(start + len) as usize;
-                    let at = dnnf.children[run.clone()]
-                        .iter()
-                        .position(|&k| cost[k as usize] == want)
-                        .expect("an OR's cost is one of its children's");
-                    m.edge[run.start + at] = true;
-                    stack.push(dnnf.children[run.start + at]);
+                    let e = eval.chosen_edge(n, start, len);
+                    m.edge[e] = true;
+                    stack.push(dnnf.children[e]);
                 }
                 _ => {}
             }

@@ -694,33 +694,14 @@ proptest! {
         if let Err(e) = check_plan(&plan, goal_seed, budget, &mut tally) {
             return Err(TestCaseError::fail(format!("{head}\n{e}\ndomain text:\n{text}")));
         }
-    }
-
-    /// The paper's Future Work pruning keeps every answer: the pruned plan too agrees with
-    /// the oracle (the compiler's own tests compare it with the unpruned plan on every
-    /// query).
-    #[test]
-    fn random_domains_pruned_agree_with_oracle(
-        g in gen_domain(),
-        n in 1u32..=3,
-        sequential in any::<bool>(),
-        seed in any::<u64>(),
-        goal_seed in any::<u64>(),
-    ) {
-        let text = g.text();
-        let sem = if sequential { Semantics::Sequential } else { Semantics::Forall };
-        let domain = parse_domain("random.dom", &text)
-            .map_err(|e| TestCaseError::fail(format!("does not parse: {e}\n{text}")))?;
-        let opts = CompileOptions { seed, ..CompileOptions::default() };
-        let head = format!("{} (pruned)", header("random.dom", n, sem, &opts));
-        let mut plan = UniversalPlan::compile(domain, n, sem, &opts)
-            .map_err(|e| TestCaseError::fail(format!("{head}: does not compile: {e}\n{text}")))?;
-        prune::prune_unselected(&mut plan)
+        // The paper's Future Work pruning keeps every answer: the pruned plan must agree
+        // with the oracle too (the compiler's own tests compare it with the unpruned plan
+        // on every query).
+        let mut pruned = plan;
+        prune::prune_unselected(&mut pruned)
             .map_err(|e| TestCaseError::fail(format!("{head}: does not prune: {e}\n{text}")))?;
-        let budget = Budget { random_goals: 3, search_every: 1, search_goals: 3, max_states: 0 };
-        let mut tally = Tally::default();
-        if let Err(e) = check_plan(&plan, goal_seed, budget, &mut tally) {
-            return Err(TestCaseError::fail(format!("{head}\n{e}\ndomain text:\n{text}")));
+        if let Err(e) = check_plan(&pruned, goal_seed, budget, &mut tally) {
+            return Err(TestCaseError::fail(format!("{head} (pruned)\n{e}\ndomain text:\n{text}")));
         }
     }
 }

@@ -104,3 +104,30 @@ fn too_many_queries_are_refused() {
     assert!(e.to_string().contains("every query"), "{e}");
     assert!(plan.stats.pruned.is_none());
 }
+
+#[test]
+fn each_query_is_every_state_with_every_partial_goal_once() {
+    // What pruning's exactness rests on: no query is skipped. Counted independently of
+    // the enumeration: |D| values per state variable, |D| + 1 choices per goal variable.
+    for file in ["robot.dom", "wkshop.dom"] {
+        let domain = compiled(file, 1, Semantics::Forall).domain;
+        let sizes = domain_sizes(&domain);
+        let want: u64 = sizes.iter().map(|&d| (d * (d + 1)) as u64).product();
+        let mut seen = std::collections::HashSet::new();
+        let mut calls = 0u64;
+        let states: u64 = sizes.iter().map(|&d| d as u64).product();
+        each_query(&sizes, 0..states, |q| {
+            calls += 1;
+            let in_range = q.state.iter().zip(&sizes).all(|(&s, &d)| (s as usize) < d)
+                && q.goal
+                    .iter()
+                    .zip(&sizes)
+                    .all(|(g, &d)| g.is_none_or(|g| (g as usize) < d));
+            assert!(in_range, "{file}: {q:?}");
+            seen.insert((q.state.clone(), q.goal.clone()));
+        });
+        assert_eq!(calls, want, "{file}");
+        assert_eq!(seen.len() as u64, want, "{file}: a query came twice");
+        assert_eq!(query_count(&domain), Some(want), "{file}");
+    }
+}
