@@ -14,29 +14,75 @@
 //!    root through every child of an AND and the first child of an OR whose cost equals
 //!    the OR's, and collect the actions taken.
 //!
-//! The DNNF is in topological order, so step 2 is one loop over a flat array. Only the
-//! literal costs that depend on the query are rewritten per query, and an [`Evaluator`]
-//! owns all its scratch space: answering a query allocates nothing.
+//! Step 2 is one pass over flat arrays. Only the literal costs that depend on the query
+//! are rewritten per query, and an [`Evaluator`] owns all its scratch space: answering a
+//! query allocates nothing.
+//!
+//! The pass does not visit gates in the DNNF's own topological order but by *height* (the
+//! longest path down to a leaf): every child of a gate is lower than the gate, so any
+//! height-ascending order is topological too. Two things are gained. Gates of one height
+//! never read one another's cost, so consecutive iterations are independent and the
+//! processor overlaps them, where in node order a parent often comes right after the
+//! child it waits for. And within one height the gates are grouped into [`Run`]s of one
+//! kind and arity — most ANDs have two or three children — so the loop branches once per
+//! run rather than once per gate and the small arities are unrolled. On 3blocks, n = 4
+//! that is about 1.2× (same-process A/B); the answers cannot change, since every gate
+//! still takes the min or sum of the same children's final costs.
 
 use crate::dnnf::{Dnnf, Node, NodeId};
 use crate::domain::{OpId, ValueId, VarId};
 use crate::encode::{Encoding, VarKind, TRUE};
 use crate::query::{Answer, CostModel, Plan, Query, INFINITE};
 
-/// An internal node, flattened for the propagation loop.
+/// An internal node, flattened for the propagation loop: its children are
+/// `start..end` of [`Dnnf::children`].
 #[derive(Clone, Copy, Debug)]
 struct Gate {
     node: u32,
     start: u32,
     end: u32,
-    is_and: bool,
+}
+
+/// What every gate of a [`Run`] computes, with the arities the loop unrolls.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum RunKind {
+    And2,
+    And3,
+    And,
+    Or2,
+    Or3,
+    Or,
+}
+
+impl RunKind {
+    fn of(is_and: bool, arity: u32) -> RunKind {
+        match (is_and, arity) {
+            (true, 2) => RunKind::And2,
+            (true, 3) => RunKind::And3,
+            (true, _) => RunKind::And,
+            (false, 2) => RunKind::Or2,
+            (false, 3) => RunKind::Or3,
+            (false, _) => RunKind::Or,
+        }
+    }
+}
+
+/// Consecutive gates of one height and one [`RunKind`]: `start..end` of
+/// `Evaluator::gates`.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    kind: RunKind,
+    start: u32,
+    end: u32,
 }
 
 /// Reusable evaluation state for one DNNF.
 pub struct Evaluator<'a> {
     dnnf: &'a Dnnf,
     model: CostModel,
+    /// Every gate, ordered by height, then [`RunKind`] (see the module doc).
     gates: Vec<Gate>,
+    runs: Vec<Run>,
     /// Level-0 literals: (node, variable, value).
     state_lits: Vec<(NodeId, VarId, ValueId)>,
     /// Level-n literals.
@@ -64,6 +110,7 @@ impl<'a> Evaluator<'a> {
             dnnf,
             model,
             gates: Vec::new(),
+            runs: Vec::new(),
             state_lits: Vec::new(),
             goal_lits: Vec::new(),
             action_of: vec![None; dnnf.nodes.len()],
@@ -101,16 +148,48 @@ impl<'a> Evaluator<'a> {
                         }
                     }
                 },
-                Node::And { start, len } | Node::Or { start, len } => e.gates.push(Gate {
-                    node: i as u32,
-                    start,
-                    end: start + len,
-                    is_and: matches!(n, Node::And { .. }),
-                }),
+                Node::And { .. } | Node::Or { .. } => {}
             }
         }
         e.entry_lits.sort_unstable();
+        e.schedule();
         e
+    }
+
+    /// Order the gates by height, kind and arity and cut them into [`Run`]s.
+    fn schedule(&mut self) {
+        let dnnf = self.dnnf;
+        // Heights in node order, which is topological: children come first.
+        let mut height = vec![0u32; dnnf.nodes.len()];
+        let mut keyed = Vec::new();
+        for (i, n) in dnnf.nodes.iter().enumerate() {
+            if let Node::And { start, len } | Node::Or { start, len } = *n {
+                let kids = &dnnf.children[start as usize..(start + len) as usize];
+                height[i] = 1 + kids.iter().map(|&k| height[k as usize]).max().unwrap_or(0);
+                let kind = RunKind::of(matches!(n, Node::And { .. }), len);
+                let gate = Gate {
+                    node: i as u32,
+                    start,
+                    end: start + len,
+                };
+                keyed.push((height[i], kind, gate.node, gate));
+            }
+        }
+        // Node as the last key keeps the order deterministic and the cost array's writes
+        // ascending within a run.
+        keyed.sort_unstable_by_key(|&(h, kind, node, _)| (h, kind, node));
+        self.gates = keyed.iter().map(|&(.., g)| g).collect();
+        self.runs.clear();
+        for (i, &(h, kind, ..)) in keyed.iter().enumerate() {
+            match self.runs.last_mut() {
+                Some(r) if r.kind == kind && keyed[r.start as usize].0 == h => r.end += 1,
+                _ => self.runs.push(Run {
+                    kind,
+                    start: i as u32,
+                    end: i as u32 + 1,
+                }),
+            }
+        }
     }
 
     /// Answer one query.
@@ -141,15 +220,49 @@ impl<'a> Evaluator<'a> {
             };
         }
         let kids = &self.dnnf.children;
-        for g in &self.gates {
-            let ks = &kids[g.start as usize..g.end as usize];
-            cost[g.node as usize] = if g.is_and {
-                ks.iter()
-                    .fold(0u64, |acc, &k| acc.saturating_add(cost[k as usize]))
-            } else {
-                ks.iter()
-                    .fold(INFINITE, |acc, &k| acc.min(cost[k as usize]))
-            };
+        // The paper's min/sum rule; `kid(g, j)` is the cost of gate g's j-th child.
+        let kid = |cost: &[u64], g: &Gate, j: u32| cost[kids[(g.start + j) as usize] as usize];
+        for run in &self.runs {
+            let gates = &self.gates[run.start as usize..run.end as usize];
+            match run.kind {
+                RunKind::And2 => {
+                    for g in gates {
+                        cost[g.node as usize] = kid(cost, g, 0).saturating_add(kid(cost, g, 1));
+                    }
+                }
+                RunKind::And3 => {
+                    for g in gates {
+                        cost[g.node as usize] = kid(cost, g, 0)
+                            .saturating_add(kid(cost, g, 1))
+                            .saturating_add(kid(cost, g, 2));
+                    }
+                }
+                RunKind::And => {
+                    for g in gates {
+                        cost[g.node as usize] = kids[g.start as usize..g.end as usize]
+                            .iter()
+                            .fold(0u64, |acc, &k| acc.saturating_add(cost[k as usize]));
+                    }
+                }
+                RunKind::Or2 => {
+                    for g in gates {
+                        cost[g.node as usize] = kid(cost, g, 0).min(kid(cost, g, 1));
+                    }
+                }
+                RunKind::Or3 => {
+                    for g in gates {
+                        cost[g.node as usize] =
+                            kid(cost, g, 0).min(kid(cost, g, 1)).min(kid(cost, g, 2));
+                    }
+                }
+                RunKind::Or => {
+                    for g in gates {
+                        cost[g.node as usize] = kids[g.start as usize..g.end as usize]
+                            .iter()
+                            .fold(INFINITE, |acc, &k| acc.min(cost[k as usize]));
+                    }
+                }
+            }
         }
         cost[self.dnnf.root as usize]
     }
@@ -231,5 +344,96 @@ impl<'a> Evaluator<'a> {
     /// pruning).
     pub fn costs(&self) -> &[u64] {
         &self.cost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::CompileOptions;
+    use crate::domain::Semantics;
+    use crate::parse::parse_domain;
+    use crate::universal::UniversalPlan;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    fn compiled(file: &str, levels: u32) -> UniversalPlan {
+        let path = format!("{}/../domains/{file}", env!("CARGO_MANIFEST_DIR"));
+        let domain = parse_domain(file, &std::fs::read_to_string(&path).unwrap()).unwrap();
+        let options = CompileOptions::default();
+        UniversalPlan::compile(domain, levels, Semantics::Forall, &options).unwrap()
+    }
+
+    #[test]
+    fn the_schedule_is_topological_and_its_runs_are_uniform() {
+        for (file, levels) in [("paper.dom", 2), ("coffee.dom", 3), ("3blocks.dom", 4)] {
+            let plan = compiled(file, levels);
+            let eval = plan.evaluator();
+            let d = &plan.dnnf;
+            let mut done = vec![false; d.nodes.len()];
+            for (i, n) in d.nodes.iter().enumerate() {
+                done[i] = !matches!(n, Node::And { .. } | Node::Or { .. });
+            }
+            let gates = d.nodes.len() - done.iter().filter(|&&l| l).count();
+            assert_eq!(eval.gates.len(), gates, "{file}: every gate once");
+            let mut next = 0;
+            for run in &eval.runs {
+                assert_eq!(run.start, next, "{file}: runs tile the gates");
+                assert!(run.end > run.start, "{file}: no empty run");
+                next = run.end;
+                for g in &eval.gates[run.start as usize..run.end as usize] {
+                    let n = d.nodes[g.node as usize];
+                    let kids = d.kids(g.node);
+                    let is_and = matches!(n, Node::And { .. });
+                    assert_eq!(RunKind::of(is_and, kids.len() as u32), run.kind, "{file}");
+                    assert!(
+                        kids.iter().all(|&k| done[k as usize]),
+                        "{file}: gate {} before one of its children",
+                        g.node
+                    );
+                }
+                // Gates of one run are independent: none is another's child.
+                for g in &eval.gates[run.start as usize..run.end as usize] {
+                    done[g.node as usize] = true;
+                }
+            }
+            assert_eq!(next as usize, eval.gates.len(), "{file}");
+        }
+    }
+
+    /// The scheduled pass gives every node the cost that the plain min/sum recurrence
+    /// over the DNNF's own node order gives it.
+    #[test]
+    fn scheduled_propagation_matches_the_plain_recurrence() {
+        for (file, levels) in [("robot.dom", 3), ("wkshop.dom", 4), ("3blocks.dom", 4)] {
+            let plan = compiled(file, levels);
+            let mut eval = plan.evaluator();
+            let d = &plan.dnnf;
+            let vars = plan.domain.variables.len();
+            let mut rng = StdRng::seed_from_u64(7);
+            for _ in 0..100 {
+                let value = |rng: &mut StdRng, v: usize| {
+                    rng.gen_range(0..plan.domain.variables[v].values.len()) as u16
+                };
+                let state = (0..vars).map(|v| value(&mut rng, v)).collect();
+                let goal = (0..vars)
+                    .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
+                    .collect();
+                let root = eval.propagate(&Query { state, goal });
+                let mut want = eval.costs().to_vec();
+                for (i, n) in d.nodes.iter().enumerate() {
+                    let kids = d.kids(i as NodeId).iter().map(|&k| want[k as usize]);
+                    match n {
+                        Node::And { .. } => want[i] = kids.fold(0, u64::saturating_add),
+                        Node::Or { .. } => want[i] = kids.fold(INFINITE, u64::min),
+                        _ => {}
+                    }
+                }
+                assert!(
+                    eval.costs() == want.as_slice(),
+                    "{file}: a node's cost differs"
+                );
+                assert_eq!(root, want[d.root as usize], "{file}");
+            }
+        }
     }
 }

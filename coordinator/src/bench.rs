@@ -358,8 +358,8 @@ fn report(dir: &Path, count: usize, budget: Duration) -> Result<String> {
 const PERFORMANCE_NOTES: &str = "
 ## Reading the numbers
 
-- The evaluator's time is the same for every query: one pass over the edges, then a
-  drill-down. The search baseline's time depends on the query: it stops at the first goal
+- The evaluator's time is the same for every query: one pass over the edges (gates
+  grouped by height, kind and arity; docs/design.md, *Evaluation*), then a drill-down. The search baseline's time depends on the query: it stops at the first goal
   state it pops, so easy queries are fast, and unreachable ones explore every (level,
   state) pair. A real-time executive is bounded by its slowest answer, hence the p99 column.
 - Uniformly random states ignore the domains' physical invariants (in 3blocks most have no
