@@ -5,7 +5,7 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
-use uplan_agent::run::{run, Options};
+use uplan_agent::run::{run, Links, Options};
 
 #[derive(Parser)]
 #[command(
@@ -27,6 +27,13 @@ struct Cli {
     /// Zenoh endpoint of the router (repeatable).
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     connect: Vec<String>,
+    /// Be a Zenoh peer with direct links on the agent tree, listening here for this
+    /// agent's children (`uplan launch --links direct`).
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Option<String>,
+    /// Be a Zenoh peer with a direct link to the parent agent listening here.
+    #[arg(long, value_name = "ENDPOINT")]
+    parent: Option<String>,
     /// A JSON5 Zenoh configuration to start from (mode and connect are set from the flags).
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
@@ -54,21 +61,37 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let direct = cli.listen.is_some() || cli.parent.is_some();
+    // A peer opened without a scouting delay (direct links, see `agent_config`) always
+    // has Zenoh warn that the delay elapsed first; the agent waits for its links itself.
+    let filter = if direct {
+        "info,zenoh=warn,zenoh::net::runtime::orchestrator=error"
+    } else {
+        "info,zenoh=warn"
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(filter)),
         )
         .with_writer(std::io::stderr)
         // Under `uplan launch` standard error is a log file: no colour codes there.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = Cli::parse();
     let opts = Options {
         part: cli.part,
         run: cli.run,
         fingerprint: cli.fingerprint,
         connect: cli.connect,
+        links: if direct {
+            Links::Direct {
+                listen: cli.listen,
+                parent: cli.parent,
+            }
+        } else {
+            Links::Router
+        },
         zenoh_config: cli.zenoh_config,
         exit_on_stdin_eof: cli.exit_on_stdin_eof,
         world_timeout: Duration::from_millis(cli.world_timeout_ms),

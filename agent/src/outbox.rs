@@ -47,6 +47,16 @@ impl Outbox {
         })
     }
 
+    /// Whether every publisher but the one on `except` has a subscriber to reach.
+    pub async fn all_matched(&self, except: &str) -> bool {
+        for (key, p) in &self.pubs {
+            if key != except && !p.matching_status().await.is_ok_and(|m| m.matching()) {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Send `bytes` on `key`. `to` names the destination agent of a table or a choice —
     /// the messages that faults may touch; a decision for the world has none.
     pub async fn send(

@@ -20,6 +20,20 @@
 //! The coordinator's token going away therefore does not end the agent at once: it
 //! leaves if the token is not back within `--world-timeout-ms` (or when its standard
 //! input closes, which is how `uplan launch` ends its agents when it dies).
+//!
+//! **Direct links** ([`Links::Direct`], `uplan launch --links direct`). By default an
+//! agent is a Zenoh client and a table reaches its parent through the router: two TCP
+//! links, and the router's CPU, per hop of the agent tree. With direct links the agent is
+//! a Zenoh *peer*: a parent listens on its own endpoint and each child connects to it
+//! (and every agent still to the router, for ticks, decisions and liveliness). Gossip
+//! never connects a peer to another (its autoconnect names routers only), so no peer
+//! mesh forms: the links are exactly the agent tree's edges. Zenoh 1.10
+//! routers do not relay between two peers (peers are expected to reach each other), so a
+//! table or choice travels only on its tree edge: while that link is down (the other end
+//! stopped, killed, not yet started) the messages are lost and the deadline decides, as
+//! for any lost message, and the child's liveliness token is gone from its parent for
+//! that time too, which is the truth. A child's connect to its parent is retried, like a
+//! client's to the router.
 
 use crate::faults::inject::Injector;
 use crate::faults::Spec;
@@ -48,6 +62,8 @@ pub struct Options {
     pub fingerprint: Option<String>,
     /// Zenoh endpoints of the router, e.g. `tcp/127.0.0.1:7447`.
     pub connect: Vec<String>,
+    /// Through the router only, or also on direct links along the agent tree.
+    pub links: Links,
     /// A JSON5 Zenoh configuration to start from.
     pub zenoh_config: Option<PathBuf>,
     /// Leave when standard input closes (the coordinator holds its other end).
@@ -82,14 +98,30 @@ pub enum Exit {
     Signal,
 }
 
-/// The Zenoh configuration of an agent: the user's file (if any), made a client of the
-/// router at `connect`, without multicast scouting (everything is on one host, and
-/// scouting only slows the open down), with a short reconnection period (the default
-/// waits a second before its second try, five ticks of a fast run), and with the link
-/// lease `lease_ms` when given.
-pub fn client_config(
+/// How an agent reaches its parent and children.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Links {
+    /// A Zenoh client of the router: everything goes through it.
+    #[default]
+    Router,
+    /// A Zenoh peer with direct links on the agent tree's edges (see the module doc).
+    Direct {
+        /// Where this agent's children connect (when it has any).
+        listen: Option<String>,
+        /// The parent's endpoint (when it has one).
+        parent: Option<String>,
+    },
+}
+
+/// The Zenoh configuration of an agent: the user's file (if any), joined to the router at
+/// `connect` (a client, or a peer with [`Links::Direct`]), without multicast scouting
+/// (everything is on one host, and scouting only slows the open down), with a short
+/// reconnection period (the default waits a second before its second try, five ticks of
+/// a fast run), and with the link lease `lease_ms` when given.
+pub fn agent_config(
     base: Option<&std::path::Path>,
     connect: &[String],
+    links: &Links,
     lease_ms: Option<u64>,
 ) -> Result<zenoh::Config, String> {
     let mut c = match base {
@@ -97,23 +129,48 @@ pub fn client_config(
             .map_err(|e| format!("{}: bad Zenoh configuration: {e}", p.display()))?,
         None => zenoh::Config::default(),
     };
-    let endpoints = format!(
-        "[{}]",
-        connect
-            .iter()
-            .map(|e| format!("{e:?}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    );
-    let mut set = vec![
-        ("mode", "\"client\"".to_string()),
-        ("connect/endpoints", endpoints),
-        ("scouting/multicast/enabled", "false".to_string()),
-        (
-            "connect/retry",
-            "{period_init_ms: 20, period_max_ms: 200, period_increase_factor: 2}".to_string(),
-        ),
-    ];
+    let list = |eps: &mut dyn Iterator<Item = &String>| {
+        let quoted: Vec<String> = eps.map(|e| format!("{e:?}")).collect();
+        format!("[{}]", quoted.join(","))
+    };
+    let retry = |max_ms: u32| {
+        format!("{{period_init_ms: 20, period_max_ms: {max_ms}, period_increase_factor: 2}}")
+    };
+    let mut set = vec![("scouting/multicast/enabled", "false".to_string())];
+    match links {
+        Links::Router => {
+            set.push(("connect/retry", retry(200)));
+            set.push(("mode", "\"client\"".to_string()));
+            set.push(("connect/endpoints", list(&mut connect.iter())));
+        }
+        Links::Direct { listen, parent } => {
+            // A child whose parent was killed keeps knocking on the parent's port; a
+            // refused connect on loopback costs nothing, and a restarted parent is found
+            // within 50 ms rather than 200 (recovery is due within 2 ticks).
+            set.push(("connect/retry", retry(50)));
+            set.push(("mode", "\"peer\"".to_string()));
+            set.push((
+                "connect/endpoints",
+                list(&mut connect.iter().chain(parent.iter())),
+            ));
+            set.push(("listen/endpoints", list(&mut listen.iter())));
+            // No peer mesh: gossip (which Zenoh needs to tell a peer's regions apart)
+            // stays on, but a peer it tells of is never connected to, so the links are
+            // only those named here. No scouting delay: the open would wait that long for
+            // each named peer's declarations, and an agent restarted while its child is
+            // knocking waited the whole of it now and then (seen in the kill-restart
+            // scenario); the agent waits for its links itself ([`direct_links_ready`]).
+            set.push((
+                "scouting/gossip/autoconnect",
+                "{peer: [\"router\"]}".to_string(),
+            ));
+            set.push(("scouting/delay", "0".to_string()));
+            // A peer's open waits for every connect endpoint, by default for ever; a
+            // parent that never comes must not keep its child from joining. The connect
+            // goes on being retried after the open returns.
+            set.push(("connect/timeout_ms", "2000".to_string()));
+        }
+    }
     if let Some(l) = lease_ms {
         set.push(("transport/link/tx/lease", l.to_string()));
     }
@@ -122,6 +179,33 @@ pub fn client_config(
             .map_err(|e| format!("Zenoh configuration {k}={v}: {e}"))?;
     }
     Ok(c)
+}
+
+/// How long an agent with [`Links::Direct`] waits for its links before it joins anyway.
+const LINK_WAIT: Duration = Duration::from_secs(3);
+
+/// Wait until `links` peers are connected and every publisher but the world's decisions
+/// has a subscriber, so that the first tick's tables and choices are not lost on a link
+/// still being set up (a peer's table travels on its tree edge only). False after `bound`.
+async fn direct_links_ready(
+    session: &zenoh::Session,
+    outbox: &Outbox,
+    run: &str,
+    links: usize,
+    bound: Duration,
+) -> bool {
+    let until = tokio::time::Instant::now() + bound;
+    let decisions = keys::decision(run);
+    loop {
+        let peers = session.info().peers_zid().await.count();
+        if peers >= links && outbox.all_matched(&decisions).await {
+            return true;
+        }
+        if tokio::time::Instant::now() >= until {
+            return false;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
 }
 
 /// Run an agent until the run ends. Errors are for the log and the exit status.
@@ -173,7 +257,12 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             opts.seed
         );
     }
-    let config = client_config(opts.zenoh_config.as_deref(), &opts.connect, opts.lease_ms)?;
+    let config = agent_config(
+        opts.zenoh_config.as_deref(),
+        &opts.connect,
+        &opts.links,
+        opts.lease_ms,
+    )?;
     let session = zenoh::open(config).await.map_err(|e| {
         format!(
             "{name}: cannot join Zenoh at {}: {e}",
@@ -239,6 +328,19 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     targets.extend(part.parent.map(|p| keys::table(&run, p)));
     targets.push(keys::decision(&run));
     let mut outbox = Outbox::declare(&session, &name, targets, inject).await?;
+    if let Links::Direct { .. } = opts.links {
+        let links = part.children.len() + usize::from(part.parent.is_some());
+        // Half the time the coordinator gives everyone to join: a neighbour that never
+        // comes must not make this agent miss the join too.
+        let bound = (opts.world_timeout / 2).min(LINK_WAIT);
+        if !direct_links_ready(&session, &outbox, &run, links, bound).await {
+            warn!(
+                "{name}: joining without all {links} direct links after {} ms; what they \
+                 carry is lost until they are up",
+                bound.as_millis()
+            );
+        }
+    }
     let token = session
         .liveliness()
         .declare_token(keys::alive(&run, me))
@@ -392,5 +494,59 @@ async fn sleep_until(t: Option<tokio::time::Instant>) {
     match t {
         Some(t) => tokio::time::sleep_until(t).await,
         None => std::future::pending().await,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn get(c: &zenoh::Config, key: &str) -> String {
+        c.get_json(key).unwrap()
+    }
+
+    #[test]
+    fn router_links_make_a_client_of_the_router_only() {
+        let router = vec!["tcp/127.0.0.1:7447".to_string()];
+        let c = agent_config(None, &router, &Links::Router, Some(500)).unwrap();
+        assert_eq!(get(&c, "mode"), "\"client\"");
+        assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
+        assert_eq!(get(&c, "transport/link/tx/lease"), "500");
+    }
+
+    #[test]
+    fn direct_links_make_a_peer_on_its_tree_edges_only() {
+        let router = vec!["tcp/127.0.0.1:7447".to_string()];
+        let links = Links::Direct {
+            listen: Some("tcp/127.0.0.1:7001".into()),
+            parent: Some("tcp/127.0.0.1:7000".into()),
+        };
+        let c = agent_config(None, &router, &links, None).unwrap();
+        assert_eq!(get(&c, "mode"), "\"peer\"");
+        assert_eq!(
+            get(&c, "connect/endpoints"),
+            "[\"tcp/127.0.0.1:7447\",\"tcp/127.0.0.1:7000\"]"
+        );
+        assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7001\"]");
+        // Gossip may tell of other peers but never connects to them: no mesh.
+        assert_eq!(
+            get(&c, "scouting/gossip/autoconnect"),
+            "{\"peer\":[\"router\"]}"
+        );
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+
+        // A leaf listens nowhere; a root connects to the router only.
+        let leaf = Links::Direct {
+            listen: None,
+            parent: Some("tcp/127.0.0.1:7000".into()),
+        };
+        let c = agent_config(None, &router, &leaf, None).unwrap();
+        assert_eq!(get(&c, "listen/endpoints"), "[]");
+        let root = Links::Direct {
+            listen: Some("tcp/127.0.0.1:7000".into()),
+            parent: None,
+        };
+        let c = agent_config(None, &router, &root, None).unwrap();
+        assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
     }
 }

@@ -32,6 +32,7 @@ mod rtt;
 mod runner;
 
 use crate::gen::Coupling;
+use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -85,6 +86,9 @@ pub struct ScalingArgs {
     /// Seeds the generated domains, the compiles and the initial states.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// How tables and choices travel between agents (as `uplan launch --links`).
+    #[arg(long, value_enum, default_value_t = Links::Router)]
+    pub links: Links,
     /// Dtrees to try per compile (as `uplan launch --tries`).
     #[arg(long, default_value_t = 4)]
     pub tries: usize,
@@ -169,6 +173,9 @@ pub struct Scaling {
     /// saved before it was recorded (protocol 3 and earlier).
     #[serde(default)]
     pub protocol: Option<u32>,
+    /// `--links`; absent in results saved before it existed (all through the router).
+    #[serde(default)]
+    pub links: Option<Links>,
 }
 
 /// Parse `-n`: `2`, `1,3` or `1..3`.
@@ -226,6 +233,9 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
     }
     if a.tries != 4 {
         s += &format!(" --tries {}", a.tries);
+    }
+    if a.links != Links::Router {
+        s += " --links direct";
     }
     if let Some(o) = &a.out {
         s += &format!(" --out {}", o.display());
@@ -343,6 +353,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         tries: a.tries.max(1),
         budget: std::time::Duration::from_secs_f64(a.compile_budget.max(1.0)),
         memory_kib: a.compile_memory.max(64) * 1024,
+        links: a.links,
     };
     let pings = if a.quick { a.pings.min(100) } else { a.pings }.max(10);
     say(&format!(
@@ -409,6 +420,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         limits,
         wall_s: started.elapsed().as_secs_f64(),
         protocol: Some(uplan_agent::wire::PROTOCOL),
+        links: Some(a.links),
     };
     if let Some(dir) = &a.out {
         write_docs(dir, &result)?;

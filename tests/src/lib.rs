@@ -71,6 +71,27 @@ pub fn uplan(args: &[&str], stdin: &str) -> Output {
     child.wait_with_output().expect("wait for uplan")
 }
 
+/// `uplan gen FAMILY --agents K --coupling C` written to `file` (kept if it exists).
+pub fn generated(file: &Path, family: &str, agents: usize, coupling: &str) -> PathBuf {
+    if !file.exists() {
+        let k = agents.to_string();
+        let out = file.to_str().expect("a UTF-8 scratch path");
+        let args = [
+            "gen",
+            family,
+            "--agents",
+            &k,
+            "--coupling",
+            coupling,
+            "-o",
+            out,
+        ];
+        let o = uplan(&args, "");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    file.to_path_buf()
+}
+
 /// A fresh directory under the system temp dir, removed when dropped.
 pub struct Scratch(pub PathBuf);
 

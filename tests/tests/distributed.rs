@@ -138,6 +138,124 @@ fn satellites_without_faults() {
     reaches_goal(&l, 3);
 }
 
+/// `--links direct`: the same fault-free guarantees, with tables and choices on peer
+/// links along the agent tree.
+#[test]
+fn satellites_on_direct_links_without_faults() {
+    let l = fault_free(
+        "satellites-direct",
+        "satellites.dom",
+        &[
+            "-n", "3",
+            "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
+            "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
+            "--links", "direct",
+        ],
+        4,
+        3,
+    );
+    reaches_goal(&l, 3);
+}
+
+/// The value after `flag` in a process's command line.
+fn flag_of(pid: u32, flag: &str) -> Option<String> {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    let args: Vec<String> = cmdline
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let at = args.iter().position(|a| a == flag)?;
+    args.get(at + 1).cloned()
+}
+
+/// The remote ports of a process's established TCP connections on 127.0.0.1: its socket
+/// inodes (from /proc/PID/fd) looked up in /proc/net/tcp.
+fn connected_ports(pid: u32) -> Vec<u16> {
+    let inodes: Vec<String> = std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .map(|d| {
+            d.filter_map(|e| std::fs::read_link(e.ok()?.path()).ok())
+                .filter_map(|l| {
+                    let l = l.to_string_lossy().into_owned();
+                    Some(l.strip_prefix("socket:[")?.strip_suffix(']')?.to_string())
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
+    tcp.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            // local, remote, state ("01": established), ..., inode (field 9).
+            let (remote, state, inode) = (f.get(2)?, f.get(3)?, f.get(9)?);
+            let port = u16::from_str_radix(remote.split(':').nth(1)?, 16).ok()?;
+            (*state == "01" && inodes.iter().any(|i| i == inode)).then_some(port)
+        })
+        .collect()
+}
+
+fn port_of(endpoint: &str) -> u16 {
+    endpoint.rsplit(':').next().unwrap().parse().unwrap()
+}
+
+/// With `--links direct` every child holds a TCP link to its parent's listening port and
+/// to no other agent's: the links are the agent tree's edges, not a peer mesh.
+#[test]
+fn direct_links_are_the_agent_tree_edges() {
+    // Four agents in a chain make a tree of depth 3, where a mesh would show as a link
+    // from a grandchild to the root (leaves listen nowhere, so siblings cannot link).
+    let s = Scratch::new("direct-edges-dom");
+    let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
+    let mut l = Launch::start(
+        "direct-edges",
+        &[
+            dom.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "pos-a0=crater",
+            "--ticks",
+            "1000",
+            "--tick-ms",
+            "100",
+            "--links",
+            "direct",
+        ],
+        &[],
+    );
+    l.wait_ticks(2, Duration::from_secs(30));
+    let pids = agent_pids(&l.out);
+    assert_eq!(pids.len(), 4);
+    let listening: Vec<u16> = pids
+        .iter()
+        .filter_map(|&(_, p)| flag_of(p, "--listen"))
+        .map(|e| port_of(&e))
+        .collect();
+    assert!(
+        listening.len() >= 2,
+        "a chain of depth 3 has two parents or more"
+    );
+    let mut edges = 0;
+    for &(ref name, pid) in &pids {
+        let to_agents: Vec<u16> = connected_ports(pid)
+            .into_iter()
+            .filter(|p| listening.contains(p))
+            .collect();
+        match flag_of(pid, "--parent") {
+            Some(parent) => {
+                edges += 1;
+                assert_eq!(to_agents, vec![port_of(&parent)], "{name}");
+            }
+            None => assert!(to_agents.is_empty(), "{name}: {to_agents:?}"),
+        }
+    }
+    assert_eq!(edges, pids.len() - 1, "a tree of {} agents", pids.len());
+    kill(l.child.id(), "-INT");
+    let st = l.wait(Duration::from_secs(15));
+    assert_eq!(st.code(), Some(130), "{}", l.stderr());
+    l.assert_nothing_left();
+}
+
 /// Disturbances and a random start vary the states; without message faults every tick
 /// still matches the centralized evaluation.
 #[test]

@@ -34,6 +34,7 @@ use output::{Outputs, Stats};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use router::{Net, NetConfig};
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -112,6 +113,51 @@ pub struct LaunchArgs {
     /// on a crowded host does not exceed by accident.
     #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
     pub lease_ms: Option<u64>,
+    /// How tables and choices travel between agents: through the router, or on direct
+    /// Zenoh peer links along the agent tree, one TCP link per hop instead of two
+    /// (docs/design.md, *Direct links*).
+    #[arg(long, value_enum, default_value_t = Links::Router)]
+    pub links: Links,
+}
+
+/// `--links`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Links {
+    #[default]
+    Router,
+    Direct,
+}
+
+/// Each agent's own `uplan-agent` flags for `links`: with direct links, every agent with
+/// children listens on a free port of 127.0.0.1 and every child connects to its parent's.
+/// A restarted agent gets the same flags, so its children find it at the same place.
+fn agent_links(links: Links, dist: &Distribution) -> Result<Vec<Vec<String>>, String> {
+    let parts = &dist.parts;
+    if links == Links::Router {
+        return Ok(vec![Vec::new(); parts.len()]);
+    }
+    let mut listen = vec![None; parts.len()];
+    for (i, p) in parts.iter().enumerate() {
+        if !p.children.is_empty() {
+            let port = router::free_port()?;
+            listen[i] = Some(format!("tcp/127.0.0.1:{port}"));
+        }
+    }
+    Ok(parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut own = Vec::new();
+            if let Some(l) = &listen[i] {
+                own.extend(["--listen".to_string(), l.clone()]);
+            }
+            if let Some(up) = p.parent.and_then(|up| listen[up].clone()) {
+                own.extend(["--parent".to_string(), up]);
+            }
+            own
+        })
+        .collect())
 }
 
 /// What the Zenoh callbacks hand to the launch loop.
@@ -355,7 +401,8 @@ impl Ctx<'_> {
                 a.seed.to_string(),
             ]);
         }
-        for (p, f) in dist.parts.iter().zip(&self.part_files) {
+        let links = agent_links(a.links, dist)?;
+        for ((p, f), own) in dist.parts.iter().zip(&self.part_files).zip(&links) {
             let log = self.dir.join("logs").join(format!("{}.log", p.agent));
             agents.spawn(
                 &bin,
@@ -364,7 +411,7 @@ impl Ctx<'_> {
                     part: f,
                     log: &log,
                 },
-                &args,
+                &[args.as_slice(), own].concat(),
             )?;
         }
         self.write_pids(&agents)?;
@@ -436,6 +483,13 @@ impl Ctx<'_> {
         extra.insert("deadline_ms".into(), json!(self.deadline_ms));
         extra.insert("disturb".into(), json!(a.disturb));
         extra.insert("router".into(), json!(endpoint));
+        extra.insert(
+            "links".into(),
+            json!(match a.links {
+                Links::Router => "router",
+                Links::Direct => "direct",
+            }),
+        );
         extra.insert("interrupted".into(), json!(interrupted.is_some()));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));

@@ -55,7 +55,7 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
 
 /// A port that was free a moment ago. Zenoh is then asked to listen on it; the short race
 /// with other processes is covered by retrying in [`open`].
-fn free_port() -> Result<u16, String> {
+pub(super) fn free_port() -> Result<u16, String> {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map(|a| a.port())

@@ -20,6 +20,7 @@
 
 use super::probe::{self, Failure, Sizes};
 use super::{Config, Record};
+use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -40,6 +41,7 @@ pub struct Env {
     pub tries: usize,
     pub budget: Duration,
     pub memory_kib: u64,
+    pub links: Links,
 }
 
 /// Per tick, as the senders counted (means over the run's ticks; `tick_*` includes the
@@ -401,6 +403,13 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .args(["--tries", &env.tries.to_string()])
         .args(["--port", &port.to_string()])
         .args(["--join-timeout-ms", &join_ms.to_string()])
+        .args([
+            "--links",
+            match env.links {
+                Links::Router => "router",
+                Links::Direct => "direct",
+            },
+        ])
         .arg("--out")
         .arg(&run)
         .stdin(Stdio::null())

@@ -104,6 +104,35 @@ fn mix() {
     scenario("mix");
 }
 
+/// With `--links direct` tables and choices travel on peer links along the agent tree,
+/// which the router does not relay: the same invariants must hold when an agent is
+/// killed and restarted (its child reconnects to it), stopped (its links lapse and come
+/// back), when the router restarts (the direct links stay), and when messages are lost.
+fn direct(name: &str) {
+    let _g = serial();
+    run(by_name(name), 11, &["--links", "direct"]);
+}
+#[test]
+fn direct_links_no_faults() {
+    direct("none");
+}
+#[test]
+fn direct_links_kill_restart() {
+    direct("kill-restart");
+}
+#[test]
+fn direct_links_stop() {
+    direct("stop");
+}
+#[test]
+fn direct_links_router_restart() {
+    direct("router-restart");
+}
+#[test]
+fn direct_links_drop_30() {
+    direct("drop-30");
+}
+
 /// A spec that does not parse, names an agent that does not exist, or a link that
 /// carries no messages is invalid input: exit status 2, a message that says what is
 /// wrong, and nothing started.

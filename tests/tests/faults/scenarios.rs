@@ -7,12 +7,11 @@
 
 use serde_json::Value;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 use uplan_compiler::domain::Domain;
+use uplan_tests::domain;
 use uplan_tests::invariants::{self, Expect, Row};
 use uplan_tests::launch::Launch;
-use uplan_tests::{bin, domain};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dom {
@@ -48,23 +47,7 @@ impl Dom {
                 ],
             ),
             Dom::Chain4 => {
-                let f = dir.join("chain4.dom");
-                if !f.exists() {
-                    let o = Command::new(bin("uplan"))
-                        .args([
-                            "gen",
-                            "rovers",
-                            "--agents",
-                            "4",
-                            "--coupling",
-                            "chain",
-                            "-o",
-                        ])
-                        .arg(&f)
-                        .output()
-                        .unwrap();
-                    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-                }
+                let f = uplan_tests::generated(&dir.join("chain4.dom"), "rovers", 4, "chain");
                 (
                     f.display().to_string(),
                     vec![
