@@ -117,12 +117,14 @@ pub enum Links {
 /// `connect` (a client, or a peer with [`Links::Direct`]), without multicast scouting
 /// (everything is on one host, and scouting only slows the open down), with a short
 /// reconnection period (the default waits a second before its second try, five ticks of
-/// a fast run), and with the link lease `lease_ms` when given.
+/// a fast run), and with the link lease `lease_ms` when given. A peer's open waits at most
+/// `link_wait` for its parent.
 pub fn agent_config(
     base: Option<&std::path::Path>,
     connect: &[String],
     links: &Links,
     lease_ms: Option<u64>,
+    link_wait: Duration,
 ) -> Result<zenoh::Config, String> {
     let mut c = match base {
         Some(p) => zenoh::Config::from_file(p)
@@ -166,9 +168,9 @@ pub fn agent_config(
             ));
             set.push(("scouting/delay", "0".to_string()));
             // A peer's open waits for every connect endpoint, by default for ever; a
-            // parent that never comes must not keep its child from joining. The connect
-            // goes on being retried after the open returns.
-            set.push(("connect/timeout_ms", "2000".to_string()));
+            // parent that never comes must not keep its child from joining, so the open
+            // waits `link_wait` at most. The connect goes on being retried after it.
+            set.push(("connect/timeout_ms", link_wait.as_millis().to_string()));
         }
     }
     if let Some(l) = lease_ms {
@@ -186,15 +188,14 @@ const LINK_WAIT: Duration = Duration::from_secs(3);
 
 /// Wait until `links` peers are connected and every publisher but the world's decisions
 /// has a subscriber, so that the first tick's tables and choices are not lost on a link
-/// still being set up (a peer's table travels on its tree edge only). False after `bound`.
+/// still being set up (a peer's table travels on its tree edge only). False at `until`.
 async fn direct_links_ready(
     session: &zenoh::Session,
     outbox: &Outbox,
     run: &str,
     links: usize,
-    bound: Duration,
+    until: tokio::time::Instant,
 ) -> bool {
-    let until = tokio::time::Instant::now() + bound;
     let decisions = keys::decision(run);
     loop {
         let peers = session.info().peers_zid().await.count();
@@ -257,11 +258,17 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             opts.seed
         );
     }
+    // With direct links: how long the open and then the wait for the links may take in
+    // all — half the time the coordinator gives everyone to join, so that a neighbour
+    // that never comes does not make this agent miss the join too.
+    let link_wait = (opts.world_timeout / 2).min(LINK_WAIT);
+    let links_due = tokio::time::Instant::now() + link_wait;
     let config = agent_config(
         opts.zenoh_config.as_deref(),
         &opts.connect,
         &opts.links,
         opts.lease_ms,
+        link_wait,
     )?;
     let session = zenoh::open(config).await.map_err(|e| {
         format!(
@@ -330,14 +337,11 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     let mut outbox = Outbox::declare(&session, &name, targets, inject).await?;
     if let Links::Direct { .. } = opts.links {
         let links = part.children.len() + usize::from(part.parent.is_some());
-        // Half the time the coordinator gives everyone to join: a neighbour that never
-        // comes must not make this agent miss the join too.
-        let bound = (opts.world_timeout / 2).min(LINK_WAIT);
-        if !direct_links_ready(&session, &outbox, &run, links, bound).await {
+        if !direct_links_ready(&session, &outbox, &run, links, links_due).await {
             warn!(
                 "{name}: joining without all {links} direct links after {} ms; what they \
                  carry is lost until they are up",
-                bound.as_millis()
+                link_wait.as_millis()
             );
         }
     }
@@ -508,7 +512,7 @@ mod tests {
     #[test]
     fn router_links_make_a_client_of_the_router_only() {
         let router = vec!["tcp/127.0.0.1:7447".to_string()];
-        let c = agent_config(None, &router, &Links::Router, Some(500)).unwrap();
+        let c = agent_config(None, &router, &Links::Router, Some(500), LINK_WAIT).unwrap();
         assert_eq!(get(&c, "mode"), "\"client\"");
         assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
         assert_eq!(get(&c, "transport/link/tx/lease"), "500");
@@ -521,13 +525,15 @@ mod tests {
             listen: Some("tcp/127.0.0.1:7001".into()),
             parent: Some("tcp/127.0.0.1:7000".into()),
         };
-        let c = agent_config(None, &router, &links, None).unwrap();
+        let c = agent_config(None, &router, &links, None, Duration::from_millis(1500)).unwrap();
         assert_eq!(get(&c, "mode"), "\"peer\"");
         assert_eq!(
             get(&c, "connect/endpoints"),
             "[\"tcp/127.0.0.1:7447\",\"tcp/127.0.0.1:7000\"]"
         );
         assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7001\"]");
+        // The open waits for the parent no longer than it is told to.
+        assert_eq!(get(&c, "connect/timeout_ms"), "1500");
         // Gossip may tell of other peers but never connects to them: no mesh.
         assert_eq!(
             get(&c, "scouting/gossip/autoconnect"),
@@ -540,13 +546,13 @@ mod tests {
             listen: None,
             parent: Some("tcp/127.0.0.1:7000".into()),
         };
-        let c = agent_config(None, &router, &leaf, None).unwrap();
+        let c = agent_config(None, &router, &leaf, None, LINK_WAIT).unwrap();
         assert_eq!(get(&c, "listen/endpoints"), "[]");
         let root = Links::Direct {
             listen: Some("tcp/127.0.0.1:7000".into()),
             parent: None,
         };
-        let c = agent_config(None, &router, &root, None).unwrap();
+        let c = agent_config(None, &router, &root, None, LINK_WAIT).unwrap();
         assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
     }
 }

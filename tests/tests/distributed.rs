@@ -434,6 +434,41 @@ fn an_agent_that_never_joins_ends_the_run() {
     l.assert_nothing_left();
 }
 
+/// With direct links the children of an agent that never joins wait for it only so long
+/// (the open, then the links): they join in time, and the coordinator names it alone.
+#[test]
+fn a_parent_that_never_joins_on_direct_links_is_named_alone() {
+    let s = Scratch::new("neverjoin-direct-dom");
+    // Chain of four: a1 the root, a2 the parent of a3 (see the fault suite's chain4).
+    let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
+    let mut l = Launch::start(
+        "neverjoin-direct",
+        &[
+            dom.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "pos-a0=crater",
+            "--join-timeout-ms",
+            "2000",
+            "--links",
+            "direct",
+        ],
+        &[("UPLAN_AGENT_NEVER_JOIN", "a2")],
+    );
+    let st = l.wait(Duration::from_secs(30));
+    let err = l.stderr();
+    assert_eq!(st.code(), Some(1), "{err}");
+    assert!(
+        err.contains("agent 'a2' did not join within 2000 ms"),
+        "{err}"
+    );
+    for other in ["'a0'", "'a1'", "'a3'"] {
+        assert!(!err.contains(other), "{other} joined late: {err}");
+    }
+    l.assert_nothing_left();
+}
+
 #[test]
 fn a_corrupt_part_is_refused_by_the_agent() {
     let s = Scratch::new("corrupt-part");
