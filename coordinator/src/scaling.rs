@@ -235,7 +235,7 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
         s += &format!(" --tries {}", a.tries);
     }
     if a.links != Links::Router {
-        s += " --links direct";
+        s += &format!(" --links {}", a.links.name());
     }
     if let Some(o) = &a.out {
         s += &format!(" --out {}", o.display());

@@ -198,14 +198,21 @@ fn port_of(endpoint: &str) -> u16 {
     endpoint.rsplit(':').next().unwrap().parse().unwrap()
 }
 
+/// `uplan gen rovers` with four agents in a chain: a1 the root, a2 the parent of a3 — a
+/// tree of depth 3 (checked where it matters, from the launch header).
+fn chain4(tag: &str) -> (Scratch, std::path::PathBuf) {
+    let s = Scratch::new(tag);
+    let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
+    (s, dom)
+}
+
 /// With `--links direct` every child holds a TCP link to its parent's listening port and
 /// to no other agent's: the links are the agent tree's edges, not a peer mesh.
 #[test]
 fn direct_links_are_the_agent_tree_edges() {
-    // Four agents in a chain make a tree of depth 3, where a mesh would show as a link
-    // from a grandchild to the root (leaves listen nowhere, so siblings cannot link).
-    let s = Scratch::new("direct-edges-dom");
-    let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
+    // In a tree of depth 3 a mesh would show as a link from a grandchild to the root
+    // (leaves listen nowhere, so siblings cannot link).
+    let (_s, dom) = chain4("direct-edges-dom");
     let mut l = Launch::start(
         "direct-edges",
         &[
@@ -438,9 +445,7 @@ fn an_agent_that_never_joins_ends_the_run() {
 /// (the open, then the links): they join in time, and the coordinator names it alone.
 #[test]
 fn a_parent_that_never_joins_on_direct_links_is_named_alone() {
-    let s = Scratch::new("neverjoin-direct-dom");
-    // Chain of four: a1 the root, a2 the parent of a3 (see the fault suite's chain4).
-    let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
+    let (_s, dom) = chain4("neverjoin-direct-dom");
     let mut l = Launch::start(
         "neverjoin-direct",
         &[
@@ -459,6 +464,9 @@ fn a_parent_that_never_joins_on_direct_links_is_named_alone() {
     let st = l.wait(Duration::from_secs(30));
     let err = l.stderr();
     assert_eq!(st.code(), Some(1), "{err}");
+    // a2 must be a parent for the test to say anything.
+    let said = format!("{}{err}", l.stdout());
+    assert!(said.contains("a3 < a2"), "a2 is a3's parent: {said}");
     assert!(
         err.contains("agent 'a2' did not join within 2000 ms"),
         "{err}"

@@ -129,6 +129,16 @@ pub enum Links {
     Direct,
 }
 
+impl Links {
+    /// As written on the command line and in the JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Links::Router => "router",
+            Links::Direct => "direct",
+        }
+    }
+}
+
 /// Each agent's own `uplan-agent` flags for `links`: with direct links, every agent with
 /// children listens on a free port of 127.0.0.1 and every child connects to its parent's.
 /// A restarted agent gets the same flags, so its children find it at the same place.
@@ -483,13 +493,7 @@ impl Ctx<'_> {
         extra.insert("deadline_ms".into(), json!(self.deadline_ms));
         extra.insert("disturb".into(), json!(a.disturb));
         extra.insert("router".into(), json!(endpoint));
-        extra.insert(
-            "links".into(),
-            json!(match a.links {
-                Links::Router => "router",
-                Links::Direct => "direct",
-            }),
-        );
+        extra.insert("links".into(), json!(a.links.name()));
         extra.insert("interrupted".into(), json!(interrupted.is_some()));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));

@@ -403,13 +403,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .args(["--tries", &env.tries.to_string()])
         .args(["--port", &port.to_string()])
         .args(["--join-timeout-ms", &join_ms.to_string()])
-        .args([
-            "--links",
-            match env.links {
-                Links::Router => "router",
-                Links::Direct => "direct",
-            },
-        ])
+        .args(["--links", env.links.name()])
         .arg("--out")
         .arg(&run)
         .stdin(Stdio::null())
