@@ -9,8 +9,10 @@
 //!
 //! ## Protocol
 //!
-//! Processes talk over Eclipse Zenoh through one router (the coordinator, `uplan launch`);
-//! agents are clients. Keys ([`keys`]), for a run `R`:
+//! Processes talk over Eclipse Zenoh through one router (the coordinator, `uplan launch`).
+//! Tables and choices, the traffic of tree edges, go on a direct peer link between parent
+//! and child ([`run::Links::Direct`], what `uplan launch` starts by default) or through the
+//! router too (`--links router`: the agents are plain clients). Keys ([`keys`]), for a run `R`:
 //!
 //! | key | from → to | bodies |
 //! |---|---|---|

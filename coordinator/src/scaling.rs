@@ -87,7 +87,7 @@ pub struct ScalingArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// How tables and choices travel between agents (as `uplan launch --links`).
-    #[arg(long, value_enum, default_value_t = Links::Router)]
+    #[arg(long, value_enum, default_value_t = Links::Direct)]
     pub links: Links,
     /// Dtrees to try per compile (as `uplan launch --tries`).
     #[arg(long, default_value_t = 4)]
@@ -234,9 +234,9 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
     if a.tries != 4 {
         s += &format!(" --tries {}", a.tries);
     }
-    if a.links != Links::Router {
-        s += &format!(" --links {}", a.links.name());
-    }
+    // Always written: the default changed once (router, then direct), and a stored
+    // command must say which it ran with.
+    s += &format!(" --links {}", a.links.name());
     if let Some(o) = &a.out {
         s += &format!(" --out {}", o.display());
     }

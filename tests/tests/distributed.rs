@@ -138,18 +138,18 @@ fn satellites_without_faults() {
     reaches_goal(&l, 3);
 }
 
-/// `--links direct`: the same fault-free guarantees, with tables and choices on peer
-/// links along the agent tree.
+/// `--links router`: the same fault-free guarantees, with tables and choices through the
+/// router rather than on the default direct links.
 #[test]
-fn satellites_on_direct_links_without_faults() {
+fn satellites_through_the_router_without_faults() {
     let l = fault_free(
-        "satellites-direct",
+        "satellites-router",
         "satellites.dom",
         &[
             "-n", "3",
             "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
             "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
-            "--links", "direct",
+            "--links", "router",
         ],
         4,
         3,

@@ -113,10 +113,10 @@ pub struct LaunchArgs {
     /// on a crowded host does not exceed by accident.
     #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
     pub lease_ms: Option<u64>,
-    /// How tables and choices travel between agents: through the router, or on direct
-    /// Zenoh peer links along the agent tree, one TCP link per hop instead of two
-    /// (docs/design.md, *Direct links*).
-    #[arg(long, value_enum, default_value_t = Links::Router)]
+    /// How tables and choices travel between agents: on direct Zenoh peer links along the
+    /// agent tree, one TCP link per hop, or through the router, two (docs/design.md,
+    /// *Direct links*).
+    #[arg(long, value_enum, default_value_t = Links::Direct)]
     pub links: Links,
 }
 
@@ -124,8 +124,8 @@ pub struct LaunchArgs {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Links {
-    #[default]
     Router,
+    #[default]
     Direct,
 }
 

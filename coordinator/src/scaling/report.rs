@@ -294,6 +294,12 @@ fn ran<'a>(s: &'a Scaling, coupling: &str) -> impl Iterator<Item = &'a Record> +
         .filter(move |r| r.config.coupling == coupling && r.status == "ran")
 }
 
+/// Whether the runs linked parent and child directly (`--links direct`); results saved
+/// before the option existed went through the router.
+fn direct_links(s: &Scaling) -> bool {
+    s.links == Some(Links::Direct)
+}
+
 /// The page, with the figures that were drawn (`Err`: why none were).
 pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) -> String {
     let mut t = String::new();
@@ -311,9 +317,10 @@ pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) ->
         s.protocol.map_or("wire protocol 3 or earlier (not recorded)".to_string(), |p| {
             format!("wire protocol {p}")
         }),
-        match s.links {
-            Some(Links::Direct) => "direct links between agents",
-            _ => "agents linked through the router",
+        if direct_links(s) {
+            "direct links between agents"
+        } else {
+            "agents linked through the router"
         },
         s.wall_s
     )
@@ -326,8 +333,8 @@ pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) ->
          RTT: p50 **{:.0} µs** (p99 {:.0} µs; {:.0} µs before the runs, {:.0} µs after) from the \
          router's session to a client process and back, with pings {} ms apart — ticks, too, find \
          every process idle — and {:.0} µs (p99 {:.0} µs) from one client to another through the \
-         router, the path of a table between two agents. Back to back, the same round trips take \
-         {:.0} µs and {:.0} µs: a hot path that no tick sees.\n",
+         router, two links each way. {} Back to back, the same round trips take {:.0} µs and \
+         {:.0} µs: a hot path that no tick sees.\n",
         s.rtt.p50_us,
         s.rtt.p99_us,
         s.rtt.before_p50_us,
@@ -335,6 +342,13 @@ pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) ->
         s.rtt.gap_ms,
         s.rtt.via_router_p50_us,
         s.rtt.via_router_p99_us,
+        if direct_links(s) {
+            "Here agents were linked directly: a table takes one link from child to parent, as \
+             the first round trip does."
+        } else {
+            "That second one is the path of a table between two agents here: they were linked \
+             through the router."
+        },
         s.rtt.hot_p50_us,
         s.rtt.hot_via_router_p50_us
     )
@@ -442,8 +456,13 @@ fn claims(s: &Scaling) -> String {
              is within the bound in **{within} of {total}** runs, the median tick (p50) in \
              **{within_p50} of {total}**; the largest p99 ÷ (depth × RTT) is {w:.2} ({tag}). \
              A tick crosses the tree twice (tables up, choices down), each \
-             agent-to-agent message through the router, so its floor is about (2·depth − 1) round \
+             agent-to-agent message {}, so its floor is about (2·depth − 1) round \
              trips; the rest is evaluation and scheduling of K processes on {} cores.{}",
+            if direct_links(s) {
+                "on one direct link"
+            } else {
+                "through the router"
+            },
             s.cores,
             if over_p50.is_empty() {
                 String::new()

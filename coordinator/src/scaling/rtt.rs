@@ -13,7 +13,8 @@
 //! Two paths are timed: *direct* — the router's own session to the echo client and back,
 //! one TCP link each way, like the world's tick to an agent — and *via the router* — a
 //! second client session to the echo client through the router, two links each way, the
-//! path of a table from one agent to another.
+//! path of a table from one agent to another with `--links router`. With direct links (the
+//! default) a table takes one link, like the first path.
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;

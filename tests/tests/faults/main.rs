@@ -104,33 +104,34 @@ fn mix() {
     scenario("mix");
 }
 
-/// With `--links direct` tables and choices travel on peer links along the agent tree,
-/// which the router does not relay: the same invariants must hold when an agent is
-/// killed and restarted (its child reconnects to it), stopped (its links lapse and come
-/// back), when the router restarts (the direct links stay), and when messages are lost.
-fn direct(name: &str) {
+/// Direct links are the default, so the scenarios above run on them. With `--links
+/// router` tables and choices go through the router instead, which then carries every
+/// message: the same invariants must hold when an agent is killed and restarted, stopped,
+/// when the router itself restarts (and takes the tree's edges with it), and when
+/// messages are lost.
+fn through_the_router(name: &str) {
     let _g = serial();
-    run(by_name(name), 11, &["--links", "direct"]);
+    run(by_name(name), 11, &["--links", "router"]);
 }
 #[test]
-fn direct_links_no_faults() {
-    direct("none");
+fn router_links_no_faults() {
+    through_the_router("none");
 }
 #[test]
-fn direct_links_kill_restart() {
-    direct("kill-restart");
+fn router_links_kill_restart() {
+    through_the_router("kill-restart");
 }
 #[test]
-fn direct_links_stop() {
-    direct("stop");
+fn router_links_stop() {
+    through_the_router("stop");
 }
 #[test]
-fn direct_links_router_restart() {
-    direct("router-restart");
+fn router_links_router_restart() {
+    through_the_router("router-restart");
 }
 #[test]
-fn direct_links_drop_30() {
-    direct("drop-30");
+fn router_links_drop_30() {
+    through_the_router("drop-30");
 }
 
 /// A spec that does not parse, names an agent that does not exist, or a link that
