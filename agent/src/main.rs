@@ -61,6 +61,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    uplan_agent::run::default_zenoh_runtime();
     let cli = Cli::parse();
     let direct = cli.listen.is_some() || cli.parent.is_some();
     // A peer opened without a scouting delay (direct links, see `agent_config`) always

@@ -98,6 +98,29 @@ pub enum Exit {
     Signal,
 }
 
+/// Zenoh's thread pools as an agent runs them, unless `ZENOH_RUNTIME` says otherwise:
+/// every pool handed over to one `app` worker. By default Zenoh 1.10 starts six worker
+/// threads per process (rx 2, tx, app, acc, net), and one message crosses several of
+/// them, each hop a wake-up; with K agents on two cores those wake-ups are much of what a
+/// tick costs (a profile of chain K = 8 shows mostly the kernel's wake-up path and idle
+/// halts). The router (`uplan launch`) keeps Zenoh's pools: it carries every agent's
+/// traffic, and with its transmission on the one thread that also receives, a flood from
+/// a foreign client left it unable to push to the agents ("Unable to push non droppable
+/// network message ... Closing transport", the fault suite's hostile test). Measured in
+/// docs/design.md (*One Zenoh thread per agent*).
+pub const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), \
+    tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+
+/// Sets `ZENOH_RUNTIME` to [`ZENOH_RUNTIME`] when the environment does not set it. Call it
+/// first thing in `main`, before any thread is started: Zenoh reads the variable once,
+/// when it first starts a runtime, and changing the environment is only sound while the
+/// process has one thread.
+pub fn default_zenoh_runtime() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);
+    }
+}
+
 /// How an agent reaches its parent and children.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub enum Links {

@@ -263,6 +263,95 @@ fn direct_links_are_the_agent_tree_edges() {
     l.assert_nothing_left();
 }
 
+/// The names of a process's threads, from /proc/PID/task/*/comm.
+fn thread_names(pid: u32) -> Vec<String> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = tasks
+        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("comm")).ok())
+        .map(|n| n.trim_end().to_string())
+        .collect();
+    names.sort();
+    names
+}
+
+/// Zenoh's pools are threads named after them (`rx-0`, `tx-0`, ...). Agents run all of
+/// Zenoh on the `app` pool, one worker (`uplan_agent::run::ZENOH_RUNTIME`) unless the
+/// environment's `ZENOH_RUNTIME` says otherwise, and then the user's setting wins. The
+/// router's process keeps Zenoh's own pools either way.
+#[test]
+fn agents_run_zenoh_on_one_thread_unless_the_environment_says_otherwise() {
+    assert!(
+        std::env::var_os("ZENOH_RUNTIME").is_none(),
+        "this test needs ZENOH_RUNTIME unset in its own environment"
+    );
+    let (_s, dom) = chain4("zenoh-threads-dom");
+    let pools = |names: &[String]| -> Vec<String> {
+        names
+            .iter()
+            .filter(|n| {
+                ["rx-", "tx-", "acc-", "net-", "app-"]
+                    .iter()
+                    .any(|p| n.starts_with(p))
+            })
+            .cloned()
+            .collect()
+    };
+    for (tag, env, want_rx) in [
+        ("zenoh-threads-default", vec![], false),
+        (
+            "zenoh-threads-user",
+            vec![("ZENOH_RUNTIME", "(rx: (worker_threads: 2))")],
+            true,
+        ),
+    ] {
+        let mut l = Launch::start(
+            tag,
+            &[
+                dom.to_str().unwrap(),
+                "-n",
+                "1",
+                "--goal",
+                "pos-a0=crater",
+                "--ticks",
+                "1000",
+                "--tick-ms",
+                "100",
+            ],
+            &env,
+        );
+        l.wait_ticks(2, Duration::from_secs(30));
+        let procs = agent_pids(&l.out);
+        assert_eq!(procs.len(), 4);
+        let router = pools(&thread_names(l.child.id()));
+        assert!(
+            router.iter().any(|n| n == "rx-0") && router.iter().any(|n| n == "tx-0"),
+            "{tag}: uplan launch has {router:?}"
+        );
+        for (name, pid) in &procs {
+            let pools = pools(&thread_names(*pid));
+            assert!(!pools.is_empty(), "{tag}: {name} shows no Zenoh thread");
+            if want_rx {
+                assert!(
+                    pools.iter().any(|n| n == "rx-0") && pools.iter().any(|n| n == "rx-1"),
+                    "{tag}: {name} has {pools:?}"
+                );
+            } else {
+                // The app pool may also hold threads that Zenoh blocks on (`app-1`, ...).
+                assert!(
+                    pools.iter().all(|n| n.starts_with("app-")),
+                    "{tag}: {name} has {pools:?}"
+                );
+            }
+        }
+        kill(l.child.id(), "-INT");
+        let st = l.wait(Duration::from_secs(15));
+        assert_eq!(st.code(), Some(130), "{}", l.stderr());
+        l.assert_nothing_left();
+    }
+}
+
 /// Disturbances and a random start vary the states; without message faults every tick
 /// still matches the centralized evaluation.
 #[test]

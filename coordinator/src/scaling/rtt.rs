@@ -263,7 +263,12 @@ async fn ping_pong(session: &zenoh::Session, pings: usize, gap: Duration) -> Res
 /// Measure both paths, back to back and paced, with a fresh router and echo process.
 pub async fn measure(exe: &Path, pings: usize) -> Result<Samples> {
     let (router, endpoint) = router().await?;
-    let mut echo = Command::new(exe)
+    let mut echo = Command::new(exe);
+    // The echo stands for an agent, so it runs Zenoh's pools as an agent does.
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        echo.env("ZENOH_RUNTIME", uplan_agent::run::ZENOH_RUNTIME);
+    }
+    let mut echo = echo
         .args(["bench", "rtt-echo", "--connect", &endpoint])
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
