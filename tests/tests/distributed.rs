@@ -206,6 +206,40 @@ fn chain4(tag: &str) -> (Scratch, std::path::PathBuf) {
     (s, dom)
 }
 
+/// A long run (1000 ticks of 100 ms) of `dom` at `levels`, once its second tick is in; end
+/// it with [`interrupt`].
+fn long_run(
+    tag: &str,
+    dom: &std::path::Path,
+    levels: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> Launch {
+    let mut args = vec![
+        dom.to_str().unwrap(),
+        "-n",
+        levels,
+        "--goal",
+        "pos-a0=crater",
+        "--ticks",
+        "1000",
+        "--tick-ms",
+        "100",
+    ];
+    args.extend_from_slice(extra);
+    let mut l = Launch::start(tag, &args, env);
+    l.wait_ticks(2, Duration::from_secs(30));
+    l
+}
+
+/// SIGINT to `uplan launch`: it ends with status 130 and leaves no process behind.
+fn interrupt(mut l: Launch) {
+    kill(l.child.id(), "-INT");
+    let st = l.wait(Duration::from_secs(15));
+    assert_eq!(st.code(), Some(130), "{}", l.stderr());
+    l.assert_nothing_left();
+}
+
 /// With `--links direct` every child holds a TCP link to its parent's listening port and
 /// to no other agent's: the links are the agent tree's edges, not a peer mesh.
 #[test]
@@ -213,24 +247,7 @@ fn direct_links_are_the_agent_tree_edges() {
     // In a tree of depth 3 a mesh would show as a link from a grandchild to the root
     // (leaves listen nowhere, so siblings cannot link).
     let (_s, dom) = chain4("direct-edges-dom");
-    let mut l = Launch::start(
-        "direct-edges",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "pos-a0=crater",
-            "--ticks",
-            "1000",
-            "--tick-ms",
-            "100",
-            "--links",
-            "direct",
-        ],
-        &[],
-    );
-    l.wait_ticks(2, Duration::from_secs(30));
+    let l = long_run("direct-edges", &dom, "2", &["--links", "direct"], &[]);
     let pids = agent_pids(&l.out);
     assert_eq!(pids.len(), 4);
     let listening: Vec<u16> = pids
@@ -257,10 +274,7 @@ fn direct_links_are_the_agent_tree_edges() {
         }
     }
     assert_eq!(edges, pids.len() - 1, "a tree of {} agents", pids.len());
-    kill(l.child.id(), "-INT");
-    let st = l.wait(Duration::from_secs(15));
-    assert_eq!(st.code(), Some(130), "{}", l.stderr());
-    l.assert_nothing_left();
+    interrupt(l);
 }
 
 /// The names of a process's threads, from /proc/PID/task/*/comm.
@@ -306,22 +320,7 @@ fn agents_run_zenoh_on_one_thread_unless_the_environment_says_otherwise() {
             true,
         ),
     ] {
-        let mut l = Launch::start(
-            tag,
-            &[
-                dom.to_str().unwrap(),
-                "-n",
-                "1",
-                "--goal",
-                "pos-a0=crater",
-                "--ticks",
-                "1000",
-                "--tick-ms",
-                "100",
-            ],
-            &env,
-        );
-        l.wait_ticks(2, Duration::from_secs(30));
+        let l = long_run(tag, &dom, "1", &[], &env);
         let procs = agent_pids(&l.out);
         assert_eq!(procs.len(), 4);
         let router = pools(&thread_names(l.child.id()));
@@ -345,10 +344,7 @@ fn agents_run_zenoh_on_one_thread_unless_the_environment_says_otherwise() {
                 );
             }
         }
-        kill(l.child.id(), "-INT");
-        let st = l.wait(Duration::from_secs(15));
-        assert_eq!(st.code(), Some(130), "{}", l.stderr());
-        l.assert_nothing_left();
+        interrupt(l);
     }
 }
 
