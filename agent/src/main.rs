@@ -28,7 +28,7 @@ struct Cli {
     #[arg(long, default_value = "tcp/127.0.0.1:7447")]
     connect: Vec<String>,
     /// Be a Zenoh peer with direct links on the agent tree, listening here for this
-    /// agent's children (`uplan launch --links direct`).
+    /// agent's children (as `uplan launch` starts agents unless told `--links router`).
     #[arg(long, value_name = "ENDPOINT")]
     listen: Option<String>,
     /// Be a Zenoh peer with a direct link to the parent agent listening here.

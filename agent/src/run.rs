@@ -21,9 +21,10 @@
 //! leaves if the token is not back within `--world-timeout-ms` (or when its standard
 //! input closes, which is how `uplan launch` ends its agents when it dies).
 //!
-//! **Direct links** ([`Links::Direct`], `uplan launch --links direct`). By default an
-//! agent is a Zenoh client and a table reaches its parent through the router: two TCP
-//! links, and the router's CPU, per hop of the agent tree. With direct links the agent is
+//! **Direct links** ([`Links::Direct`], what `uplan launch` gives its agents unless told
+//! `--links router`). An agent started without `--listen` or `--parent` is a Zenoh client
+//! and a table reaches its parent through the router: two TCP links, and the router's
+//! CPU, per hop of the agent tree. With direct links the agent is
 //! a Zenoh *peer*: a parent listens on its own endpoint and each child connects to it
 //! (and every agent still to the router, for ticks, decisions and liveliness). Gossip
 //! never connects a peer to another (its autoconnect names routers only), so no peer
@@ -122,10 +123,9 @@ pub fn default_zenoh_runtime() {
 }
 
 /// How an agent reaches its parent and children.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Links {
     /// A Zenoh client of the router: everything goes through it.
-    #[default]
     Router,
     /// A Zenoh peer with direct links on the agent tree's edges (see the module doc).
     Direct {

@@ -121,11 +121,10 @@ pub struct LaunchArgs {
 }
 
 /// `--links`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Links {
     Router,
-    #[default]
     Direct,
 }
 
