@@ -164,6 +164,16 @@ impl Launch {
         serde_json::from_str(&text).unwrap()
     }
 
+    /// Send `uplan launch` the signal `sig` (as `kill` spells it, e.g. "-INT"), wait up to
+    /// `limit` for it to end, and check that it exits with `code` and leaves no process
+    /// behind.
+    pub fn stop_by_signal(&mut self, sig: &str, code: i32, limit: Duration) {
+        kill(self.child.id(), sig);
+        let st = self.wait(limit);
+        assert_eq!(st.code(), Some(code), "{}", self.stderr());
+        self.assert_nothing_left();
+    }
+
     pub fn assert_nothing_left(&self) {
         let pids = agent_pids(&self.out);
         assert!(!pids.is_empty(), "no agents.json: {}", self.stderr());

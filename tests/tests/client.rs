@@ -6,7 +6,7 @@
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use uplan_tests::launch::{kill, Launch};
+use uplan_tests::launch::Launch;
 use uplan_tests::{domain, python_env, root};
 
 /// The router endpoint from the run's first line (`... router tcp/127.0.0.1:P, ...`).
@@ -67,10 +67,7 @@ fn python_client_watches_sets_goals_and_observes() {
     let found: Value = serde_json::from_str(text.trim()).expect("one JSON line");
 
     // A run of --ticks 0 goes on until interrupted, and ends in order.
-    kill(l.child.id(), "-INT");
-    let st = l.wait(Duration::from_secs(30));
-    assert_eq!(st.code(), Some(130), "{}", l.stderr());
-    l.assert_nothing_left();
+    l.stop_by_signal("-INT", 130, Duration::from_secs(30));
     let summary = l.summary();
     assert_eq!(summary["interrupted"], true);
     assert_eq!(summary["unsafe_actions"], 0);

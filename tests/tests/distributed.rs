@@ -207,7 +207,7 @@ fn chain4(tag: &str) -> (Scratch, std::path::PathBuf) {
 }
 
 /// A long run (1000 ticks of 100 ms) of `dom` at `levels`, once its second tick is in; end
-/// it with [`interrupt`].
+/// it with `stop_by_signal("-INT", 130, ...)`.
 fn long_run(
     tag: &str,
     dom: &std::path::Path,
@@ -232,14 +232,6 @@ fn long_run(
     l
 }
 
-/// SIGINT to `uplan launch`: it ends with status 130 and leaves no process behind.
-fn interrupt(mut l: Launch) {
-    kill(l.child.id(), "-INT");
-    let st = l.wait(Duration::from_secs(15));
-    assert_eq!(st.code(), Some(130), "{}", l.stderr());
-    l.assert_nothing_left();
-}
-
 /// With `--links direct` every child holds a TCP link to its parent's listening port and
 /// to no other agent's: the links are the agent tree's edges, not a peer mesh.
 #[test]
@@ -247,7 +239,7 @@ fn direct_links_are_the_agent_tree_edges() {
     // In a tree of depth 3 a mesh would show as a link from a grandchild to the root
     // (leaves listen nowhere, so siblings cannot link).
     let (_s, dom) = chain4("direct-edges-dom");
-    let l = long_run("direct-edges", &dom, "2", &["--links", "direct"], &[]);
+    let mut l = long_run("direct-edges", &dom, "2", &["--links", "direct"], &[]);
     let pids = agent_pids(&l.out);
     assert_eq!(pids.len(), 4);
     let listening: Vec<u16> = pids
@@ -274,7 +266,7 @@ fn direct_links_are_the_agent_tree_edges() {
         }
     }
     assert_eq!(edges, pids.len() - 1, "a tree of {} agents", pids.len());
-    interrupt(l);
+    l.stop_by_signal("-INT", 130, Duration::from_secs(15));
 }
 
 /// The names of a process's threads, from /proc/PID/task/*/comm.
@@ -320,7 +312,7 @@ fn agents_run_zenoh_on_one_thread_unless_the_environment_says_otherwise() {
             true,
         ),
     ] {
-        let l = long_run(tag, &dom, "1", &[], &env);
+        let mut l = long_run(tag, &dom, "1", &[], &env);
         let procs = agent_pids(&l.out);
         assert_eq!(procs.len(), 4);
         let router = pools(&thread_names(l.child.id()));
@@ -344,7 +336,7 @@ fn agents_run_zenoh_on_one_thread_unless_the_environment_says_otherwise() {
                 );
             }
         }
-        interrupt(l);
+        l.stop_by_signal("-INT", 130, Duration::from_secs(15));
     }
 }
 
@@ -399,10 +391,7 @@ fn sigint_mid_run_stops_every_agent() {
     let pids = agent_pids(&l.out);
     assert_eq!(pids.len(), 2);
     assert!(pids.iter().all(|&(_, p)| alive(p)));
-    kill(l.child.id(), "-INT");
-    let st = l.wait(Duration::from_secs(15));
-    assert_eq!(st.code(), Some(130), "{}", l.stderr());
-    l.assert_nothing_left();
+    l.stop_by_signal("-INT", 130, Duration::from_secs(15));
     let s = l.summary();
     assert_eq!(s["interrupted"], true);
     assert!(s["ticks"].as_u64().unwrap() >= 2);
@@ -427,10 +416,7 @@ fn sigterm_mid_run_stops_every_agent() {
         &[],
     );
     l.wait_ticks(1, Duration::from_secs(30));
-    kill(l.child.id(), "-TERM");
-    let st = l.wait(Duration::from_secs(15));
-    assert_eq!(st.code(), Some(143), "{}", l.stderr());
-    l.assert_nothing_left();
+    l.stop_by_signal("-TERM", 143, Duration::from_secs(15));
 }
 
 /// Even a coordinator that dies without cleaning up (SIGKILL) leaves no agent behind:
