@@ -409,19 +409,19 @@ pub fn cross_agent_volume(
     v
 }
 
-/// The cross-agent volume of `domain` at `levels` with the agent-aligned dtree that
-/// [`Distribution::compile`] keeps, and with the monolithic compiler's unaligned dtree.
-pub fn compare_alignment(
-    dist: &Distribution,
-    unaligned: &Dtree,
-) -> (CrossAgentVolume, CrossAgentVolume) {
+/// The cross-agent volume of the agent-aligned dtree that [`Distribution::compile`] kept.
+pub fn aligned_volume(dist: &Distribution) -> CrossAgentVolume {
     let enc = &dist.plan.encoding;
     let groups = clause_groups(&dist.plan.domain, enc);
-    let agents = dist.parts.len();
-    (
-        cross_agent_volume(enc, &dist.dtree, &groups, agents, false),
-        cross_agent_volume(enc, unaligned, &groups, agents, true),
-    )
+    cross_agent_volume(enc, &dist.dtree, &groups, dist.parts.len(), false)
+}
+
+/// The cross-agent volume of `unaligned`, a dtree of `dist`'s encoding built without
+/// agent groups (the monolithic compiler's), its nodes shared out by majority.
+pub fn unaligned_volume(dist: &Distribution, unaligned: &Dtree) -> CrossAgentVolume {
+    let enc = &dist.plan.encoding;
+    let groups = clause_groups(&dist.plan.domain, enc);
+    cross_agent_volume(enc, unaligned, &groups, dist.parts.len(), true)
 }
 
 /// Every part's table for query `q`, as the agents compute them when nothing fails:

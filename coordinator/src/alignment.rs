@@ -7,21 +7,28 @@ use serde_json::{json, Value};
 use std::fmt::Write as _;
 use std::path::Path;
 use uplan_compiler::compile::{compile, CompileOptions};
-use uplan_compiler::distribute::{compare_alignment, Distribution};
+use uplan_compiler::distribute::{aligned_volume, unaligned_volume, Distribution};
 use uplan_compiler::domain::{Domain, Semantics};
 use uplan_compiler::encode::encode;
 use uplan_compiler::{Error, Result};
 
-/// Compile `domain` both ways and report parts and volumes.
+/// Compile `domain` per agent and report its parts and the aligned dtree's volume; with
+/// `compare_unaligned`, also compile it whole as `uplan compile` does and report the
+/// volume of the dtree that keeps.
+///
+/// The comparison is asked for, not given by default: the monolithic compiler's free
+/// min-cut can take minutes where the aligned one takes seconds (rovers star K = 8,
+/// n = 3: 170 s against 6 s here), and it compiles every one of its tries to keep the
+/// smallest.
 pub fn agent_stats(
     domain: Domain,
     levels: u32,
     sem: Semantics,
     opts: &CompileOptions,
+    compare_unaligned: bool,
 ) -> Result<Value> {
     let dist = Distribution::compile(domain.clone(), levels, sem, opts)?;
-    let unaligned = compile(&encode(&domain, levels, sem), opts).dtree;
-    let (aligned_v, unaligned_v) = compare_alignment(&dist, &unaligned);
+    let aligned_v = aligned_volume(&dist);
     let parts: Vec<Value> = dist
         .parts
         .iter()
@@ -37,7 +44,7 @@ pub fn agent_stats(
             })
         })
         .collect();
-    Ok(json!({
+    let mut v = json!({
         "domain": domain.name,
         "levels": levels,
         "agents": dist.parts.len(),
@@ -45,8 +52,12 @@ pub fn agent_stats(
         "parts": parts,
         "total_nodes": dist.parts.iter().map(|p| p.dnnf.node_count()).sum::<usize>(),
         "aligned": aligned_v,
-        "unaligned": unaligned_v,
-    }))
+    });
+    if compare_unaligned {
+        let unaligned = compile(&encode(&domain, levels, sem), opts).dtree;
+        v["unaligned"] = json!(unaligned_volume(&dist, &unaligned));
+    }
+    Ok(v)
 }
 
 pub fn agent_stats_text(v: &Value) -> String {
@@ -75,6 +86,9 @@ pub fn agent_stats_text(v: &Value) -> String {
         .unwrap();
     }
     for k in ["aligned", "unaligned"] {
+        if v[k].is_null() {
+            continue;
+        }
         writeln!(
             s,
             "{k:>9} dtree: {} cross-agent edges, {} table entries per tick",
@@ -82,11 +96,14 @@ pub fn agent_stats_text(v: &Value) -> String {
         )
         .unwrap();
     }
+    if v["unaligned"].is_null() {
+        s.push_str("(--compare-unaligned also compiles the domain whole and compares)\n");
+    }
     s
 }
 
-/// `uplan stats --agents`.
-pub fn stats(a: &SourceArgs, json_out: bool) -> Result<()> {
+/// `uplan stats --agents [--compare-unaligned]`.
+pub fn stats(a: &SourceArgs, json_out: bool, compare_unaligned: bool) -> Result<()> {
     let Some(n) = a.levels else {
         return Err(Error::Invalid("--agents needs a domain and -n".into()));
     };
@@ -96,6 +113,7 @@ pub fn stats(a: &SourceArgs, json_out: bool) -> Result<()> {
         n,
         semantics(&a.semantics)?.unwrap_or_default(),
         &compile_options(a),
+        compare_unaligned,
     )?;
     if json_out {
         println!("{v}");
@@ -127,7 +145,7 @@ pub fn report(dir: &Path, domains: &[&str], tries: usize, seed: u64) -> Result<S
                 seed,
                 ..Default::default()
             };
-            let v = agent_stats(domain.clone(), n, Semantics::Forall, &opts)?;
+            let v = agent_stats(domain.clone(), n, Semantics::Forall, &opts, true)?;
             let (a, u) = (&v["aligned"], &v["unaligned"]);
             let ae = a["table_entries"].as_f64().unwrap_or(0.0);
             let ue = u["table_entries"].as_f64().unwrap_or(0.0);

@@ -89,6 +89,10 @@ enum Command {
         /// Compile per agent (SPEC §5) and report each agent's part.
         #[arg(long)]
         agents: bool,
+        /// With --agents: also compile the domain whole, as `uplan compile` does, and
+        /// report what its dtree would send between agents (slow on large domains).
+        #[arg(long, requires = "agents")]
+        compare_unaligned: bool,
     },
     /// Run the executive loop (paper, Figure 3): follow a cycle of subgoals under random
     /// disturbances and count failure signals (ticks with no n-level plan).
@@ -205,8 +209,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             source,
             json,
             agents: true,
+            compare_unaligned,
         } => {
-            alignment::stats(&source, json)?;
+            alignment::stats(&source, json, compare_unaligned)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run(args) => executive::run(&args),

@@ -349,3 +349,64 @@ fn pruned_plans_answer_the_same_and_say_so() {
     );
     assert!(!out.exists());
 }
+
+/// `uplan stats --agents` reports every agent's part, and what the aligned dtree sends
+/// per tick is what the parts' tables hold. The unaligned comparison compiles the domain
+/// whole, as `uplan compile` would, so it runs only when asked: without the flag the
+/// monolithic compiler is never entered (it logs each dtree it compiles at debug level).
+#[test]
+fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
+    let d = domain("satellites.dom");
+    let d = d.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let o = std::process::Command::new(uplan_tests::bin("uplan"))
+            .args(["stats", d, "-n", "2", "--agents", "--json"])
+            .args(extra)
+            .env("RUST_LOG", "uplan_compiler=debug")
+            .output()
+            .expect("run uplan stats");
+        assert!(o.status.success(), "{:?}", text(&o));
+        let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        (v, text(&o).1)
+    };
+    let (v, log) = run(&[]);
+    let parts = v["parts"].as_array().unwrap();
+    assert_eq!(parts.len(), 3, "{v}");
+    assert_eq!(v["agents"], 3);
+    let nodes: u64 = parts.iter().map(|p| p["nodes"].as_u64().unwrap()).sum();
+    assert_eq!(v["total_nodes"].as_u64(), Some(nodes));
+    // Counted twice, independently: by conditioning on the aligned dtree's cut edges,
+    // and as the tables of the parts that have a parent.
+    let sent: u64 = parts
+        .iter()
+        .filter(|p| !p["parent"].is_null())
+        .map(|p| p["table_entries"].as_u64().unwrap())
+        .sum();
+    assert_eq!(v["aligned"]["table_entries"].as_u64(), Some(sent), "{v}");
+    assert_eq!(
+        v["aligned"]["cut_edges"].as_u64(),
+        Some(parts.len() as u64 - 1)
+    );
+    assert!(v.get("unaligned").is_none(), "{v}");
+    assert!(!log.contains("compiled a dtree"), "{log}");
+
+    let (w, log) = run(&["--compare-unaligned"]);
+    assert_eq!(w["parts"], v["parts"]);
+    assert_eq!(w["aligned"], v["aligned"]);
+    // Every one of the default four tries is compiled to keep the smallest.
+    assert_eq!(log.matches("compiled a dtree").count(), 4, "{log}");
+    let u = &w["unaligned"];
+    assert!(u["cut_edges"].as_u64().unwrap() > w["aligned"]["cut_edges"].as_u64().unwrap());
+    assert!(
+        u["table_entries"].as_u64().unwrap() > w["aligned"]["table_entries"].as_u64().unwrap(),
+        "{w}"
+    );
+
+    // The text form says how to get the comparison; the flag needs --agents.
+    let o = uplan(&["stats", d, "-n", "2", "--agents"], "");
+    assert!(text(&o).0.contains("--compare-unaligned"), "{:?}", text(&o));
+    invalid(
+        uplan(&["stats", d, "-n", "2", "--compare-unaligned"], ""),
+        &["--agents"],
+    );
+}
