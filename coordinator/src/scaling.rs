@@ -136,8 +136,16 @@ pub struct Record {
 /// Ratios of a run that ran.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Derived {
-    /// 3 × agent-tree depth × the round-trip p50, µs.
+    /// The round trip this run's ratios use, µs: its own ([`runner::Measured::rtt_p50_us`])
+    /// when measured, else the sweep's pooled p50. Absent (0) in results saved before.
+    #[serde(default)]
+    pub rtt_us: f64,
+    /// 3 × agent-tree depth × that round trip, µs.
     pub latency_bound_us: f64,
+    /// The same bound with the sweep's pooled round trip, µs (the yardstick of results
+    /// saved before runs measured their own).
+    #[serde(default)]
+    pub pooled_latency_bound_us: f64,
     /// Tick latency p50 and p99 ÷ (depth × RTT p50).
     pub latency_p50_per_depth_rtt: f64,
     pub latency_p99_per_depth_rtt: f64,
@@ -282,6 +290,11 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         let text = std::fs::read_to_string(file).map_err(|e| Error::io(&shown, e))?;
         let mut result: Scaling = serde_json::from_str(&text)
             .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
+        // Ratios follow from what was measured, so they are worked out again: a result
+        // saved by an older version gets the fields it lacks.
+        for r in &mut result.runs {
+            r.derived = derive(r, &result.rtt);
+        }
         // The page quotes how it was made: measured once, written from the saved result.
         if !result.command.contains(" --out ") {
             let name = file
@@ -387,6 +400,15 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
                         let mut r =
                             rt.block_on(runner::configuration(&env, config, *coupling, &dir));
                         r.reason = r.reason.as_deref().map(short_reason);
+                        if let Some(m) = r.run.as_mut() {
+                            // A run's own yardstick: the host as this run found it. A
+                            // failed measurement leaves the sweep's in its place.
+                            m.rtt_p50_us = rt
+                                .block_on(rtt::measure_paced(&exe, RUN_PINGS))
+                                .ok()
+                                .filter(|v| !v.is_empty())
+                                .map(|mut v| rtt::pct(&mut v, 0.5));
+                        }
                         say(&runner::line(&r));
                         if r.status != "ran" {
                             stop = Some(format!("K = {k}: {}", r.status));
@@ -434,6 +456,10 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Pings of the round trip measured after each run: about 1.5 s of pinging (the first
+/// fifth warms up), a small price next to a run's compile and ticks.
+pub const RUN_PINGS: usize = 60;
+
 /// Progress on standard error (standard output is the result).
 fn say(line: &str) {
     eprintln!("uplan: scaling: {line}");
@@ -442,11 +468,14 @@ fn say(line: &str) {
 fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
     let (s, m) = (r.sizes.as_ref()?, r.run.as_ref()?);
     let depth = s.depth as f64;
-    let unit = depth * rtt.p50_us;
+    let rtt_us = m.rtt_p50_us.unwrap_or(rtt.p50_us);
+    let unit = depth * rtt_us;
     let bound = m.dpop_bound_bytes_per_tick;
     let per = |x: f64| (bound > 0.0).then(|| x / bound);
     Some(Derived {
+        rtt_us,
         latency_bound_us: 3.0 * unit,
+        pooled_latency_bound_us: 3.0 * depth * rtt.p50_us,
         latency_p50_per_depth_rtt: m.tick_latency_us_p50 / unit,
         latency_p99_per_depth_rtt: m.tick_latency_us_p99 / unit,
         latency_within_bound: m.tick_latency_us_p99 <= 3.0 * unit,

@@ -1,10 +1,14 @@
 //! The results of `bench scaling` as numbers and words: the linear fits of DNNF size
-//! against K, the limits found, the text table, and the page `docs/scaling.md`.
+//! against K, the limits found, the text table, and the page `docs/scaling.md` (whose
+//! claims, each checked against the runs, are in [`claims`]).
 
 use super::{Record, Scaling};
 use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
+
+mod claims;
+use claims::claims;
 
 /// Least-squares fit of total DNNF nodes against K for one coupling and n.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -215,7 +219,7 @@ fn size_rows(s: &Scaling) -> String {
 /// Runs: one row per configuration that ran (Markdown).
 fn run_rows(s: &Scaling) -> String {
     let mut t = String::from(
-        "| coupling | n | K | depth | tick latency p50 / p99 µs | bound 3·D·RTT µs | p99 ÷ D·RTT | \
+        "| coupling | n | K | depth | tick latency p50 / p99 µs | bound 3·D·RTT µs (RTT) | p99 ÷ D·RTT | \
          CPU ms/tick agents, launch | B/tick all | B/tick tables | DPOP bound B | tables ÷ bound | \
          envelope B/table | agent RSS MiB (mean, max) | ticks ok |\n|",
     );
@@ -244,7 +248,7 @@ fn run_rows(s: &Scaling) -> String {
         };
         writeln!(
             t,
-            "| {} | {} | {} | {} | {:.0} / {:.0} | {:.0} | {:.2} | {}, {} | {:.0} | {:.0} | {:.0} | \
+            "| {} | {} | {} | {} | {:.0} / {:.0} | {:.0} ({:.0}) | {:.2} | {}, {} | {:.0} | {:.0} | {:.0} | \
              {} | {envelope} | {rss} | {}/{} |",
             c.coupling,
             c.levels,
@@ -253,6 +257,7 @@ fn run_rows(s: &Scaling) -> String {
             m.tick_latency_us_p50,
             m.tick_latency_us_p99,
             d.latency_bound_us,
+            d.rtt_us,
             d.latency_p99_per_depth_rtt,
             opt(m.agent_cpu_us_per_tick, 1000.0),
             opt(m.launch_cpu_us_per_tick, 1000.0),
@@ -375,254 +380,6 @@ pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) ->
         Err(why) => writeln!(t, "\n## Figures\n\nNot drawn: {why}\n").unwrap(),
     }
     t += METHOD;
-    t
-}
-
-fn claims(s: &Scaling) -> String {
-    let mut t = String::from("## What the runs show\n\n");
-    t += "**Independent agents (coupling none): DNNF size against K.** ";
-    let none: Vec<_> = s.fits.iter().filter(|f| f.coupling == "none").collect();
-    if none.is_empty() {
-        t += "Not measured in this run.\n\n";
-    }
-    for f in &none {
-        writeln!(
-            t,
-            "At n = {}, over K = 1..{} ({} points): total nodes ≈ **{:.1} · K {} {:.1}**, R² = {:.4}, \
-             the largest residual {:.1} % of its total; nodes per agent stay between {:.0} and {:.0} \
-             ({:.2}×).",
-            f.levels,
-            f.max_agents,
-            f.points,
-            f.slope,
-            if f.intercept < 0.0 { "−" } else { "+" },
-            f.intercept.abs(),
-            f.r2,
-            100.0 * f.max_rel_residual,
-            f.per_agent_min,
-            f.per_agent_max,
-            f.per_agent_spread
-        )
-        .unwrap();
-    }
-    t += "\n**Decision latency against 3 × depth × RTT (chain and star, K ≤ 16).** ";
-    let mut within = 0;
-    let mut within_p50 = 0;
-    let mut over_p50: Vec<String> = Vec::new();
-    let mut total = 0;
-    let mut worst: Option<(f64, String)> = None;
-    for r in ran(s, "chain").chain(ran(s, "star")) {
-        let Some(d) = &r.derived else { continue };
-        if r.config.agents > 16 {
-            continue;
-        }
-        total += 1;
-        within += d.latency_within_bound as usize;
-        match r.run.as_ref() {
-            Some(m) if m.tick_latency_us_p50 <= d.latency_bound_us => within_p50 += 1,
-            Some(m) => {
-                let cpu = m.agent_cpu_us_per_tick.unwrap_or(0.0)
-                    + m.launch_cpu_us_per_tick.unwrap_or(0.0);
-                let table = r
-                    .sizes
-                    .as_ref()
-                    .and_then(|z| z.edge_entries.iter().max().copied())
-                    .unwrap_or(0);
-                over_p50.push(format!(
-                    "{} K = {} n = {} ({:.1} ms of CPU per tick, tables up to {table} entries)",
-                    r.config.coupling,
-                    r.config.agents,
-                    r.config.levels,
-                    cpu / 1000.0
-                ));
-            }
-            None => {}
-        }
-        let tag = format!(
-            "{} K = {} n = {}",
-            r.config.coupling, r.config.agents, r.config.levels
-        );
-        if worst
-            .as_ref()
-            .is_none_or(|w| d.latency_p99_per_depth_rtt > w.0)
-        {
-            worst = Some((d.latency_p99_per_depth_rtt, tag));
-        }
-    }
-    match worst {
-        Some((w, tag)) => writeln!(
-            t,
-            "The tick latency p99 (from the world publishing the tick to the last decision in) \
-             is within the bound in **{within} of {total}** runs, the median tick (p50) in \
-             **{within_p50} of {total}**; the largest p99 ÷ (depth × RTT) is {w:.2} ({tag}). \
-             A tick crosses the tree twice (tables up, choices down), each \
-             agent-to-agent message {}, so its floor is about (2·depth − 1) round \
-             trips; the rest is evaluation and scheduling of K processes on {} cores.{}",
-            if direct_links(s) {
-                "on one direct link"
-            } else {
-                "through the router"
-            },
-            s.cores,
-            if over_p50.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    " The median is over the bound in: {}. Each comes with the CPU time that \
-                     the agents and the launch used per tick together, to set against the \
-                     bound's wall time on {} cores, and with the largest table on a tree edge: \
-                     where K processes outnumber the cores, or a table has thousands of \
-                     entries to evaluate, encode and decode, the host's CPU, not the network, \
-                     sets the latency.",
-                    over_p50.join("; "),
-                    s.cores
-                )
-            }
-        )
-        .unwrap(),
-        None => t += "No chain or star run with K ≤ 16 ran.\n",
-    }
-    t += "\n**Does latency follow the depth of the agent tree, or K?** The agent tree is \
-          balanced (depth ≈ log₂ K + 1). Per depth, the runs' median tick latency:\n\n\
-          | coupling | depth | K | tick latency p50 µs | p50 ÷ RTT |\n|---|---|---|---|---|\n";
-    for coupling in ["none", "chain", "star"] {
-        let mut by_depth: Vec<(usize, Vec<usize>, Vec<f64>)> = Vec::new();
-        for r in ran(s, coupling) {
-            let (Some(z), Some(m)) = (&r.sizes, &r.run) else {
-                continue;
-            };
-            match by_depth.iter_mut().find(|e| e.0 == z.depth) {
-                Some(e) => {
-                    e.1.push(r.config.agents);
-                    e.2.push(m.tick_latency_us_p50);
-                }
-                None => {
-                    by_depth.push((z.depth, vec![r.config.agents], vec![m.tick_latency_us_p50]))
-                }
-            }
-        }
-        by_depth.sort_by_key(|e| e.0);
-        for (depth, mut ks, mut lat) in by_depth {
-            ks.sort_unstable();
-            ks.dedup();
-            let p50 = super::rtt::pct(&mut lat, 0.5);
-            let ks: Vec<String> = ks.iter().map(|k| k.to_string()).collect();
-            writeln!(
-                t,
-                "| {coupling} | {depth} | {} | {p50:.0} | {:.1} |",
-                ks.join(", "),
-                p50 / s.rtt.p50_us
-            )
-            .unwrap();
-        }
-    }
-    t += &latency_fits(s);
-    t += "\n**Message volume against the DPOP lower bound.** ";
-    let (mut env_bytes, mut env_msgs) = (0.0, 0.0);
-    for m in s.runs.iter().filter_map(|r| r.run.as_ref()) {
-        env_bytes += m.wire.table_bytes - m.wire.table_payload_bytes;
-        env_msgs += m.wire.tables;
-    }
-    let envelope = env_bytes / f64::max(env_msgs, 1.0);
-    let mut exact = 0;
-    let mut tables_ok = 0;
-    let mut edged = 0;
-    let mut single = 0;
-    for r in &s.runs {
-        let (Some(d), Some(m)) = (&r.derived, &r.run) else {
-            continue;
-        };
-        if let Some(tb) = d.tables_per_bound {
-            edged += 1;
-            exact += m.wire.tables_as_recomputed as usize;
-            tables_ok += (tb <= 1.5) as usize;
-            let one = r
-                .sizes
-                .as_ref()
-                .is_some_and(|z| z.edge_entries.iter().all(|&e| e == 1));
-            single += (one && tb > 1.5) as usize;
-        }
-    }
-    writeln!(
-        t,
-        "The bound of a tick is the sum over agent-tree edges of the child's table for that \
-         tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, \
-         the tables' costs that the agents sent add up to the bound to the byte in \
-         **{exact}** (one table per edge per tick, checked against the recomputation), and whole \
-         table messages, envelope included, are within 1.5 × the bound in **{tables_ok}**. The \
-         envelope (protocol version, one tag of run and plan, tick, sender, body kind) takes \
-         {envelope:.0} bytes per table message here, where protocol 2's maps took about 110. Where \
-         tables are small the envelope is still the volume: {single} of the runs over 1.5 × have \
-         one-entry tables only (coupling none: an empty separator), whose costs take 2 bytes per \
-         edge — no message that names its run, plan, tick and sender comes within 1.5 × of that. \
-         Choices (one per edge), the world's tick and the agents' decisions come on top (*B/tick \
-         all*)."
-    )
-    .unwrap();
-    t
-}
-
-/// Does latency follow K or depth? Least-squares fits of the tick latency p50 against
-/// both, per coupling, and the CPU time of the largest run.
-fn latency_fits(s: &Scaling) -> String {
-    let mut t = String::from(
-        "\nLeast-squares lines of the tick latency p50 (all n) against K and against depth:\n\n\
-         | coupling | runs | µs per agent | R² against K | µs per level | R² against depth |\n\
-         |---|---|---|---|---|---|\n",
-    );
-    for coupling in ["none", "chain", "star"] {
-        let pts: Vec<(f64, f64, f64)> = ran(s, coupling)
-            .filter_map(|r| {
-                let (z, m) = (r.sizes.as_ref()?, r.run.as_ref()?);
-                Some((
-                    r.config.agents as f64,
-                    z.depth as f64,
-                    m.tick_latency_us_p50,
-                ))
-            })
-            .collect();
-        if pts.len() < 3 {
-            continue;
-        }
-        let by_k: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.2)).collect();
-        let by_d: Vec<(f64, f64)> = pts.iter().map(|p| (p.1, p.2)).collect();
-        let (sk, _, rk) = least_squares(&by_k);
-        let (sd, _, rd) = least_squares(&by_d);
-        writeln!(
-            t,
-            "| {coupling} | {} | {sk:.0} | {rk:.3} | {sd:.0} | {rd:.3} |",
-            pts.len()
-        )
-        .unwrap();
-    }
-    let biggest = s
-        .runs
-        .iter()
-        .filter(|r| r.status == "ran")
-        .max_by_key(|r| (r.config.agents, std::cmp::Reverse(r.config.levels)));
-    if let Some(r) = biggest {
-        let m = r.run.as_ref().expect("ran");
-        if let (Some(a), Some(l)) = (m.agent_cpu_us_per_tick, m.launch_cpu_us_per_tick) {
-            writeln!(
-                t,
-                "\nWhat the latency pays for at the largest K: at {} K = {} n = {}, the agent \
-                 processes used {:.1} ms of CPU per tick together ({:.2} ms each) and the launch \
-                 process (world and router) {:.1} ms; spread over {} cores that is {:.1} ms, \
-                 against a tick latency p50 of {:.1} ms. Once K processes outnumber the cores, \
-                 a tick waits for CPU, not for the network, and latency grows with K.",
-                r.config.coupling,
-                r.config.agents,
-                r.config.levels,
-                a / 1000.0,
-                a / 1000.0 / r.config.agents as f64,
-                l / 1000.0,
-                s.cores,
-                (a + l) / 1000.0 / s.cores as f64,
-                m.tick_latency_us_p50 / 1000.0
-            )
-            .unwrap();
-        }
-    }
     t
 }
 
@@ -801,6 +558,9 @@ const METHOD: &str = "## How it is measured
   the CPU accounting.
 - Memory: summary.json's `agent_peak_rss_kib` when the launch writes it, else VmHWM sampled from
   /proc every 50 ms while the agents run.
+- Round trip: before and after all runs (the pooled RTT above), and again right after each run
+  (60 paced pings, the *RTT* in a run's bound column): a shared host's load comes and goes, and
+  a run's bound should see the host as that run did.
 - No test asserts a time. `tests/tests/scaling.rs` runs `--quick` and asserts the structural
   claims: every tick coordinated at the centralized cost, linear size for independent agents,
   and the tables' costs adding up to the DPOP bound with at most 24 bytes of envelope

@@ -262,20 +262,7 @@ async fn ping_pong(session: &zenoh::Session, pings: usize, gap: Duration) -> Res
 
 /// Measure both paths, back to back and paced, with a fresh router and echo process.
 pub async fn measure(exe: &Path, pings: usize) -> Result<Samples> {
-    let (router, endpoint) = router().await?;
-    let mut echo = Command::new(exe);
-    // The echo stands for an agent, so it runs Zenoh's pools as an agent does.
-    if std::env::var_os("ZENOH_RUNTIME").is_none() {
-        echo.env("ZENOH_RUNTIME", uplan_agent::run::ZENOH_RUNTIME);
-    }
-    let mut echo = echo
-        .args(["bench", "rtt-echo", "--connect", &endpoint])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .map_err(|e| Error::io(exe.display().to_string(), e))?;
-    let result = async {
+    with_echo(exe, |router, endpoint| async move {
         let hot_direct = ping_pong(&router, pings, Duration::ZERO).await?;
         let paced_direct = ping_pong(&router, pings, GAP).await?;
         let config = client_config(&endpoint)?;
@@ -289,9 +276,42 @@ pub async fn measure(exe: &Path, pings: usize) -> Result<Samples> {
             paced_direct,
             paced_via: paced_via?,
         })
+    })
+    .await
+}
+
+/// The yardstick alone — paced, direct — with a fresh router and echo process: what
+/// `bench scaling` measures right after each run's ticks, so that a run's bound is set
+/// by the host as that run found it.
+pub async fn measure_paced(exe: &Path, pings: usize) -> Result<Vec<f64>> {
+    with_echo(exe, |router, _| async move {
+        ping_pong(&router, pings, GAP).await
+    })
+    .await
+}
+
+/// Open a router, start the echo process connected to it, run `f` with the router's
+/// session and endpoint, then stop the echo (by closing its standard input; killed if it
+/// does not leave within 2 s) and close the router, whatever `f` returned.
+async fn with_echo<T, F, Fut>(exe: &Path, f: F) -> Result<T>
+where
+    F: FnOnce(zenoh::Session, String) -> Fut,
+    Fut: std::future::Future<Output = Result<T>>,
+{
+    let (router, endpoint) = router().await?;
+    let mut echo = Command::new(exe);
+    // The echo stands for an agent, so it runs Zenoh's pools as an agent does.
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        echo.env("ZENOH_RUNTIME", uplan_agent::run::ZENOH_RUNTIME);
     }
-    .await;
-    // The echo leaves when its standard input closes; it is killed if it does not.
+    let mut echo = echo
+        .args(["bench", "rtt-echo", "--connect", &endpoint])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| Error::io(exe.display().to_string(), e))?;
+    let result = f(router.clone(), endpoint).await;
     drop(echo.stdin.take());
     let until = Instant::now() + Duration::from_secs(2);
     while echo.try_wait().ok().flatten().is_none() && Instant::now() < until {

@@ -109,6 +109,11 @@ pub struct Measured {
     /// From starting `uplan launch` to the first tick on the wire (compile, start, join).
     pub startup_ms: Option<f64>,
     pub wall_s: f64,
+    /// The yardstick measured again right after this run ([`super::rtt::measure_paced`],
+    /// [`super::RUN_PINGS`] pings): the paced direct round trip p50, µs. Absent in results
+    /// saved before runs measured their own.
+    #[serde(default)]
+    pub rtt_p50_us: Option<f64>,
 }
 
 fn failed(config: Config, status: &str, reason: String, sizes: Option<Sizes>) -> Record {
@@ -561,6 +566,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
             .next()
             .map(|t| t.duration_since(started).as_secs_f64() * 1e3),
         wall_s,
+        rtt_p50_us: None,
     })
 }
 
