@@ -23,6 +23,8 @@
 mod client;
 mod faults;
 mod output;
+mod ports;
+pub use ports::listen_ports;
 mod router;
 mod supervise;
 mod world;
@@ -139,19 +141,20 @@ impl Links {
 }
 
 /// Each agent's own `uplan-agent` flags for `links`: with direct links, every agent with
-/// children listens on a free port of 127.0.0.1 and every child connects to its parent's.
+/// children listens on a free port of 127.0.0.1 outside the ephemeral range ([`ports`])
+/// and every child connects to its parent's.
 /// A restarted agent gets the same flags, so its children find it at the same place.
 fn agent_links(links: Links, dist: &Distribution) -> Result<Vec<Vec<String>>, String> {
     let parts = &dist.parts;
     if links == Links::Router {
         return Ok(vec![Vec::new(); parts.len()]);
     }
+    let parents: Vec<usize> = (0..parts.len())
+        .filter(|&i| !parts[i].children.is_empty())
+        .collect();
     let mut listen = vec![None; parts.len()];
-    for (i, p) in parts.iter().enumerate() {
-        if !p.children.is_empty() {
-            let port = router::free_port()?;
-            listen[i] = Some(format!("tcp/127.0.0.1:{port}"));
-        }
+    for (&i, port) in parents.iter().zip(ports::listen_ports(parents.len())?) {
+        listen[i] = Some(format!("tcp/127.0.0.1:{port}"));
     }
     Ok(parts
         .iter()

@@ -393,6 +393,12 @@ fn bound_of(status: &str, why: &str) -> (&'static str, &'static str) {
             "a part would need more than 65535 entries (its table to its parent)",
         ),
         "compile-error" => ("the compiler refused it", ""),
+        // Before a run's listening ports were chosen outside the ephemeral range, an
+        // outgoing connection could take one: a port clash, not a limit of Zenoh.
+        _ if why.contains("Address already in use") => (
+            "a port clash",
+            "a listening port was taken before its agent bound it",
+        ),
         _ if why.contains("join") => ("Zenoh sessions", "agents could not join the router"),
         _ if why.contains("did not end") => ("time", "the run overstayed"),
         _ => ("the run failed", ""),
@@ -566,3 +572,20 @@ const METHOD: &str = "## How it is measured
   and the tables' costs adding up to the DPOP bound with at most 24 bytes of envelope
   each.
 ";
+
+#[cfg(test)]
+mod tests {
+    use super::bound_of;
+
+    #[test]
+    fn a_failure_is_put_down_to_what_stopped_it() {
+        let clash = "uplan launch: agent 'a41' exited before joining the run: cannot join \
+                     Zenoh: Can not create a new TCP listener: Address already in use (os error 98)";
+        assert_eq!(bound_of("run-failed", clash).0, "a port clash");
+        let join = "uplan launch: agent a9 did not join within 42000 ms (log: logs/a9.log)";
+        assert_eq!(bound_of("run-failed", join).0, "Zenoh sessions");
+        let table = "uplan: a part needs more than 65535 entry points";
+        assert_eq!(bound_of("compile-error", table).0, "table size");
+        assert_eq!(bound_of("compile-timeout", "").0, "compile time");
+    }
+}

@@ -390,10 +390,9 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
     let k = c.agents as u64;
     let tick_ms = env.tick_ms.unwrap_or((25 * k).max(200));
     let join_ms = 10_000 + 500 * k;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| format!("no free port: {e}"))?;
+    // The launch opens its router on this port only after compiling, seconds later:
+    // outside the ephemeral range, no outgoing connection takes it in the meantime.
+    let port = crate::launch::listen_ports(1)?[0];
     let run = dir.join("run");
     let file = |name: &str| std::fs::File::create(dir.join(name)).map_err(|e| e.to_string());
     let started = Instant::now();
