@@ -76,5 +76,6 @@ pub mod faults;
 pub mod keys;
 pub mod machine;
 pub mod outbox;
+pub mod ports;
 pub mod run;
 pub mod wire;

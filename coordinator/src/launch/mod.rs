@@ -23,8 +23,6 @@
 mod client;
 mod faults;
 mod output;
-mod ports;
-pub use ports::listen_ports;
 mod router;
 mod supervise;
 mod world;
@@ -44,6 +42,7 @@ use std::time::Duration;
 use supervise::{Agents, Spawn};
 use tokio::sync::{mpsc, watch};
 use uplan_agent::faults::Spec;
+use uplan_agent::ports::listen_ports;
 use uplan_agent::wire::Body;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
@@ -141,7 +140,7 @@ impl Links {
 }
 
 /// Each agent's own `uplan-agent` flags for `links`: with direct links, every agent with
-/// children listens on a free port of 127.0.0.1 outside the ephemeral range ([`ports`])
+/// children listens on a free port of 127.0.0.1 outside the ephemeral range ([`listen_ports`])
 /// and every child connects to its parent's.
 /// A restarted agent gets the same flags, so its children find it at the same place.
 fn agent_links(links: Links, dist: &Distribution) -> Result<Vec<Vec<String>>, String> {
@@ -153,7 +152,7 @@ fn agent_links(links: Links, dist: &Distribution) -> Result<Vec<Vec<String>>, St
         .filter(|&i| !parts[i].children.is_empty())
         .collect();
     let mut listen = vec![None; parts.len()];
-    for (&i, port) in parents.iter().zip(ports::listen_ports(parents.len())?) {
+    for (&i, port) in parents.iter().zip(listen_ports(parents.len())?) {
         listen[i] = Some(format!("tcp/127.0.0.1:{port}"));
     }
     Ok(parts

@@ -53,15 +53,6 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
     Ok(c)
 }
 
-/// A port that was free a moment ago. Zenoh is then asked to listen on it; the short race
-/// with other processes is covered by retrying in [`open`].
-pub(super) fn free_port() -> Result<u16, String> {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| format!("no free TCP port on 127.0.0.1: {e}"))
-}
-
 /// Open the router on `port`, or on a free port.
 pub async fn open(
     base: Option<&Path>,
@@ -74,7 +65,9 @@ pub async fn open(
     for _ in 0..attempts {
         let p = match port {
             Some(p) => p,
-            None => free_port()?,
+            // Free a moment ago; the short race with other processes is covered by
+            // retrying.
+            None => uplan_agent::ports::listen_ports(1)?[0],
         };
         match zenoh::open(config(base, p, lease_ms)?).await {
             Ok(session) => {

@@ -392,7 +392,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
     let join_ms = 10_000 + 500 * k;
     // The launch opens its router on this port only after compiling, seconds later:
     // outside the ephemeral range, no outgoing connection takes it in the meantime.
-    let port = crate::launch::listen_ports(1)?[0];
+    let port = uplan_agent::ports::listen_ports(1)?[0];
     let run = dir.join("run");
     let file = |name: &str| std::fs::File::create(dir.join(name)).map_err(|e| e.to_string());
     let started = Instant::now();

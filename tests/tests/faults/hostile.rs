@@ -21,12 +21,10 @@ use uplan_tests::invariants::{self, Expect};
 use uplan_tests::launch::Launch;
 use zenoh::qos::CongestionControl;
 
+/// A port for `uplan launch --port`, free until the launch binds it (below the ephemeral
+/// range, so no outgoing connection of a test running beside takes it).
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    uplan_agent::ports::listen_ports(1).expect("a free port")[0]
 }
 
 /// A Zenoh client of the router at `port`, with `extra` JSON5 settings.

@@ -1,4 +1,5 @@
-//! Listening ports for the agents' direct links.
+//! Listening ports on 127.0.0.1 that stay free until they are bound: for the agents'
+//! direct links, and for a router whose port is chosen before it opens.
 //!
 //! `uplan launch` picks each parent agent's port before the agent starts; the agent binds
 //! it a moment later, and a restarted agent binds it again, so that its children find it
@@ -11,10 +12,10 @@
 //! ephemeral range is never given to an outgoing connection, so only a process that asks
 //! for that very port can take it; each port is still checked free when it is chosen, and
 //! the search starts at a random place, so that two launches at once rarely meet.
-//! `bench scaling` takes the port it gives `uplan launch --port` from here too: the launch
-//! opens its router on it only after compiling.
+//! `bench scaling` and the fault tests take the port they give `uplan launch --port` from
+//! here too: the launch opens its router on it only after compiling.
 
-use rand::Rng;
+use std::hash::{BuildHasher, Hasher};
 use std::net::TcpListener;
 
 /// Where Linux says the ephemeral range is.
@@ -54,9 +55,13 @@ pub fn listen_ports(count: usize) -> Result<Vec<u16>, String> {
     let range = candidates(ephemeral_lo);
     let span = range.len();
     if span == 0 {
-        return (0..count).map(|_| super::router::free_port()).collect();
+        return (0..count).map(|_| kernel_port()).collect();
     }
-    let start = rand::thread_rng().gen_range(0..span);
+    // A random start without a random-number crate: std seeds every RandomState afresh.
+    let start = std::collections::hash_map::RandomState::new()
+        .build_hasher()
+        .finish() as usize
+        % span;
     let mut ports = Vec::with_capacity(count);
     for i in 0..span {
         if ports.len() == count {
@@ -76,6 +81,14 @@ pub fn listen_ports(count: usize) -> Result<Vec<u16>, String> {
         ));
     }
     Ok(ports)
+}
+
+/// A port the kernel chooses, from the ephemeral range.
+fn kernel_port() -> Result<u16, String> {
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| format!("no free TCP port on 127.0.0.1: {e}"))
 }
 
 #[cfg(test)]
