@@ -411,17 +411,19 @@ pub fn cross_agent_volume(
 
 /// The cross-agent volume of the agent-aligned dtree that [`Distribution::compile`] kept.
 pub fn aligned_volume(dist: &Distribution) -> CrossAgentVolume {
-    let enc = &dist.plan.encoding;
-    let groups = clause_groups(&dist.plan.domain, enc);
-    cross_agent_volume(enc, &dist.dtree, &groups, dist.parts.len(), false)
+    volume_of(dist, &dist.dtree, false)
 }
 
 /// The cross-agent volume of `unaligned`, a dtree of `dist`'s encoding built without
 /// agent groups (the monolithic compiler's), its nodes shared out by majority.
 pub fn unaligned_volume(dist: &Distribution, unaligned: &Dtree) -> CrossAgentVolume {
+    volume_of(dist, unaligned, true)
+}
+
+fn volume_of(dist: &Distribution, dtree: &Dtree, by_majority: bool) -> CrossAgentVolume {
     let enc = &dist.plan.encoding;
     let groups = clause_groups(&dist.plan.domain, enc);
-    cross_agent_volume(enc, unaligned, &groups, dist.parts.len(), true)
+    cross_agent_volume(enc, dtree, &groups, dist.parts.len(), by_majority)
 }
 
 /// Every part's table for query `q`, as the agents compute them when nothing fails:

@@ -137,13 +137,13 @@ pub struct Record {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Derived {
     /// The round trip this run's ratios use, µs: its own ([`runner::Measured::rtt_p50_us`])
-    /// when measured, else the sweep's pooled p50. Absent (0) in results saved before.
+    /// when measured, else the sweep's pooled p50. (`--from-json` works every `Derived`
+    /// out again; the defaults only let results saved before this field parse.)
     #[serde(default)]
     pub rtt_us: f64,
     /// 3 × agent-tree depth × that round trip, µs.
     pub latency_bound_us: f64,
-    /// The same bound with the sweep's pooled round trip, µs (the yardstick of results
-    /// saved before runs measured their own).
+    /// The same bound with the sweep's pooled round trip, µs.
     #[serde(default)]
     pub pooled_latency_bound_us: f64,
     /// Tick latency p50 and p99 ÷ (depth × RTT p50).
@@ -400,15 +400,6 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
                         let mut r =
                             rt.block_on(runner::configuration(&env, config, *coupling, &dir));
                         r.reason = r.reason.as_deref().map(short_reason);
-                        if let Some(m) = r.run.as_mut() {
-                            // A run's own yardstick: the host as this run found it. A
-                            // failed measurement leaves the sweep's in its place.
-                            m.rtt_p50_us = rt
-                                .block_on(rtt::measure_paced(&exe, RUN_PINGS))
-                                .ok()
-                                .filter(|v| !v.is_empty())
-                                .map(|mut v| rtt::pct(&mut v, 0.5));
-                        }
                         say(&runner::line(&r));
                         if r.status != "ran" {
                             stop = Some(format!("K = {k}: {}", r.status));

@@ -565,7 +565,13 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
             .next()
             .map(|t| t.duration_since(started).as_secs_f64() * 1e3),
         wall_s,
-        rtt_p50_us: None,
+        // The run's own yardstick, once everything of it has stopped: the host as this
+        // run found it. A failed measurement leaves the sweep's in its place.
+        rtt_p50_us: super::rtt::measure_paced(&env.exe, super::RUN_PINGS)
+            .await
+            .ok()
+            .filter(|v| !v.is_empty())
+            .map(|mut v| super::rtt::pct(&mut v, 0.5)),
     })
 }
 

@@ -94,19 +94,7 @@ pub(super) fn claims(s: &Scaling) -> String {
              {} A tick crosses the tree twice (tables up, choices down), each \
              agent-to-agent message {}, so its floor is about (2·depth − 1) round \
              trips; the rest is evaluation and scheduling of K processes on {} cores.{}",
-            if own.len() == total && total > 0 {
-                let lo = own.iter().copied().fold(f64::INFINITY, f64::min);
-                let hi = own.iter().copied().fold(0.0, f64::max);
-                format!(
-                    "Each run's bound uses the RTT measured right after that run (the p50 of \
-                     {} paced pings, from {lo:.0} to {hi:.0} µs over these runs): the host as \
-                     the run found it. Against the sweep's pooled RTT instead, p99 is within \
-                     in {pooled} and p50 in {pooled_p50}.",
-                    crate::scaling::RUN_PINGS
-                )
-            } else {
-                "The bound uses the sweep's pooled RTT.".to_string()
-            },
+            yardstick(&own, total, pooled, pooled_p50),
             if direct_links(s) {
                 "on one direct link"
             } else {
@@ -273,4 +261,51 @@ fn latency_fits(s: &Scaling) -> String {
         }
     }
     t
+}
+
+/// Which round trip the latency bounds used: `own` holds the runs' own RTTs (of `total`
+/// runs counted), `pooled` and `pooled_p50` how many were within with the sweep's instead.
+fn yardstick(own: &[f64], total: usize, pooled: usize, pooled_p50: usize) -> String {
+    if own.is_empty() {
+        return "The bound uses the sweep's pooled RTT.".to_string();
+    }
+    let lo = own.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = own.iter().copied().fold(0.0, f64::max);
+    let which = if own.len() == total {
+        "Each run's bound uses".to_string()
+    } else {
+        // A run whose own measurement failed keeps the sweep's.
+        format!(
+            "{} of the {total} runs' bounds use (the others the sweep's pooled RTT)",
+            own.len()
+        )
+    };
+    format!(
+        "{which} the RTT measured right after that run (the p50 of {} paced pings, from \
+         {lo:.0} to {hi:.0} µs over these runs): the host as the run found it. Against the \
+         sweep's pooled RTT instead, p99 is within in {pooled} and p50 in {pooled_p50}.",
+        crate::scaling::RUN_PINGS
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::yardstick;
+
+    #[test]
+    fn the_page_says_which_round_trip_each_bound_used() {
+        assert_eq!(
+            yardstick(&[], 3, 1, 2),
+            "The bound uses the sweep's pooled RTT."
+        );
+        let all = yardstick(&[480.0, 520.0, 500.0], 3, 1, 2);
+        assert!(all.starts_with("Each run's bound uses the RTT"), "{all}");
+        assert!(all.contains("from 480 to 520 µs"), "{all}");
+        assert!(all.contains("p99 is within in 1 and p50 in 2"), "{all}");
+        let some = yardstick(&[480.0, 520.0], 3, 1, 2);
+        assert!(
+            some.starts_with("2 of the 3 runs' bounds use (the others the sweep's pooled RTT)"),
+            "{some}"
+        );
+    }
 }
