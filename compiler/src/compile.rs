@@ -230,15 +230,28 @@ pub fn compile_dtree(
     (builder.finish(root), entries, made)
 }
 
-/// The entry points of one part: the compiled results of its top dtree node, one per
-/// context instance, which the parent part refers to by index.
+/// The entry points of one part: the distinct compiled results of its top dtree node.
+///
+/// DPOP would send one table row per *instance* of the separator, the context values
+/// under which the parent reached the part's top node. Many instances compile to the same
+/// DNNF node — node merging finds that the part's clauses do not tell them apart — and
+/// such instances cost the same for every query, so they share one entry: the table
+/// holds one cost per entry, the parent's DNNF one literal, and the parent's nodes above
+/// merge as they do in the whole DNNF. Instances are kept apart only where the part must
+/// know which one the parent chose: the values of its own level-0 actions, which the
+/// parent fixes and the part executes ([`Conditioner::entry_own_actions`]).
 #[derive(Default)]
 pub(crate) struct Entries {
-    index: HashMap<Box<[u16]>, u16>,
+    /// Instance index of each context value tuple reached.
+    instance_of: HashMap<Box<[u16]>, u32>,
+    /// Entry of each (DNNF node, own level-0 action values).
+    entry_of: HashMap<(NodeId, Box<[u16]>), u16>,
     /// The part's DNNF node of each entry, in its own builder.
     pub(crate) roots: Vec<NodeId>,
-    /// The context values of each entry.
+    /// The context values of each instance, in the order the parent reached them.
     pub(crate) keys: Vec<Box<[u16]>>,
+    /// The entry of each instance.
+    pub(crate) instance_entry: Vec<u16>,
 }
 
 /// The recursive conditioning state of one compilation.
@@ -268,6 +281,10 @@ pub(crate) struct Conditioner<'a> {
     /// For the top node of every part but the root's, that part.
     part_top: Vec<Option<u32>>,
     pub(crate) entries: Vec<Entries>,
+    /// For each part, the positions in its top node's context that hold the part's own
+    /// level-0 actions: instances that differ there get different entries ([`Entries`]).
+    /// Empty: instances are told apart by their DNNF alone.
+    pub(crate) entry_own_actions: Vec<Vec<usize>>,
     /// Set when a part needs more entries than a literal value can name.
     pub(crate) overflow: bool,
     /// Scratch for cache keys, so a lookup allocates only on a miss.
@@ -310,6 +327,7 @@ impl<'a> Conditioner<'a> {
             part_of,
             part_top,
             entries: (0..parts).map(|_| Entries::default()).collect(),
+            entry_own_actions: Vec::new(),
             overflow: false,
             key: Vec::new(),
             leaf_kids: Vec::new(),
@@ -379,23 +397,33 @@ impl<'a> Conditioner<'a> {
         if r == DnnfBuilder::FALSE || r == DnnfBuilder::TRUE {
             return r;
         }
-        let key: Box<[u16]> = self.dtree.nodes[c]
-            .context
-            .iter()
-            .map(|&x| self.alpha[x as usize])
-            .collect();
+        let context = &self.dtree.nodes[c].context;
+        let key: Box<[u16]> = context.iter().map(|&x| self.alpha[x as usize]).collect();
         let e = &mut self.entries[p as usize];
-        let k = match e.index.get(&key) {
-            Some(&k) => k,
+        let k = match e.instance_of.get(&key) {
+            Some(&i) => e.instance_entry[i as usize],
             None => {
-                if e.roots.len() >= u16::MAX as usize {
-                    self.overflow = true;
-                    return DnnfBuilder::FALSE;
-                }
-                let k = e.roots.len() as u16;
-                e.roots.push(r);
-                e.keys.push(key.clone());
-                e.index.insert(key, k);
+                let own: Box<[u16]> = self
+                    .entry_own_actions
+                    .get(p as usize)
+                    .map(|at| at.iter().map(|&i| key[i]).collect())
+                    .unwrap_or_default();
+                let k = match e.entry_of.get(&(r, own.clone())) {
+                    Some(&k) => k,
+                    None if e.roots.len() >= u16::MAX as usize => {
+                        self.overflow = true;
+                        return DnnfBuilder::FALSE;
+                    }
+                    None => {
+                        let k = e.roots.len() as u16;
+                        e.roots.push(r);
+                        e.entry_of.insert((r, own), k);
+                        k
+                    }
+                };
+                e.instance_of.insert(key.clone(), e.keys.len() as u32);
+                e.keys.push(key);
+                e.instance_entry.push(k);
                 k
             }
         };

@@ -59,12 +59,17 @@ pub struct Part {
     /// The part's DNNF; entry literals name child parts by variable
     /// `encoding.num_vars() + child`.
     pub dnnf: Dnnf,
-    /// The DNNF node of every entry.
+    /// The DNNF node of every entry: one per distinct DNNF among the separator instances
+    /// (and per value of the agent's own level-0 actions among them).
     pub entries: Vec<NodeId>,
     /// The variables of the tree edge to the parent: the top node's context.
     pub separator: Vec<CnfVar>,
-    /// The separator values of every entry.
-    pub entry_values: Vec<Vec<u16>>,
+    /// The separator values of every instance the parent reached: the rows of DPOP's
+    /// table for this edge.
+    pub instances: Vec<Vec<u16>>,
+    /// The entry that prices each instance. Instances whose DNNFs merged share one, so
+    /// the table sent holds one cost per entry, not per instance.
+    pub instance_entry: Vec<u16>,
 }
 
 /// What [`PartEvaluator::decide`] returns.
@@ -82,7 +87,7 @@ pub struct PartDecision {
 }
 
 const MAGIC: &str = "uplan agent part";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct PartFile {
@@ -95,6 +100,31 @@ impl Part {
     /// Size of the table this part sends to its parent.
     pub fn entries(&self) -> usize {
         self.entries.len()
+    }
+
+    /// Rows of DPOP's table for the edge to the parent: the separator instances reached.
+    pub fn instances(&self) -> usize {
+        self.instances.len()
+    }
+
+    /// DPOP's table for the edge to the parent, from the one this part sends: the cost of
+    /// every instance.
+    pub fn instance_costs(&self, table: &[u64]) -> Vec<u64> {
+        self.instance_entry
+            .iter()
+            .map(|&k| table.get(k as usize).copied().unwrap_or(INFINITE))
+            .collect()
+    }
+
+    /// The first instance of every entry (`usize::MAX` for an entry without one).
+    fn first_instances(&self) -> Vec<usize> {
+        let mut first = vec![usize::MAX; self.entries.len()];
+        for (i, &k) in self.instance_entry.iter().enumerate().rev() {
+            if let Some(f) = first.get_mut(k as usize) {
+                *f = i;
+            }
+        }
+        first
     }
 
     pub fn cost_model(&self) -> Result<CostModel> {
@@ -149,8 +179,12 @@ impl Part {
         let n = p.dnnf.nodes.len() as u32;
         if p.entries.is_empty()
             || p.entries.iter().any(|&e| e >= n)
-            || p.entry_values.len() != p.entries.len()
-            || p.entry_values.iter().any(|v| v.len() != p.separator.len())
+            || p.instances.len() != p.instance_entry.len()
+            || p.instances.iter().any(|v| v.len() != p.separator.len())
+            || p.instance_entry
+                .iter()
+                .any(|&k| k as usize >= p.entries.len())
+            || p.first_instances().contains(&usize::MAX)
         {
             return Err("corrupt part: bad entries".into());
         }
@@ -245,7 +279,14 @@ impl Distribution {
             .map(|_| Dtree::build(&enc, &dtree_opts, &mut rng))
             .collect();
         let compiled = on_every_core(trees.len(), |i| {
-            compile_parts(&domain, &enc, &trees[i], &groups, opts.keep_zero_leaves)
+            compile_parts(
+                &domain,
+                &enc,
+                &trees[i],
+                &groups,
+                opts.keep_zero_leaves,
+                true,
+            )
         });
         let mut best: Option<(usize, Dtree, Vec<Part>, Dnnf)> = None;
         for (dtree, result) in trees.into_iter().zip(compiled) {
@@ -456,13 +497,15 @@ fn post_order(parts: &[Part], p: PartId, out: &mut Vec<PartId>) {
 }
 
 /// Assign dtree nodes to parts, compile, and cut the result into parts. Also returns the
-/// whole DNNF compiled from the same dtree.
+/// whole DNNF compiled from the same dtree. Without `merge_entries`, every separator
+/// instance gets an entry of its own, as in DPOP (the tests' baseline).
 fn compile_parts(
     domain: &Domain,
     enc: &Encoding,
     dtree: &Dtree,
     groups: &[u32],
     keep_zero_leaves: bool,
+    merge_entries: bool,
 ) -> Result<(Vec<Part>, Dnnf)> {
     let agents = domain.agents.len();
     let nodes = dtree.nodes.len();
@@ -531,6 +574,20 @@ fn compile_parts(
         part_top,
         agents,
     );
+    // A part executes its own level-0 actions that the parent fixed: which instance the
+    // parent chose must stay visible there (see `Entries`).
+    c.entry_own_actions = (0..agents)
+        .map(|a| {
+            tops[a].map_or_else(Vec::new, |t| {
+                let context = &dtree.nodes[t].context;
+                if merge_entries {
+                    own_level0_positions(domain, enc, context, a)
+                } else {
+                    (0..context.len()).collect()
+                }
+            })
+        })
+        .collect();
     let root_node = if dtree.is_empty() {
         DnnfBuilder::TRUE
     } else {
@@ -547,30 +604,33 @@ fn compile_parts(
     let builders = std::mem::take(&mut c.builders);
     let entries = std::mem::take(&mut c.entries);
     for (a, (builder, e)) in builders.into_iter().zip(entries).enumerate() {
-        let (roots, values, separator, parent_part) = match tops[a] {
-            Some(_) if a == root_part => (vec![root_node], vec![Vec::new()], Vec::new(), None),
+        let one = (vec![Vec::new()], vec![0]);
+        let (roots, (instances, instance_entry), separator, parent_part) = match tops[a] {
+            Some(_) if a == root_part => (vec![root_node], one, Vec::new(), None),
             Some(t) => {
                 let up = part_of[parent[t].expect("a non-root top has a parent")] as usize;
                 (
-                    e.roots.clone(),
-                    e.keys.iter().map(|k| k.to_vec()).collect(),
+                    e.roots,
+                    (
+                        e.keys.iter().map(|k| k.to_vec()).collect(),
+                        e.instance_entry,
+                    ),
                     dtree.nodes[t].context.clone(),
                     Some(up),
                 )
             }
             // An agent without clauses holds an empty part under the root: always idle.
-            None => (
-                vec![DnnfBuilder::TRUE],
-                vec![Vec::new()],
-                Vec::new(),
-                Some(root_part),
-            ),
+            None => (vec![DnnfBuilder::TRUE], one, Vec::new(), Some(root_part)),
         };
         // A part none of whose entries was ever reached still sends a one-entry table.
-        let (roots, values) = if roots.is_empty() {
-            (vec![DnnfBuilder::FALSE], vec![vec![0; separator.len()]])
+        let (roots, instances, instance_entry) = if roots.is_empty() {
+            (
+                vec![DnnfBuilder::FALSE],
+                vec![vec![0; separator.len()]],
+                vec![0],
+            )
         } else {
-            (roots, values)
+            (roots, instances, instance_entry)
         };
         let (dnnf, entries) = builder.finish_many(&roots);
         parts.push(Part {
@@ -584,7 +644,8 @@ fn compile_parts(
             dnnf,
             entries,
             separator,
-            entry_values: values,
+            instances,
+            instance_entry,
         });
     }
     for a in 0..agents {
@@ -595,11 +656,32 @@ fn compile_parts(
     Ok((parts, whole))
 }
 
+/// The positions in `context` of agent `a`'s own level-0 actions.
+fn own_level0_positions(
+    domain: &Domain,
+    enc: &Encoding,
+    context: &[CnfVar],
+    a: usize,
+) -> Vec<usize> {
+    context
+        .iter()
+        .enumerate()
+        .filter(|&(_, &x)| {
+            matches!(enc.kind(x), VarKind::Action { op, level: 0 }
+                if domain.operators[op].agent == Some(a))
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
 /// Evaluates one part: the agent's share of the DPOP sweeps.
 pub struct PartEvaluator<'a> {
     part: &'a Part,
     eval: Evaluator<'a>,
     table: Vec<u64>,
+    /// The first instance of every entry: its separator values fix the agent's own
+    /// level-0 actions, the same in every instance of the entry.
+    first_instance: Vec<usize>,
 }
 
 impl<'a> PartEvaluator<'a> {
@@ -612,6 +694,7 @@ impl<'a> PartEvaluator<'a> {
             part,
             eval: Evaluator::new(&part.dnnf, &part.encoding, &costs, model),
             table: Vec::new(),
+            first_instance: part.first_instances(),
         }
     }
 
@@ -681,7 +764,7 @@ impl<'a> PartEvaluator<'a> {
             .part
             .separator
             .iter()
-            .zip(&self.part.entry_values[k as usize])
+            .zip(&self.part.instances[self.first_instance[k as usize]])
         {
             if let VarKind::Action { op, level: 0 } = enc.kind(x) {
                 if v == TRUE && mine(op) {

@@ -40,6 +40,7 @@ pub fn agent_stats(
                 "nodes": p.dnnf.node_count(),
                 "edges": p.dnnf.edge_count(),
                 "separator_width": p.separator.len(),
+                "separator_instances": p.instances(),
                 "table_entries": p.entries(),
             })
         })
@@ -52,6 +53,13 @@ pub fn agent_stats(
         "parts": parts,
         "total_nodes": dist.parts.iter().map(|p| p.dnnf.node_count()).sum::<usize>(),
         "aligned": aligned_v,
+        // What the parts send: one cost per entry, instances whose DNNFs merged sharing one.
+        "table_entries_sent": dist
+            .parts
+            .iter()
+            .filter(|p| p.parent.is_some())
+            .map(|p| p.entries())
+            .sum::<usize>(),
     });
     if compare_unaligned {
         let unaligned = compile(&encode(&domain, levels, sem), opts).dtree;
@@ -62,7 +70,7 @@ pub fn agent_stats(
 
 pub fn agent_stats_text(v: &Value) -> String {
     let mut s = format!(
-        "{} agents, agent tree depth {}\n{:<12} {:<12} {:>7} {:>7} {:>9} {:>8}\n",
+        "{} agents, agent tree depth {}\n{:<12} {:<12} {:>7} {:>7} {:>9} {:>9} {:>8}\n",
         v["agents"],
         v["agent_tree_depth"],
         "agent",
@@ -70,17 +78,19 @@ pub fn agent_stats_text(v: &Value) -> String {
         "nodes",
         "edges",
         "sep vars",
+        "instances",
         "entries"
     );
     for p in v["parts"].as_array().into_iter().flatten() {
         writeln!(
             s,
-            "{:<12} {:<12} {:>7} {:>7} {:>9} {:>8}",
+            "{:<12} {:<12} {:>7} {:>7} {:>9} {:>9} {:>8}",
             p["agent"].as_str().unwrap_or(""),
             p["parent"].as_str().unwrap_or("-"),
             p["nodes"].to_string(),
             p["edges"].to_string(),
             p["separator_width"].to_string(),
+            p["separator_instances"].to_string(),
             p["table_entries"].to_string()
         )
         .unwrap();
@@ -91,11 +101,18 @@ pub fn agent_stats_text(v: &Value) -> String {
         }
         writeln!(
             s,
-            "{k:>9} dtree: {} cross-agent edges, {} table entries per tick",
+            "{k:>9} dtree: {} cross-agent edges, {} separator instances per tick (DPOP's table \
+             entries)",
             v[k]["cut_edges"], v[k]["table_entries"]
         )
         .unwrap();
     }
+    writeln!(
+        s,
+        "{:>9} sent: {} table entries per tick (instances whose DNNFs merged share one)",
+        "", v["table_entries_sent"]
+    )
+    .unwrap();
     if v["unaligned"].is_null() {
         s.push_str("(--compare-unaligned also compiles the domain whole and compares)\n");
     }
@@ -133,9 +150,12 @@ pub fn report(dir: &Path, domains: &[&str], tries: usize, seed: u64) -> Result<S
          compiler's free min-cut, its nodes shared out to the agent that owns most of their \
          clauses. A dtree edge between nodes of different agents is a network link; per tick \
          it carries one cost per context instance of its lower end (DPOP's table). *entries* \
-         sums those over the cut edges: the table entries sent per tick.\n\n\
-         | domain | n | agents | depth | aligned cut edges | aligned entries | unaligned cut edges | unaligned entries | saving |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+         sums those over the cut edges: DPOP's table entries per tick. *sent* is what the \
+         aligned parts send: one cost per distinct DNNF among a child's instances (and per \
+         value of the child's own level-0 actions among them), since instances that compile \
+         to the same node cost the same for every query.\n\n\
+         | domain | n | agents | depth | aligned cut edges | aligned entries | aligned sent | unaligned cut edges | unaligned entries | saving |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for name in domains {
         let domain = read_domain(&dir.join(name))?;
@@ -151,11 +171,12 @@ pub fn report(dir: &Path, domains: &[&str], tries: usize, seed: u64) -> Result<S
             let ue = u["table_entries"].as_f64().unwrap_or(0.0);
             writeln!(
                 t,
-                "| {name} | {n} | {} | {} | {} | {} | {} | {} | {:.0}% |",
+                "| {name} | {n} | {} | {} | {} | {} | {} | {} | {} | {:.0}% |",
                 v["agents"],
                 v["agent_tree_depth"],
                 a["cut_edges"],
                 a["table_entries"],
+                v["table_entries_sent"],
                 u["cut_edges"],
                 u["table_entries"],
                 if ue > 0.0 {

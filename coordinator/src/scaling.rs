@@ -19,8 +19,9 @@
 //!
 //! In the same run it measures the Zenoh round-trip time between two processes on this
 //! host ([`rtt`]), so that latencies are reported as ratios to it. The DPOP lower bound of
-//! a tick is computed from the parts that the run wrote: the tables of every agent-tree
-//! edge for that tick's state, CBOR-encoded ([`runner::dpop_bound`]).
+//! a tick is computed from the parts that the run wrote: DPOP's table of every agent-tree
+//! edge for that tick's state — one cost per separator instance — CBOR-encoded
+//! ([`runner::recompute_tables`]).
 //!
 //! A configuration that does not compile within the budget ends its series: larger K of
 //! the same coupling and n are not tried, and the page's *limits* section says why.

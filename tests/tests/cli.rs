@@ -350,8 +350,8 @@ fn pruned_plans_answer_the_same_and_say_so() {
     assert!(!out.exists());
 }
 
-/// `uplan stats --agents` reports every agent's part, and what the aligned dtree sends
-/// per tick is what the parts' tables hold. The unaligned comparison compiles the domain
+/// `uplan stats --agents` reports every agent's part, and the aligned dtree's DPOP tables
+/// are the parts' separator instances. The unaligned comparison compiles the domain
 /// whole, as `uplan compile` would, so it runs only when asked: without the flag the
 /// monolithic compiler is never entered (it logs each dtree it compiles at debug level).
 #[test]
@@ -376,13 +376,22 @@ fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
     let nodes: u64 = parts.iter().map(|p| p["nodes"].as_u64().unwrap()).sum();
     assert_eq!(v["total_nodes"].as_u64(), Some(nodes));
     // Counted twice, independently: by conditioning on the aligned dtree's cut edges,
-    // and as the tables of the parts that have a parent.
-    let sent: u64 = parts
-        .iter()
-        .filter(|p| !p["parent"].is_null())
-        .map(|p| p["table_entries"].as_u64().unwrap())
-        .sum();
-    assert_eq!(v["aligned"]["table_entries"].as_u64(), Some(sent), "{v}");
+    // and as the separator instances of the parts that have a parent. What they send is
+    // no more: instances whose DNNFs merged share an entry.
+    let sum = |key: &str| -> u64 {
+        parts
+            .iter()
+            .filter(|p| !p["parent"].is_null())
+            .map(|p| p[key].as_u64().unwrap())
+            .sum()
+    };
+    assert_eq!(
+        v["aligned"]["table_entries"].as_u64(),
+        Some(sum("separator_instances")),
+        "{v}"
+    );
+    assert_eq!(v["table_entries_sent"].as_u64(), Some(sum("table_entries")));
+    assert!(sum("table_entries") <= sum("separator_instances"), "{v}");
     assert_eq!(
         v["aligned"]["cut_edges"].as_u64(),
         Some(parts.len() as u64 - 1)

@@ -53,14 +53,23 @@ fn quick_scaling_holds_its_structural_claims() {
         assert!(m["plan_ticks"].as_u64().unwrap() >= 1, "{tag}");
         // One part per agent; a tree edge per agent but the root.
         assert_eq!(s["part_nodes"].as_array().unwrap().len() as u64, k, "{tag}");
-        assert_eq!(
-            s["edge_entries"].as_array().unwrap().len() as u64,
-            k - 1,
-            "{tag}"
-        );
+        let per_edge = |key: &str| -> Vec<u64> {
+            s[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|e| e.as_u64().unwrap())
+                .collect()
+        };
+        let (entries, instances) = (per_edge("edge_entries"), per_edge("edge_instances"));
+        assert_eq!(entries.len() as u64, k - 1, "{tag}");
+        assert_eq!(instances.len() as u64, k - 1, "{tag}");
+        // A table holds one cost per entry; entries merge separator instances.
+        assert!(entries.iter().zip(&instances).all(|(e, i)| e <= i), "{tag}");
         // As the senders counted: one table and one choice per edge per tick, one
         // decision per agent, and the tables are the ones the parts compute for each
-        // tick's state (same digest; cost arrays adding up to the DPOP bound, to the byte).
+        // tick's state (same digest; cost arrays of the same bytes), no more than DPOP's
+        // tables of one cost per separator instance.
         let w = &m["wire"];
         assert!(w["observed_ticks"].as_u64().unwrap() >= 1, "{tag}");
         assert_eq!(w["tables_as_recomputed"], true, "{tag}");
@@ -69,8 +78,13 @@ fn quick_scaling_holds_its_structural_claims() {
         assert_eq!(f(&w["decisions"]), k as f64, "{tag}");
         let bound = f(&m["dpop_bound_bytes_per_tick"]);
         let payload = f(&w["table_payload_bytes"]);
-        assert_eq!(payload, bound, "{tag}");
+        assert_eq!(payload, f(&m["recomputed_table_bytes_per_tick"]), "{tag}");
+        assert!(
+            payload <= bound,
+            "{tag}: {payload} B over the bound {bound} B"
+        );
         assert_eq!(bound > 0.0, k > 1, "{tag}");
+        assert_eq!(entries == instances, payload == bound, "{tag}");
         // Around each table's costs, an envelope of at most 24 bytes (agent::wire).
         let envelopes = f(&w["table_bytes"]) - payload;
         assert!(

@@ -158,3 +158,95 @@ fn every_entry_is_reached_from_the_root() {
         check_costs(d, levels);
     }
 }
+
+/// Merged entries against one entry per separator instance (DPOP's table, the baseline
+/// compiled from the same dtree): every instance costs the same in both, every part makes
+/// the same decision, and the instances of one entry agree on the agent's own level-0
+/// actions. The merged tables are smaller where the instances outnumber the distinct
+/// DNNFs, as in the coupled families.
+#[test]
+fn merged_entries_price_and_decide_like_one_entry_per_instance() {
+    let (mut merged_somewhere, mut decided, mut ties) = (false, 0, 0);
+    for (name, levels) in [("rovers.dom", 2), ("rovers.dom", 3), ("satellites.dom", 2)] {
+        let d = bundled(name);
+        let enc = encode(&d, levels, Semantics::Forall);
+        let groups = clause_groups(&d, &enc);
+        let opts = DtreeOptions {
+            groups: Some(groups.clone()),
+            ..Default::default()
+        };
+        let dtree = Dtree::build(&enc, &opts, &mut StdRng::seed_from_u64(3));
+        let (merged, _) = compile_parts(&d, &enc, &dtree, &groups, false, true).unwrap();
+        let (plain, _) = compile_parts(&d, &enc, &dtree, &groups, false, false).unwrap();
+        let root = merged.iter().position(|p| p.parent.is_none()).unwrap();
+        for (m, p) in merged.iter().zip(&plain) {
+            assert_eq!(m.instances, p.instances, "{name}: same instances reached");
+            assert_eq!(p.entries(), p.instances(), "{name}: the baseline is DPOP's");
+            assert!(m.entries() <= m.instances(), "{name}");
+            merged_somewhere |= m.entries() < m.instances();
+            let own = own_level0_positions(&d, &enc, &m.separator, m.agent);
+            for (i, &k) in m.instance_entry.iter().enumerate() {
+                let first = m.instance_entry.iter().position(|&e| e == k).unwrap();
+                for &at in &own {
+                    assert_eq!(m.instances[i][at], m.instances[first][at], "{name}");
+                }
+            }
+        }
+        let mut me: Vec<PartEvaluator> = merged.iter().map(PartEvaluator::new).collect();
+        let mut pe: Vec<PartEvaluator> = plain.iter().map(PartEvaluator::new).collect();
+        let mut rng = StdRng::seed_from_u64(11);
+        for _ in 0..60 {
+            let value = |rng: &mut StdRng, v: &crate::domain::Variable| {
+                rng.gen_range(0..v.values.len()) as u16
+            };
+            let q = Query {
+                state: d.variables.iter().map(|v| value(&mut rng, v)).collect(),
+                goal: d
+                    .variables
+                    .iter()
+                    .map(|v| rng.gen_bool(0.4).then(|| value(&mut rng, v)))
+                    .collect(),
+            };
+            let mt = tables_up(&merged, root, &mut me, &q);
+            let pt = tables_up(&plain, root, &mut pe, &q);
+            for (p, part) in merged.iter().enumerate() {
+                assert_eq!(
+                    part.instance_costs(&mt[p]),
+                    pt[p],
+                    "{name}: part {p}, {q:?}"
+                );
+            }
+            // Drill down from the root: the baseline chooses instances, the merged plan
+            // the entries that price them. Where a tie is broken differently, the costs
+            // must still agree, and that branch is not followed further.
+            let mut todo = vec![(root, Some(0u32), Some(0u32))];
+            while let Some((p, em, ep)) = todo.pop() {
+                let dm = me[p].decide(em);
+                let dp = pe[p].decide(ep);
+                assert_eq!(dm.cost, dp.cost, "{name}: part {p}");
+                decided += 1;
+                if dm.actions.len() != dp.actions.len() || dm.own_level0 != dp.own_level0 {
+                    ties += 1;
+                    continue;
+                }
+                for (&(c, km), &(_, kp)) in dm.children.iter().zip(&dp.children) {
+                    let translated = kp.map(|i| merged[c].instance_entry[i as usize] as u32);
+                    assert_eq!(km.is_some(), kp.is_some(), "{name}: part {c} idle in one");
+                    let cost = |k: Option<u32>| k.map(|k| mt[c][k as usize]);
+                    assert_eq!(cost(km), cost(translated), "{name}: part {c}");
+                    if km == translated {
+                        todo.push((c, km, kp));
+                    } else {
+                        ties += 1;
+                    }
+                }
+            }
+        }
+    }
+    // Ties aside, the decisions were compared all the way down.
+    assert!(ties * 10 < decided, "{ties} ties in {decided} decisions");
+    assert!(
+        merged_somewhere,
+        "no entries merged: the test shows nothing"
+    );
+}

@@ -49,6 +49,10 @@ pub struct Sizes {
     pub max_separator: usize,
     /// Table entries of every agent-tree edge (the child's entries), in agent order.
     pub edge_entries: Vec<usize>,
+    /// Separator instances of every agent-tree edge (DPOP's table rows; the entries merge
+    /// those whose DNNFs are one node), in agent order. Empty in results from before.
+    #[serde(default)]
+    pub edge_instances: Vec<usize>,
     /// The centralized evaluation of one query (propagate and drill down), ns.
     pub central_ns_per_query: f64,
     /// The run's initial state and goal, as `V=C,...`.
@@ -78,6 +82,8 @@ pub fn compile_probe(a: &CompileArgs) -> Result<ExitCode> {
     let compile_ms = start.elapsed().as_secs_f64() * 1e3;
     let (state, goal) = walk(&dist.plan.domain, a.levels, a.seed);
     let q = Query::parse(&dist.plan.domain, &state, &goal)?;
+    // The agent-tree edges, by their child.
+    let edges: Vec<_> = dist.parts.iter().filter(|p| p.parent.is_some()).collect();
     let sizes = Sizes {
         compile_ms,
         fingerprint: dist.fingerprint(),
@@ -92,12 +98,8 @@ pub fn compile_probe(a: &CompileArgs) -> Result<ExitCode> {
             .map(|p| p.separator.len())
             .max()
             .unwrap_or(0),
-        edge_entries: dist
-            .parts
-            .iter()
-            .filter(|p| p.parent.is_some())
-            .map(|p| p.entries())
-            .collect(),
+        edge_entries: edges.iter().map(|p| p.entries()).collect(),
+        edge_instances: edges.iter().map(|p| p.instances()).collect(),
         central_ns_per_query: central_ns(&dist, &q),
         state,
         goal,

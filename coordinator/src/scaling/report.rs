@@ -171,9 +171,9 @@ fn opt(x: Option<f64>, scale: f64) -> String {
 fn size_rows(s: &Scaling) -> String {
     let mut t = String::from(
         "| coupling | n | K | status | depth | nodes | nodes/agent | max sep | \
-         entries/edge (mean, max) | compile ms | central eval µs |\n|",
+         instances/edge (mean, max) | entries/edge (mean, max) | compile ms | central eval µs |\n|",
     );
-    t += &"---|".repeat(11);
+    t += &"---|".repeat(12);
     t.push('\n');
     for r in &s.runs {
         let c = &r.config;
@@ -184,23 +184,24 @@ fn size_rows(s: &Scaling) -> String {
         let Some(z) = &r.sizes else {
             writeln!(
                 t,
-                "| {} | {} | {} | {status} | | | | | | | |",
+                "| {} | {} | {} | {status} | | | | | | | | |",
                 c.coupling, c.levels, c.agents
             )
             .unwrap();
             continue;
         };
-        let e = &z.edge_entries;
-        let entries = match e.iter().max() {
+        let mean_max = |e: &[usize]| match e.iter().max() {
             None => "-".to_string(),
             Some(max) => format!(
                 "{:.1}, {max}",
                 e.iter().sum::<usize>() as f64 / e.len() as f64
             ),
         };
+        let (instances, entries) = (mean_max(&z.edge_instances), mean_max(&z.edge_entries));
         writeln!(
             t,
-            "| {} | {} | {} | {status} | {} | {} | {:.1} | {} | {entries} | {:.0} | {:.1} |",
+            "| {} | {} | {} | {status} | {} | {} | {:.1} | {} | {instances} | {entries} | {:.0} | \
+             {:.1} |",
             c.coupling,
             c.levels,
             c.agents,
@@ -536,8 +537,9 @@ fn limits_summary(s: &Scaling) -> String {
 }
 
 const COLUMNS: &str = "*nodes*: DNNF nodes summed over the agents' parts; *max sep*: the widest \
-separator of an agent-tree edge, in variables; *entries/edge*: the table entries of the tree \
-edges (the child's entries); *central eval*: one evaluation of the same plan, centralized, in \
+separator of an agent-tree edge, in variables; *instances/edge*: the separator instances of the \
+tree edges that the parent reached, the rows of DPOP's table; *entries/edge*: the entries of \
+the table each child sends, one per distinct DNNF among its instances; *central eval*: one evaluation of the same plan, centralized, in \
 this process; *tick latency*: from the world publishing a tick to the last agent's decision \
 arriving (summary.json's `tick_latency_us_*`); *CPU ms/tick*: user + system time of all agent \
 processes together, and of the launch process (world and router), per tick, sampled from \
@@ -569,8 +571,8 @@ const METHOD: &str = "## How it is measured
   a run's bound should see the host as that run did.
 - No test asserts a time. `tests/tests/scaling.rs` runs `--quick` and asserts the structural
   claims: every tick coordinated at the centralized cost, linear size for independent agents,
-  and the tables' costs adding up to the DPOP bound with at most 24 bytes of envelope
-  each.
+  the tables' costs equal to the recomputed tables and no more than the DPOP bound, with at
+  most 24 bytes of envelope each.
 ";
 
 #[cfg(test)]

@@ -11,12 +11,14 @@
 //! `agent_peak_rss_kib` when the launch writes it, else sampled here from `/proc/PID/status`
 //! (`VmHWM`) for the pids in `agents.json` while they run.
 //!
-//! The DPOP lower bound of a tick ([`dpop_bound`]) is recomputed from the parts the run
-//! wrote and the tick's state in `world.jsonl`: for every agent-tree edge, the child's
-//! table of that tick in its wire encoding (the byte string's header and each cost as a
-//! CBOR integer). What the agents counted is checked against the same recomputation: one
-//! table per tree edge per tick, whose costs add up to the bound to the byte, and whose contents — tick,
-//! sender and every cost — hash to the same digest.
+//! The tables of a tick ([`recompute_tables`]) are recomputed from the parts the run wrote
+//! and the tick's state in `world.jsonl`. What the agents counted is checked against the
+//! recomputation: one table per tree edge per tick, whose costs take the same bytes, and
+//! whose contents — tick, sender and every cost — hash to the same digest. The DPOP lower
+//! bound of the tick comes from the same tables spread out to one cost per separator
+//! instance, DPOP's table: for every agent-tree edge, that table in the wire's encoding
+//! (the byte string's header and each cost as a CBOR integer). A part sends one cost per
+//! *entry*, and instances whose DNNFs merged share one, so what is sent can be below it.
 
 use super::probe::{self, Failure, Sizes};
 use super::{Config, Record};
@@ -90,11 +92,16 @@ pub struct Measured {
     pub messages_per_tick: f64,
     pub bytes_per_tick: f64,
     pub wire: Wire,
-    /// Σ over tree edges of the edge's table as the wire encodes it: the byte string's
-    /// header and each cost
-    /// (mean over the ticks).
+    /// Σ over tree edges of DPOP's table for the edge — one cost per separator instance —
+    /// as the wire encodes it: the byte string's header and each cost (mean over the
+    /// ticks).
     pub dpop_bound_bytes_per_tick: f64,
-    /// Σ over tree edges of entries × 9 bytes (every cost at its widest, a u64).
+    /// Σ over tree edges of the table the child sends (one cost per entry), recomputed and
+    /// encoded the same way: what the agents' cost payloads must add up to. Results from
+    /// before entries merged have none; there the two were one.
+    #[serde(default)]
+    pub recomputed_table_bytes_per_tick: Option<f64>,
+    /// Σ over tree edges of instances × 9 bytes (every cost at its widest, a u64).
     pub dpop_fixed_width_bytes_per_tick: f64,
     /// Peak resident memory of each agent process, KiB, by agent index.
     pub agent_rss_kib: Vec<u64>,
@@ -509,14 +516,15 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .collect();
     let mut wire = wire_of(&summary, seen.observed(env.ticks));
     let parts = read_parts(&run, c.agents)?;
-    let (bounds, digest) = dpop_bound(&parts, &lines)?;
+    let tables = recompute_tables(&parts, &lines)?;
     let edges = parts.iter().filter(|p| p.parent.is_some()).count() as u64;
     let ticks = summary["ticks"].as_u64().unwrap_or(0);
     let counted = |k: &str| summary[k].as_u64();
-    wire.tables_as_recomputed = bounds.len() as u64 == ticks
+    wire.tables_as_recomputed = tables.sent.len() as u64 == ticks
         && counted("table_messages") == Some(edges * ticks)
-        && counted("table_payload_bytes") == Some(bounds.iter().sum())
-        && counted("table_digest") == Some(digest);
+        && counted("table_payload_bytes") == Some(tables.sent.iter().sum())
+        && counted("table_digest") == Some(tables.digest);
+    let mean = |x: &[u64]| x.iter().sum::<u64>() as f64 / x.len().max(1) as f64;
     let f = |k: &str| summary[k].as_f64().unwrap_or(f64::NAN);
     let per_tick = |x: f64| x / ticks.max(1) as f64;
     let (agent_rss_kib, rss_source) = match summary["agent_peak_rss_kib"].as_object() {
@@ -552,8 +560,9 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         messages_per_tick: per_tick(f("messages_sent")),
         bytes_per_tick: per_tick(f("bytes_sent")),
         wire,
-        dpop_bound_bytes_per_tick: bounds.iter().sum::<u64>() as f64 / bounds.len().max(1) as f64,
-        dpop_fixed_width_bytes_per_tick: 9.0 * sizes.edge_entries.iter().sum::<usize>() as f64,
+        dpop_bound_bytes_per_tick: mean(&tables.dpop_bound),
+        recomputed_table_bytes_per_tick: Some(mean(&tables.sent)),
+        dpop_fixed_width_bytes_per_tick: 9.0 * sizes.edge_instances.iter().sum::<usize>() as f64,
         agent_rss_kib,
         rss_source: rss_source.into(),
         launch_rss_kib: launch_hwm,
@@ -584,11 +593,23 @@ fn read_parts(run: &Path, agents: usize) -> Result<Vec<Part>, String> {
         .collect()
 }
 
-/// Per tick of `world.jsonl`: the DPOP bound in bytes; and the wrapping sum of every
-/// recomputed table's [`wire::table_digest`], to set against the agents' own.
-pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<(Vec<u64>, u64), String> {
+/// The tables of every tick of a run, recomputed.
+#[derive(Debug, Default)]
+pub struct Recomputed {
+    /// Per tick: the encoded costs of the tables the parts send, summed over tree edges.
+    pub sent: Vec<u64>,
+    /// Per tick: the DPOP bound, the same tables with one cost per separator instance.
+    pub dpop_bound: Vec<u64>,
+    /// The wrapping sum of every sent table's [`wire::table_digest`], to set against the
+    /// agents' own.
+    pub digest: u64,
+}
+
+/// Recompute every tick's tables from `parts` and the states of `world.jsonl`.
+pub fn recompute_tables(parts: &[Part], world: &[Value]) -> Result<Recomputed, String> {
+    let mut out = Recomputed::default();
     let Some(first) = parts.first() else {
-        return Ok((Vec::new(), 0));
+        return Ok(out);
     };
     let d = &first.domain;
     let root = parts
@@ -596,8 +617,6 @@ pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<(Vec<u64>, u64), St
         .position(|p| p.parent.is_none())
         .ok_or("no root part")?;
     let mut evals: Vec<PartEvaluator> = parts.iter().map(PartEvaluator::new).collect();
-    let mut bounds = Vec::new();
-    let mut digest = 0u64;
     for line in world {
         let tick = line["tick"]
             .as_u64()
@@ -620,16 +639,19 @@ pub fn dpop_bound(parts: &[Part], world: &[Value]) -> Result<(Vec<u64>, u64), St
         )
         .map_err(|e| format!("world.jsonl tick {tick}: {e}"))?;
         let tables = tables_up(parts, root, &mut evals, &q);
-        let mut bytes = 0;
+        let (mut sent, mut bound) = (0, 0);
         for (p, t) in tables.iter().enumerate() {
             if parts[p].parent.is_some() {
-                bytes += wire::costs_len(t);
-                digest = digest.wrapping_add(wire::table_digest(tick, p as u32, t));
+                sent += wire::costs_len(t);
+                bound += wire::costs_len(&parts[p].instance_costs(t));
+                let d = wire::table_digest(tick, p as u32, t);
+                out.digest = out.digest.wrapping_add(d);
             }
         }
-        bounds.push(bytes);
+        out.sent.push(sent);
+        out.dpop_bound.push(bound);
     }
-    Ok((bounds, digest))
+    Ok(out)
 }
 
 /// The progress line of a finished configuration.

@@ -165,6 +165,7 @@ pub(super) fn claims(s: &Scaling) -> String {
     let mut tables_ok = 0;
     let mut edged = 0;
     let mut single = 0;
+    let (mut merged, mut payload, mut bound) = (0, 0.0, 0.0);
     for r in &s.runs {
         let (Some(d), Some(m)) = (&r.derived, &r.run) else {
             continue;
@@ -178,22 +179,30 @@ pub(super) fn claims(s: &Scaling) -> String {
                 .as_ref()
                 .is_some_and(|z| z.edge_entries.iter().all(|&e| e == 1));
             single += (one && tb > 1.5) as usize;
+            merged += (m.wire.table_payload_bytes < m.dpop_bound_bytes_per_tick) as usize;
+            payload += m.wire.table_payload_bytes;
+            bound += m.dpop_bound_bytes_per_tick;
         }
     }
     writeln!(
         t,
-        "The bound of a tick is the sum over agent-tree edges of the child's table for that \
-         tick, each cost CBOR-encoded as the wire encodes it. Of {edged} runs with a tree edge, \
-         the tables' costs that the agents sent add up to the bound to the byte in \
-         **{exact}** (one table per edge per tick, checked against the recomputation), and whole \
-         table messages, envelope included, are within 1.5 × the bound in **{tables_ok}**. The \
+        "The bound of a tick is the sum over agent-tree edges of DPOP's table for that tick — \
+         one cost per separator instance that the parent reached — each cost CBOR-encoded as \
+         the wire encodes it. A child sends less: one cost per *entry*, and separator instances \
+         that compile to one DNNF node share an entry, since they cost the same for every \
+         query (node merging, carried across the agents' boundary). Of {edged} runs with a tree \
+         edge, the costs that the agents sent are the tables recomputed from the parts to the \
+         byte in **{exact}** (one table per edge per tick, same digest); they are below the \
+         bound in **{merged}**, and all runs' costs together take {:.0} % of it. Whole table \
+         messages, envelope included, are within 1.5 × the bound in **{tables_ok}**. The \
          envelope (protocol version, one tag of run and plan, tick, sender, body kind) takes \
-         {envelope:.0} bytes per table message here, where protocol 2's maps took about 110. Where \
-         tables are small the envelope is still the volume: {single} of the runs over 1.5 × have \
-         one-entry tables only (coupling none: an empty separator), whose costs take 2 bytes per \
-         edge — no message that names its run, plan, tick and sender comes within 1.5 × of that. \
-         Choices (one per edge), the world's tick and the agents' decisions come on top (*B/tick \
-         all*)."
+         {envelope:.0} bytes per table message here, where protocol 2's maps took about 110. \
+         Where tables are small the envelope is still the volume: {single} of the runs over \
+         1.5 × have one-entry tables only (coupling none: an empty separator), whose costs take \
+         2 bytes per edge — no message that names its run, plan, tick and sender comes within \
+         1.5 × of that. Choices (one per edge), the world's tick and the agents' decisions come \
+         on top (*B/tick all*).",
+        100.0 * payload / f64::max(bound, 1.0)
     )
     .unwrap();
     t
