@@ -398,7 +398,7 @@ impl Figure for Bytes<'_> {
         let s = self.0;
         root.fill(&WHITE)?;
         let root = root.titled(
-            "Bytes per tick against the DPOP bound (Σ over tree edges of the encoded table)",
+            "Bytes per tick against the DPOP bound (Σ over tree edges of one cost per separator instance)",
             ("sans-serif", 22),
         )?;
         type Pick = fn(&super::runner::Measured) -> f64;
