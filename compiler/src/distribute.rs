@@ -288,18 +288,22 @@ impl Distribution {
                 true,
             )
         });
-        let mut best: Option<(usize, Dtree, Vec<Part>, Dnnf)> = None;
+        let mut best: Option<(usize, Dtree, Vec<Part>)> = None;
         for (dtree, result) in trees.into_iter().zip(compiled) {
-            let (parts, whole) = result?;
+            let parts = result?;
             let size: usize = parts
                 .iter()
                 .map(|p| p.dnnf.node_count() + p.dnnf.edge_count())
                 .sum();
             if best.as_ref().is_none_or(|(s, ..)| size < *s) {
-                best = Some((size, dtree, parts, whole));
+                best = Some((size, dtree, parts));
             }
         }
-        let (_, dtree, mut parts, whole) = best.expect("at least one try");
+        let (_, dtree, mut parts) = best.expect("at least one try");
+        // The centralized plan is compiled on its own from the kept dtree, not stitched
+        // from the parts, so that a distributed tick is checked against an independent
+        // compilation; only once, for the dtree kept.
+        let whole = crate::compile::compile_dtree(&enc, &dtree, opts.keep_zero_leaves).0;
         let mut plan = UniversalPlan {
             domain,
             encoding: enc,
@@ -496,9 +500,9 @@ fn post_order(parts: &[Part], p: PartId, out: &mut Vec<PartId>) {
     out.push(p);
 }
 
-/// Assign dtree nodes to parts, compile, and cut the result into parts. Also returns the
-/// whole DNNF compiled from the same dtree. Without `merge_entries`, every separator
-/// instance gets an entry of its own, as in DPOP (the tests' baseline).
+/// Assign dtree nodes to parts, compile, and cut the result into parts. Without
+/// `merge_entries`, every separator instance gets an entry of its own, as in DPOP (the
+/// tests' baseline).
 fn compile_parts(
     domain: &Domain,
     enc: &Encoding,
@@ -506,7 +510,7 @@ fn compile_parts(
     groups: &[u32],
     keep_zero_leaves: bool,
     merge_entries: bool,
-) -> Result<(Vec<Part>, Dnnf)> {
+) -> Result<Vec<Part>> {
     let agents = domain.agents.len();
     let nodes = dtree.nodes.len();
     // The head of every subtree: its agent for an agent's own subtree, above those the
@@ -598,7 +602,6 @@ fn compile_parts(
             "a part needs more than 65535 entry points; use fewer levels or agents".into(),
         ));
     }
-    let whole = crate::compile::compile_dtree(enc, dtree, keep_zero_leaves).0;
 
     let mut parts = Vec::with_capacity(agents);
     let builders = std::mem::take(&mut c.builders);
@@ -653,7 +656,7 @@ fn compile_parts(
             parts[p].children.push(a);
         }
     }
-    Ok((parts, whole))
+    Ok(parts)
 }
 
 /// The positions in `context` of agent `a`'s own level-0 actions.

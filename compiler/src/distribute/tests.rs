@@ -176,8 +176,8 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
             ..Default::default()
         };
         let dtree = Dtree::build(&enc, &opts, &mut StdRng::seed_from_u64(3));
-        let (merged, _) = compile_parts(&d, &enc, &dtree, &groups, false, true).unwrap();
-        let (plain, _) = compile_parts(&d, &enc, &dtree, &groups, false, false).unwrap();
+        let merged = compile_parts(&d, &enc, &dtree, &groups, false, true).unwrap();
+        let plain = compile_parts(&d, &enc, &dtree, &groups, false, false).unwrap();
         let root = merged.iter().position(|p| p.parent.is_none()).unwrap();
         for (m, p) in merged.iter().zip(&plain) {
             assert_eq!(m.instances, p.instances, "{name}: same instances reached");
