@@ -51,10 +51,9 @@ pub(crate) struct Units<'a> {
     /// Allowed values of every variable, one bit per value; for a variable of 64 values or
     /// more, [`WIDE`] plus the value it is set to plus one, or plus 0 while it is free.
     domain: Vec<u64>,
-    /// The clauses that mention each variable.
-    occurs: Vec<Box<[u32]>>,
-    /// Each clause's position in the dtree's leaf order.
-    position: Vec<u32>,
+    /// The clauses that mention each variable, as (position in the dtree's leaf order,
+    /// clause), sorted by position: those below a dtree node are one run of each list.
+    occurs: Vec<Box<[(u32, u32)]>>,
     /// (variable, previous domain) for every narrowing, oldest first.
     trail: Vec<(u32, u64)>,
     queue: Vec<u32>,
@@ -67,7 +66,11 @@ impl<'a> Units<'a> {
             .iter()
             .map(|&d| if d >= 64 { WIDE } else { (1u64 << d) - 1 })
             .collect();
-        let mut occurs: Vec<Vec<u32>> = vec![Vec::new(); enc.num_vars()];
+        let mut position = vec![u32::MAX; enc.clauses.len()];
+        for (p, &c) in dtree.leaf_order.iter().enumerate() {
+            position[c as usize] = p as u32;
+        }
+        let mut occurs: Vec<Vec<(u32, u32)>> = vec![Vec::new(); enc.num_vars()];
         for (c, clause) in enc.clauses.iter().enumerate() {
             if clause.len() > LONG_CLAUSE {
                 continue;
@@ -76,21 +79,19 @@ impl<'a> Units<'a> {
             for l in clause {
                 // Literals are sorted, so one variable's literals are adjacent.
                 if last != Some(l.var) {
-                    occurs[l.var as usize].push(c as u32);
+                    occurs[l.var as usize].push((position[c], c as u32));
                     last = Some(l.var);
                 }
             }
         }
-        let mut position = vec![u32::MAX; enc.clauses.len()];
-        for (p, &c) in dtree.leaf_order.iter().enumerate() {
-            position[c as usize] = p as u32;
+        for o in &mut occurs {
+            o.sort_unstable();
         }
         Units {
             enc,
             enabled: true,
             domain,
             occurs: occurs.into_iter().map(Vec::into_boxed_slice).collect(),
-            position,
             trail: Vec::new(),
             queue: Vec::new(),
         }
@@ -141,11 +142,14 @@ impl<'a> Units<'a> {
         };
         self.narrow(x, to);
         while let Some(v) = self.queue.pop() {
-            for i in 0..self.occurs[v as usize].len() {
-                let c = self.occurs[v as usize][i];
-                if !clauses.contains(&self.position[c as usize]) {
-                    continue;
-                }
+            // Only the clauses below the node propagate: a run of the sorted list, found
+            // by binary search rather than by testing every clause that mentions `v`
+            // (most of them lie outside a deep node's range; this was ~70 % of compiling).
+            let occurs = &self.occurs[v as usize];
+            let from = occurs.partition_point(|&(p, _)| p < clauses.start);
+            let to = from + occurs[from..].partition_point(|&(p, _)| p < clauses.end);
+            for i in from..to {
+                let c = self.occurs[v as usize][i].1;
                 match self.survivors(c) {
                     Survivors::None => {
                         self.queue.clear();
