@@ -160,13 +160,14 @@ fn every_entry_is_reached_from_the_root() {
 }
 
 /// Merged entries against one entry per separator instance (DPOP's table, the baseline
-/// compiled from the same dtree): every instance costs the same in both, every part makes
-/// the same decision, and the instances of one entry agree on the agent's own level-0
-/// actions. The merged tables are smaller where the instances outnumber the distinct
-/// DNNFs, as in the coupled families.
+/// compiled from the same dtree): every instance costs the same in both, and every part,
+/// drilled down from the entry that prices the instance the baseline chose, makes the
+/// same decision — the same actions and the same own level-0 actions, which the merged
+/// entries must keep apart. The merged tables are smaller where the instances outnumber
+/// the distinct DNNFs, as in the coupled families.
 #[test]
 fn merged_entries_price_and_decide_like_one_entry_per_instance() {
-    let (mut merged_somewhere, mut decided, mut ties) = (false, 0, 0);
+    let (mut merged_somewhere, mut decided) = (false, 0);
     for (name, levels) in [("rovers.dom", 2), ("rovers.dom", 3), ("satellites.dom", 2)] {
         let d = bundled(name);
         let enc = encode(&d, levels, Semantics::Forall);
@@ -184,13 +185,6 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
             assert_eq!(p.entries(), p.instances(), "{name}: the baseline is DPOP's");
             assert!(m.entries() <= m.instances(), "{name}");
             merged_somewhere |= m.entries() < m.instances();
-            let own = own_level0_positions(&d, &enc, &m.separator, m.agent);
-            for (i, &k) in m.instance_entry.iter().enumerate() {
-                let first = m.instance_entry.iter().position(|&e| e == k).unwrap();
-                for &at in &own {
-                    assert_eq!(m.instances[i][at], m.instances[first][at], "{name}");
-                }
-            }
         }
         let mut me: Vec<PartEvaluator> = merged.iter().map(PartEvaluator::new).collect();
         let mut pe: Vec<PartEvaluator> = plain.iter().map(PartEvaluator::new).collect();
@@ -217,34 +211,24 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
                 );
             }
             // Drill down from the root: the baseline chooses instances, the merged plan
-            // the entries that price them. Where a tie is broken differently, the costs
-            // must still agree, and that branch is not followed further.
+            // the entries that price them.
             let mut todo = vec![(root, Some(0u32), Some(0u32))];
             while let Some((p, em, ep)) = todo.pop() {
                 let dm = me[p].decide(em);
                 let dp = pe[p].decide(ep);
-                assert_eq!(dm.cost, dp.cost, "{name}: part {p}");
+                assert_eq!(dm.cost, dp.cost, "{name}: part {p}, {q:?}");
+                assert_eq!(dm.actions, dp.actions, "{name}: part {p}, {q:?}");
+                assert_eq!(dm.own_level0, dp.own_level0, "{name}: part {p}, {q:?}");
                 decided += 1;
-                if dm.actions.len() != dp.actions.len() || dm.own_level0 != dp.own_level0 {
-                    ties += 1;
-                    continue;
-                }
                 for (&(c, km), &(_, kp)) in dm.children.iter().zip(&dp.children) {
                     let translated = kp.map(|i| merged[c].instance_entry[i as usize] as u32);
-                    assert_eq!(km.is_some(), kp.is_some(), "{name}: part {c} idle in one");
-                    let cost = |k: Option<u32>| k.map(|k| mt[c][k as usize]);
-                    assert_eq!(cost(km), cost(translated), "{name}: part {c}");
-                    if km == translated {
-                        todo.push((c, km, kp));
-                    } else {
-                        ties += 1;
-                    }
+                    assert_eq!(km, translated, "{name}: part {c}, {q:?}");
+                    todo.push((c, km, kp));
                 }
             }
         }
     }
-    // Ties aside, the decisions were compared all the way down.
-    assert!(ties * 10 < decided, "{ties} ties in {decided} decisions");
+    assert!(decided > 100, "only {decided} decisions compared");
     assert!(
         merged_somewhere,
         "no entries merged: the test shows nothing"
