@@ -539,8 +539,8 @@ fn limits_summary(s: &Scaling) -> String {
 const COLUMNS: &str = "*nodes*: DNNF nodes summed over the agents' parts; *max sep*: the widest \
 separator of an agent-tree edge, in variables; *instances/edge*: the separator instances of the \
 tree edges that the parent reached, the rows of DPOP's table; *entries/edge*: the entries of \
-the table each child sends, one per distinct DNNF among its instances; *central eval*: one evaluation of the same plan, centralized, in \
-this process; *tick latency*: from the world publishing a tick to the last agent's decision \
+the table each child sends, one per distinct DNNF among its instances; *central eval*: one \
+evaluation of the same plan, centralized, in this process; *tick latency*: from the world publishing a tick to the last agent's decision \
 arriving (summary.json's `tick_latency_us_*`); *CPU ms/tick*: user + system time of all agent \
 processes together, and of the launch process (world and router), per tick, sampled from \
 /proc at 10 ms resolution over the ticks, less what the same processes use while idle between \
