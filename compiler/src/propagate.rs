@@ -25,6 +25,17 @@
 //! Only clauses of at most [`LONG_CLAUSE`] literals propagate; the conditioner checks
 //! longer ones once the enumeration has assigned all their variables.
 //!
+//! **Which clauses a narrowing visits.** What a clause tells (its surviving values) changes
+//! only when one of its literals leaves a domain. So the clauses are listed by literal,
+//! and narrowing `x` visits the lists of the values it removes, not every clause of `x`:
+//! setting an action true skips its frame clauses, which it satisfies, and setting a state
+//! variable skips the clauses of the value it keeps. (rovers chain K = 16, n = 3 compiled
+//! 1.9 times faster; chain K = 4, n = 4 and star K = 8, n = 3 1.2–1.3 times.) The one exception is a clause on one variable only, `x = a ∨ x = b`:
+//! it restricts `x` from the start, but propagation looks at it only once `x` narrows,
+//! whichever values go; it is listed under every value of `x`. With it, propagation
+//! reaches exactly the fixpoint of visiting every clause of every narrowed variable, the
+//! same pruning and the same DNNF (a unit test checks this against that propagation).
+//!
 //! Domains are bit masks. A variable of 64 values or more, which no mask holds, is only
 //! ever free or set: its clauses still propagate to the others and are still found
 //! falsified, but nothing narrows it.
@@ -51,12 +62,18 @@ pub(crate) struct Units<'a> {
     /// Allowed values of every variable, one bit per value; for a variable of 64 values or
     /// more, [`WIDE`] plus the value it is set to plus one, or plus 0 while it is free.
     domain: Vec<u64>,
-    /// The clauses that mention each variable, as (position in the dtree's leaf order,
-    /// clause), sorted by position: those below a dtree node are one run of each list.
+    /// For every literal `x = v` (at `first_literal[x] + v`): the clauses that can change
+    /// when `v` leaves `x`'s domain, as (position in the dtree's leaf order, clause),
+    /// sorted by position, so that those below a dtree node are one run of each list.
+    /// These are the clauses with that literal; a clause whose literals all name one
+    /// variable is in the lists of all its values (see [`Self::new`]).
     occurs: Vec<Box<[(u32, u32)]>>,
+    /// Where each variable's literals start in `occurs`.
+    first_literal: Vec<u32>,
     /// (variable, previous domain) for every narrowing, oldest first.
     trail: Vec<(u32, u64)>,
-    queue: Vec<u32>,
+    /// Narrowings not yet propagated: (variable, domain before, domain after).
+    queue: Vec<(u32, u64, u64)>,
 }
 
 impl<'a> Units<'a> {
@@ -70,28 +87,44 @@ impl<'a> Units<'a> {
         for (p, &c) in dtree.leaf_order.iter().enumerate() {
             position[c as usize] = p as u32;
         }
-        let mut occurs: Vec<Vec<(u32, u32)>> = vec![Vec::new(); enc.num_vars()];
+        let mut first_literal = Vec::with_capacity(enc.num_vars());
+        let mut all_literals = 0u32;
+        for &d in &enc.domain_sizes {
+            first_literal.push(all_literals);
+            all_literals += u32::from(d);
+        }
+        let mut occurs: Vec<Vec<(u32, u32)>> = vec![Vec::new(); all_literals as usize];
         for (c, clause) in enc.clauses.iter().enumerate() {
             if clause.len() > LONG_CLAUSE {
                 continue;
             }
-            let mut last = None;
-            for l in clause {
-                // Literals are sorted, so one variable's literals are adjacent.
-                if last != Some(l.var) {
-                    occurs[l.var as usize].push((position[c], c as u32));
-                    last = Some(l.var);
+            let at = (position[c], c as u32);
+            // Listed by literal (module docs); a clause on one variable under every value
+            // of it.
+            let var = clause.first().map(|l| l.var);
+            if clause.iter().all(|l| Some(l.var) == var) {
+                if let Some(x) = var {
+                    let base = first_literal[x as usize];
+                    for v in 0..u32::from(enc.domain_sizes[x as usize]) {
+                        occurs[(base + v) as usize].push(at);
+                    }
                 }
+                continue;
+            }
+            for l in clause {
+                occurs[(first_literal[l.var as usize] + u32::from(l.value)) as usize].push(at);
             }
         }
         for o in &mut occurs {
             o.sort_unstable();
+            o.dedup();
         }
         Units {
             enc,
             enabled: true,
             domain,
             occurs: occurs.into_iter().map(Vec::into_boxed_slice).collect(),
+            first_literal,
             trail: Vec::new(),
             queue: Vec::new(),
         }
@@ -141,38 +174,56 @@ impl<'a> Units<'a> {
             1 << value
         };
         self.narrow(x, to);
-        while let Some(v) = self.queue.pop() {
-            // Only the clauses below the node propagate: a run of the sorted list, found
-            // by binary search rather than by testing every clause that mentions `v`
-            // (most of them lie outside a deep node's range; this was ~70 % of compiling).
-            let occurs = &self.occurs[v as usize];
-            let from = occurs.partition_point(|&(p, _)| p < clauses.start);
-            let to = from + occurs[from..].partition_point(|&(p, _)| p < clauses.end);
-            for i in from..to {
-                let c = self.occurs[v as usize][i].1;
-                match self.survivors(c) {
-                    Survivors::None => {
-                        self.queue.clear();
-                        return false;
-                    }
-                    Survivors::One(y, _) if self.is_wide(y) => {}
-                    Survivors::One(y, mask) => {
-                        let narrowed = self.domain[y as usize] & mask;
-                        if narrowed != self.domain[y as usize] {
-                            self.narrow(y, narrowed);
-                        }
-                    }
-                    Survivors::Many => {}
+        while let Some((v, before, after)) = self.queue.pop() {
+            let base = self.first_literal[v as usize];
+            let values = u32::from(self.enc.domain_sizes[v as usize]);
+            for value in 0..values {
+                let removed = if before & WIDE == 0 {
+                    before & !after & (1 << value) != 0
+                } else {
+                    // A wide variable only goes from free to set (nothing narrows it).
+                    before == WIDE && after != WIDE && after != WIDE + u64::from(value) + 1
+                };
+                if removed && !self.propagate_literal(base + value, clauses) {
+                    self.queue.clear();
+                    return false;
                 }
             }
         }
         true
     }
 
+    /// Revisit the clauses below the node (leaf positions `clauses`) that lost the literal
+    /// at `occurs[literal]`; `false` on a clause with nothing left.
+    fn propagate_literal(&mut self, literal: u32, clauses: &Range<u32>) -> bool {
+        // Only the clauses below the node propagate: a run of the sorted list, found by
+        // binary search rather than by testing every clause of the literal (most of
+        // them lie outside a deep node's range; that was ~70 % of compiling).
+        let occurs = &self.occurs[literal as usize];
+        let from = occurs.partition_point(|&(p, _)| p < clauses.start);
+        let to = from + occurs[from..].partition_point(|&(p, _)| p < clauses.end);
+        for i in from..to {
+            let c = self.occurs[literal as usize][i].1;
+            match self.survivors(c) {
+                Survivors::None => return false,
+                Survivors::One(y, _) if self.is_wide(y) => {}
+                Survivors::One(y, mask) => {
+                    let narrowed = self.domain[y as usize] & mask;
+                    if narrowed != self.domain[y as usize] {
+                        self.narrow(y, narrowed);
+                    }
+                }
+                Survivors::Many => {}
+            }
+        }
+        true
+    }
+
     fn narrow(&mut self, x: u32, to: u64) {
-        self.trail.push((x, self.domain[x as usize]));
+        let before = self.domain[x as usize];
+        self.trail.push((x, before));
         self.domain[x as usize] = to;
-        self.queue.push(x);
+        self.queue.push((x, before, to));
     }
 
     /// What is left of clause `c`: nothing, the values of one variable, or more.
@@ -208,9 +259,172 @@ enum Survivors {
 
 #[cfg(test)]
 mod tests {
+    use super::{Units, LONG_CLAUSE};
+    use crate::domain::Semantics;
+    use crate::dtree::{Dtree, DtreeOptions};
+    use crate::encode::{encode, Encoding, Lit};
     use crate::parse::parse_domain;
     use crate::query::{Answer, Query};
     use crate::universal::UniversalPlan;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+    use std::ops::Range;
+
+    /// The oracle, propagation by variable as it was: revisit every short clause at
+    /// positions `range` that mentions a narrowed variable, until none narrows a domain
+    /// (masks only); `false` when one has no value left. (A clause of no narrowed
+    /// variable has all its values, so it only tells something if it names one variable,
+    /// and propagation has never looked at those before their variable narrows.)
+    fn fixpoint(enc: &Encoding, dtree: &Dtree, range: &Range<u32>, domain: &mut [u64]) -> bool {
+        let allows = |d: &[u64], l: &Lit| d[l.var as usize] & (1 << l.value) != 0;
+        let full = |x: u32| (1u64 << enc.domain_sizes[x as usize]) - 1;
+        loop {
+            let mut changed = false;
+            for p in range.clone() {
+                let clause = &enc.clauses[dtree.leaf_order[p as usize] as usize];
+                if clause.len() > LONG_CLAUSE
+                    || clause.iter().all(|l| domain[l.var as usize] == full(l.var))
+                {
+                    continue;
+                }
+                let alive: Vec<&Lit> = clause.iter().filter(|l| allows(domain, l)).collect();
+                let Some(first) = alive.first() else {
+                    return false;
+                };
+                if alive.iter().all(|l| l.var == first.var) {
+                    let mask = alive.iter().fold(0, |m, l| m | 1 << l.value);
+                    if domain[first.var as usize] & !mask != 0 {
+                        domain[first.var as usize] &= mask;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                return true;
+            }
+        }
+    }
+
+    /// Propagation by literal (visiting only the clauses of the values a narrowing
+    /// removes) reaches exactly the fixpoint of propagation by variable: the same verdict
+    /// and, when there is no conflict, the same domains. On real encodings with random
+    /// one-variable clauses added (the case that needs care), and on random CNFs over a
+    /// real encoding's variables, along random nested assignments at random dtree nodes,
+    /// undone as the conditioner undoes them.
+    #[test]
+    fn propagation_by_literal_reaches_the_fixpoint_by_variable() {
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut cases = Vec::new();
+        for (name, text, levels) in [
+            ("robot.dom", include_str!("../../domains/robot.dom"), 3),
+            ("coffee.dom", include_str!("../../domains/coffee.dom"), 3),
+            ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
+            ("rovers.dom", include_str!("../../domains/rovers.dom"), 3),
+        ] {
+            let domain = parse_domain(name, text).unwrap();
+            let mut enc = encode(&domain, levels, Semantics::Forall);
+            for _ in 0..enc.num_vars() / 4 {
+                let x = rng.gen_range(0..enc.num_vars()) as u32;
+                let clause = some_values(&mut rng, &enc, x);
+                if !clause.is_empty() {
+                    enc.clauses.push(clause);
+                }
+            }
+            cases.push((name.to_string(), enc));
+        }
+        // Random CNFs over 3blocks' variables (4 and 2 values): many clauses that narrow a
+        // variable only partly, which is where a clause on one variable can be missed.
+        let domain = parse_domain("3blocks.dom", include_str!("../../domains/3blocks.dom"));
+        let base = encode(&domain.unwrap(), 1, Semantics::Forall);
+        for i in 0..30 {
+            let mut enc = base.clone();
+            let vars: Vec<u32> = (0..12)
+                .map(|_| rng.gen_range(0..enc.num_vars()) as u32)
+                .collect();
+            enc.clauses.clear();
+            for k in 0..50 {
+                let mut clause = Vec::new();
+                for _ in 0..if k % 8 == 0 { 1 } else { rng.gen_range(2..4) } {
+                    let x = vars[rng.gen_range(0..vars.len())];
+                    clause.extend(some_values(&mut rng, &enc, x));
+                }
+                clause.sort();
+                clause.dedup();
+                if !clause.is_empty() {
+                    enc.clauses.push(clause);
+                }
+            }
+            cases.push((format!("random CNF {i}"), enc));
+        }
+        let (mut checked, mut conflicts) = (0, 0);
+        for (name, enc) in &cases {
+            assert!(
+                enc.domain_sizes.iter().all(|&d| d < 64),
+                "{name}: masks only"
+            );
+            let dtree = Dtree::build(enc, &DtreeOptions::default(), &mut rng);
+            let mut units = Units::new(enc, &dtree);
+            for _ in 0..200 {
+                let range = dtree.nodes[rng.gen_range(0..dtree.nodes.len())]
+                    .leaves
+                    .clone();
+                let vars: Vec<u32> = range
+                    .clone()
+                    .flat_map(|p| &enc.clauses[dtree.leaf_order[p as usize] as usize])
+                    .map(|l| l.var)
+                    .collect();
+                if vars.is_empty() {
+                    continue;
+                }
+                let mut marks = Vec::new();
+                for _ in 0..rng.gen_range(1..12) {
+                    let x = vars[rng.gen_range(0..vars.len())];
+                    let allowed: Vec<u16> = (0..enc.domain_sizes[x as usize])
+                        .filter(|&v| units.allows(x, v))
+                        .collect();
+                    if allowed.is_empty() {
+                        break;
+                    }
+                    let value = allowed[rng.gen_range(0..allowed.len())];
+                    let mut want = units.domain.clone();
+                    want[x as usize] = 1 << value;
+                    let want_ok = fixpoint(enc, &dtree, &range, &mut want);
+                    marks.push(units.mark());
+                    let ok = units.assign(x, value, &range);
+                    assert_eq!(ok, want_ok, "{name}: the verdict of {x} = {value}");
+                    checked += 1;
+                    if !ok {
+                        conflicts += 1;
+                        break;
+                    }
+                    assert_eq!(
+                        units.domain, want,
+                        "{name}: the domains after {x} = {value}"
+                    );
+                }
+                for mark in marks.into_iter().rev() {
+                    units.undo(mark);
+                }
+                let full = enc.domain_sizes.iter().map(|&d| (1u64 << d) - 1);
+                assert!(units.domain.iter().copied().eq(full), "{name}: undone");
+            }
+        }
+        // The walk must meet both outcomes for the test to mean anything.
+        assert!(
+            checked > 5000 && conflicts > 100,
+            "{checked} checked, {conflicts} conflicts"
+        );
+    }
+
+    /// The clause `x = v1 ∨ x = v2 ∨ ...` of some but not all of `x`'s values.
+    fn some_values(rng: &mut StdRng, enc: &Encoding, x: u32) -> Vec<Lit> {
+        let d = enc.domain_sizes[x as usize];
+        let skip = rng.gen_range(0..d);
+        (0..d)
+            .filter(|&v| v != skip && rng.gen_bool(0.6))
+            .map(|value| Lit { var: x, value })
+            .collect()
+    }
 
     /// A variable with more values than a mask holds is never narrowed, but its clauses
     /// still prune (without that this compile runs out of memory), and the plan is the
