@@ -494,7 +494,14 @@ fn limits_summary(s: &Scaling) -> String {
         .iter()
         .flat_map(|m| m.agent_rss_kib.iter().copied())
         .max();
-    let launch_rss = runs.iter().filter_map(|m| m.launch_rss_kib).max();
+    // The launch's peak, and the compile probe's peak in that same run: the launch
+    // compiles the distribution before it starts the agents, so the two are close when
+    // the compile is what takes the memory.
+    let launch_rss = s
+        .runs
+        .iter()
+        .filter_map(|r| Some((r.run.as_ref()?.launch_rss_kib?, r.sizes.as_ref())))
+        .max_by_key(|&(k, _)| k);
     let most = s
         .runs
         .iter()
@@ -523,10 +530,18 @@ fn limits_summary(s: &Scaling) -> String {
         t += &format!(
             "Not met: {} — up to K = {most} agent processes joined one router in every run, the \
              largest agent used {} MiB and the largest launch (world, router, the whole plan) \
-             {} MiB. ",
+             {} MiB{}. ",
             not_met.join(", "),
             agent_rss.map_or("-".into(), |k| mib(k as f64)),
-            launch_rss.map_or("-".into(), |k| mib(k as f64)),
+            launch_rss.map_or("-".into(), |(k, _)| mib(k as f64)),
+            match launch_rss.and_then(|(_, z)| z?.peak_rss_kib) {
+                Some(k) => format!(
+                    ", where compiling the same distribution alone peaked at {} MiB: the \
+                     launch compiles it before it starts the agents",
+                    mib(k as f64)
+                ),
+                None => String::new(),
+            },
         );
     }
     t += "Compile time and table size grow with the width of the separators between agents \
