@@ -242,8 +242,13 @@ pub fn compile_dtree(
 /// parent fixes and the part executes ([`Conditioner::entry_own_actions`]).
 #[derive(Default)]
 pub(crate) struct Entries {
-    /// Instance index of each context value tuple reached.
-    instance_of: HashMap<Box<[u16]>, u32>,
+    /// The instances by a hash of their context values: the last instance reached with
+    /// that hash, the others chained through `same_hash`. The values themselves are kept
+    /// once, in `keys` (a wide hub's instances held most of a star compile's memory
+    /// when they were kept twice).
+    instance_by_hash: HashMap<u64, u32>,
+    /// For each instance, the one reached before it with the same hash, or `u32::MAX`.
+    same_hash: Vec<u32>,
     /// Entry of each (DNNF node, own level-0 action values).
     entry_of: HashMap<(NodeId, Box<[u16]>), u16>,
     /// The part's DNNF node of each entry, in its own builder.
@@ -252,6 +257,27 @@ pub(crate) struct Entries {
     pub(crate) keys: Vec<Box<[u16]>>,
     /// The entry of each instance.
     pub(crate) instance_entry: Vec<u16>,
+}
+
+impl Entries {
+    /// The instance with these context values, if it was reached before.
+    fn instance(&self, values: &[u16]) -> Option<u32> {
+        let mut i = *self.instance_by_hash.get(&instance_hash(values))?;
+        while i != u32::MAX {
+            if *self.keys[i as usize] == *values {
+                return Some(i);
+            }
+            i = self.same_hash[i as usize];
+        }
+        None
+    }
+}
+
+fn instance_hash(values: &[u16]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = rustc_hash::FxHasher::default();
+    values.hash(&mut h);
+    h.finish()
 }
 
 /// The recursive conditioning state of one compilation.
@@ -398,10 +424,12 @@ impl<'a> Conditioner<'a> {
             return r;
         }
         let context = &self.dtree.nodes[c].context;
-        let key: Box<[u16]> = context.iter().map(|&x| self.alpha[x as usize]).collect();
+        let mut key = std::mem::take(&mut self.key);
+        key.clear();
+        key.extend(context.iter().map(|&x| self.alpha[x as usize]));
         let e = &mut self.entries[p as usize];
-        let k = match e.instance_of.get(&key) {
-            Some(&i) => e.instance_entry[i as usize],
+        let k = match e.instance(&key) {
+            Some(i) => e.instance_entry[i as usize],
             None => {
                 let own: Box<[u16]> = self
                     .entry_own_actions
@@ -421,12 +449,15 @@ impl<'a> Conditioner<'a> {
                         k
                     }
                 };
-                e.instance_of.insert(key.clone(), e.keys.len() as u32);
-                e.keys.push(key);
+                let i = e.keys.len() as u32;
+                let before = e.instance_by_hash.insert(instance_hash(&key), i);
+                e.same_hash.push(before.unwrap_or(u32::MAX));
+                e.keys.push(key.as_slice().into());
                 e.instance_entry.push(k);
                 k
             }
         };
+        self.key = key;
         let var = self.enc.num_vars() as u32 + p;
         self.builders[parent_part].lit(Lit { var, value: k })
     }
@@ -723,6 +754,25 @@ mod tests {
             assert_eq!(c.get(&k, &scratch), Some(i as NodeId));
         }
         assert_eq!(c.len(), 2 * 3 * 4 * 5 * 7);
+    }
+
+    /// Instances that share a hash are told apart by their values: a lookup walks past
+    /// the others on its chain, and finds nothing for values never reached.
+    #[test]
+    fn instances_sharing_a_hash_are_told_apart() {
+        let (a, b, c): (&[u16], &[u16], &[u16]) = (&[0, 1, 2], &[2, 1, 0], &[1, 1, 1]);
+        // As if b had hashed like a: b is reached second and heads a's chain.
+        let mut e = Entries {
+            keys: vec![a.into(), b.into()],
+            same_hash: vec![u32::MAX, 0],
+            instance_entry: vec![0, 1],
+            ..Default::default()
+        };
+        e.instance_by_hash.insert(instance_hash(a), 1);
+        assert_eq!(e.instance(a), Some(0));
+        assert_eq!(e.instance(b), None, "b's own hash was never recorded");
+        e.instance_by_hash.insert(instance_hash(c), 1);
+        assert_eq!(e.instance(c), None, "a chain without c's values");
     }
 
     #[test]

@@ -615,7 +615,7 @@ fn compile_parts(
                 (
                     e.roots,
                     (
-                        e.keys.iter().map(|k| k.to_vec()).collect(),
+                        e.keys.into_iter().map(Vec::from).collect(),
                         e.instance_entry,
                     ),
                     dtree.nodes[t].context.clone(),
