@@ -242,41 +242,29 @@ pub fn compile_dtree(
 /// parent fixes and the part executes ([`Conditioner::entry_own_actions`]).
 #[derive(Default)]
 pub(crate) struct Entries {
-    /// The instances by a hash of their context values: the last instance reached with
-    /// that hash, the others chained through `same_hash`. The values themselves are kept
-    /// once, in `keys` (kept twice, they took 1.3 GB at rovers star K = 32, n = 3).
-    instance_by_hash: HashMap<u64, u32>,
-    /// For each instance, the one reached before it with the same hash, or `u32::MAX`.
-    same_hash: Vec<u32>,
+    /// The index of every instance reached (in the order the parent reached them), by
+    /// its context values. The values are kept here only, not also in a list (kept
+    /// twice, they took 1.3 GB at rovers star K = 32, n = 3); [`Self::instances`] lists
+    /// them at the end.
+    instance_of: HashMap<Box<[u16]>, u32>,
     /// Entry of each (DNNF node, own level-0 action values).
     entry_of: HashMap<(NodeId, Box<[u16]>), u16>,
     /// The part's DNNF node of each entry, in its own builder.
     pub(crate) roots: Vec<NodeId>,
-    /// The context values of each instance, in the order the parent reached them.
-    pub(crate) keys: Vec<Box<[u16]>>,
     /// The entry of each instance.
     pub(crate) instance_entry: Vec<u16>,
 }
 
 impl Entries {
-    /// The instance with these context values, if it was reached before.
-    fn instance(&self, values: &[u16]) -> Option<u32> {
-        let mut i = *self.instance_by_hash.get(&instance_hash(values))?;
-        while i != u32::MAX {
-            if *self.keys[i as usize] == *values {
-                return Some(i);
-            }
-            i = self.same_hash[i as usize];
-        }
-        None
+    /// The context values of every instance, in the order the parent reached them.
+    pub(crate) fn instances(&mut self) -> Vec<Vec<u16>> {
+        let mut by_index: Vec<(u32, Box<[u16]>)> = std::mem::take(&mut self.instance_of)
+            .into_iter()
+            .map(|(k, i)| (i, k))
+            .collect();
+        by_index.sort_unstable_by_key(|&(i, _)| i);
+        by_index.into_iter().map(|(_, k)| k.into_vec()).collect()
     }
-}
-
-fn instance_hash(values: &[u16]) -> u64 {
-    use std::hash::{Hash, Hasher};
-    let mut h = rustc_hash::FxHasher::default();
-    values.hash(&mut h);
-    h.finish()
 }
 
 /// The recursive conditioning state of one compilation.
@@ -427,8 +415,8 @@ impl<'a> Conditioner<'a> {
         key.clear();
         key.extend(context.iter().map(|&x| self.alpha[x as usize]));
         let e = &mut self.entries[p as usize];
-        let k = match e.instance(&key) {
-            Some(i) => e.instance_entry[i as usize],
+        let k = match e.instance_of.get(key.as_slice()) {
+            Some(&i) => e.instance_entry[i as usize],
             None => {
                 let own: Box<[u16]> = self
                     .entry_own_actions
@@ -439,6 +427,7 @@ impl<'a> Conditioner<'a> {
                     Some(&k) => k,
                     None if e.roots.len() >= u16::MAX as usize => {
                         self.overflow = true;
+                        self.key = key;
                         return DnnfBuilder::FALSE;
                     }
                     None => {
@@ -448,10 +437,8 @@ impl<'a> Conditioner<'a> {
                         k
                     }
                 };
-                let i = e.keys.len() as u32;
-                let before = e.instance_by_hash.insert(instance_hash(&key), i);
-                e.same_hash.push(before.unwrap_or(u32::MAX));
-                e.keys.push(key.as_slice().into());
+                let i = e.instance_entry.len() as u32;
+                e.instance_of.insert(key.as_slice().into(), i);
                 e.instance_entry.push(k);
                 k
             }
@@ -753,25 +740,6 @@ mod tests {
             assert_eq!(c.get(&k, &scratch), Some(i as NodeId));
         }
         assert_eq!(c.len(), 2 * 3 * 4 * 5 * 7);
-    }
-
-    /// Instances that share a hash are told apart by their values: a lookup walks past
-    /// the others on its chain, and finds nothing for values never reached.
-    #[test]
-    fn instances_sharing_a_hash_are_told_apart() {
-        let (a, b, c): (&[u16], &[u16], &[u16]) = (&[0, 1, 2], &[2, 1, 0], &[1, 1, 1]);
-        // As if b had hashed like a: b is reached second and heads a's chain.
-        let mut e = Entries {
-            keys: vec![a.into(), b.into()],
-            same_hash: vec![u32::MAX, 0],
-            instance_entry: vec![0, 1],
-            ..Default::default()
-        };
-        e.instance_by_hash.insert(instance_hash(a), 1);
-        assert_eq!(e.instance(a), Some(0));
-        assert_eq!(e.instance(b), None, "b's own hash was never recorded");
-        e.instance_by_hash.insert(instance_hash(c), 1);
-        assert_eq!(e.instance(c), None, "a chain without c's values");
     }
 
     #[test]

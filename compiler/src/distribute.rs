@@ -606,18 +606,16 @@ fn compile_parts(
     let mut parts = Vec::with_capacity(agents);
     let builders = std::mem::take(&mut c.builders);
     let entries = std::mem::take(&mut c.entries);
-    for (a, (builder, e)) in builders.into_iter().zip(entries).enumerate() {
+    for (a, (builder, mut e)) in builders.into_iter().zip(entries).enumerate() {
         let one = (vec![Vec::new()], vec![0]);
         let (roots, (instances, instance_entry), separator, parent_part) = match tops[a] {
             Some(_) if a == root_part => (vec![root_node], one, Vec::new(), None),
             Some(t) => {
                 let up = part_of[parent[t].expect("a non-root top has a parent")] as usize;
+                let instances = e.instances();
                 (
                     e.roots,
-                    (
-                        e.keys.into_iter().map(Vec::from).collect(),
-                        e.instance_entry,
-                    ),
+                    (instances, e.instance_entry),
                     dtree.nodes[t].context.clone(),
                     Some(up),
                 )
