@@ -151,7 +151,7 @@ impl<'p> Agent<'p> {
         self
     }
 
-    pub fn part(&self) -> &Part {
+    pub fn part(&self) -> &'p Part {
         self.part
     }
 

@@ -1,12 +1,17 @@
 //! The agent process: load the part, join Zenoh, and drive the [`Agent`] state machine
 //! with the messages and timers of a run.
 //!
-//! Everything that arrives — Zenoh samples (from Zenoh's own threads, through callbacks),
-//! liveliness changes, the end of standard input — becomes an [`Event`] on one channel, so
-//! the state machine runs on one task and needs no locks. Samples are decoded in the
-//! callback, on Zenoh's threads: junk costs the agent's own task one counter increment,
-//! not a decode. Sends happen on the agent's task, in the order the machine asks for
-//! them, through the [`Outbox`] (where injected message faults act).
+//! **Where messages are handled.** A protocol message (tick, table, choice) is decoded and
+//! handled in its subscription's callback, on the Zenoh thread that received it, and the
+//! machine's answers are sent from there (a Zenoh `put` only queues the message; Zenoh's
+//! own ping-pong example answers from its callback too). Handing each message to a task
+//! of our own instead woke a second thread per message, and on a host where K agents
+//! share two cores that wake-up waited for a core: in a trace of rovers star K = 16,
+//! n = 2 it was 352 µs at the median between the callback and the task, on every hop of
+//! a tick's way up and down the tree (docs/design.md, *Handled where it arrives*).
+//! The machine sits behind a mutex that the callbacks and the main task share; the main
+//! task keeps what is not a message — the deadline timer, liveliness, the end of
+//! standard input, signals — and a callback that sets a new deadline tells it.
 //!
 //! Every kind of dropped message (malformed, foreign, stale) is logged the first time it
 //! happens and counted always; the counts reach the world with every decision.
@@ -40,13 +45,15 @@ use crate::faults::inject::Injector;
 use crate::faults::Spec;
 use crate::keys;
 use crate::machine::{Agent, Channel, Out};
-use crate::outbox::Outbox;
+use crate::outbox::{self, Outbox};
 use crate::wire::{self, Body, Envelope, LogOnce, Peer, Reject, Sent, Tag, PROTOCOL};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, Notify};
 use tracing::{debug, info, warn};
 use uplan_compiler::distribute::Part;
+use zenoh::pubsub::Publisher;
 use zenoh::sample::SampleKind;
 
 /// Test hook: an agent of this name exits with status 1 right after loading its part.
@@ -82,12 +89,17 @@ pub struct Options {
     pub tick_ms: Option<u64>,
 }
 
+/// What reaches the agent's main task. Protocol messages do not: their callbacks handle
+/// them (see the module doc).
 #[derive(Debug)]
 enum Event {
-    Msg(Channel, Box<Result<Envelope, Reject>>),
     Alive(usize, bool),
     World(bool),
     StdinClosed,
+    /// The state machine asked to stop (the world's `Stop`).
+    Stopped,
+    /// A callback found the state machine poisoned by a panic.
+    Panicked,
 }
 
 /// Why the agent stopped.
@@ -214,21 +226,155 @@ const LINK_WAIT: Duration = Duration::from_secs(3);
 /// still being set up (a peer's table travels on its tree edge only). False at `until`.
 async fn direct_links_ready(
     session: &zenoh::Session,
-    outbox: &Outbox,
-    run: &str,
+    pubs: &[Arc<Publisher<'static>>],
     links: usize,
     until: tokio::time::Instant,
 ) -> bool {
-    let decisions = keys::decision(run);
     loop {
         let peers = session.info().peers_zid().await.count();
-        if peers >= links && outbox.all_matched(&decisions).await {
+        if peers >= links && outbox::all_matched(pubs).await {
             return true;
         }
         if tokio::time::Instant::now() >= until {
             return false;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// The state machine and its send path, shared by the message callbacks (on Zenoh's
+/// threads) and the agent's main task (timers, liveliness, signals).
+struct Core {
+    state: Mutex<State>,
+    run: String,
+    tag: Tag,
+    /// Told when a message gave the current tick a deadline, which the main task sleeps
+    /// towards.
+    deadline_moved: Notify,
+    events: mpsc::UnboundedSender<Event>,
+}
+
+struct State {
+    agent: Agent<'static>,
+    outbox: Outbox,
+    logged: LogOnce,
+}
+
+impl Core {
+    /// The state. A panic while it was held is a bug that the main task reports (the
+    /// callback's [`Event::Panicked`]); until then the state is used as it was left.
+    fn lock(&self) -> MutexGuard<'_, State> {
+        self.state
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+
+    /// A decoded message (or why it was refused), in the callback of its subscription:
+    /// handled and answered on the thread that received it, so that no other thread has
+    /// to be woken on a tick's critical path.
+    fn on_message(&self, channel: Channel, e: Result<Envelope, Reject>) {
+        let mut state = match self.state.lock() {
+            Ok(state) => state,
+            Err(_) => {
+                let _ = self.events.send(Event::Panicked);
+                return;
+            }
+        };
+        let before = state.agent.deadline();
+        let outs = match e {
+            Ok(e) => state.agent.handle(e, channel, Instant::now()),
+            Err(why) => {
+                state.agent.counters.count(why);
+                Vec::new()
+            }
+        };
+        let State { agent, logged, .. } = &mut *state;
+        logged.check(&agent.counters, |why| {
+            let msg = format!(
+                "{}: dropped a {} message on {channel:?} (tick {:?}); further ones are only \
+                 counted",
+                agent.part().name,
+                why.name(),
+                agent.current_tick()
+            );
+            if why == Reject::Stale {
+                info!("{msg}")
+            } else {
+                warn!("{msg}")
+            }
+        });
+        self.send(&mut state, outs);
+        // Only a new deadline needs the main task; one that went (the tick was decided)
+        // just makes its timer find nothing to do.
+        let after = state.agent.deadline();
+        if after.is_some() && after != before {
+            self.deadline_moved.notify_one();
+        }
+    }
+
+    /// Let the state machine act on something the main task saw, and send what it says.
+    fn act(&self, f: impl FnOnce(&mut Agent<'static>) -> Vec<Out>) {
+        let mut state = self.lock();
+        let outs = f(&mut state.agent);
+        self.send(&mut state, outs);
+    }
+
+    /// Send what the state machine asked for, in its order.
+    fn send(&self, state: &mut State, outs: Vec<Out>) {
+        let State { agent, outbox, .. } = state;
+        let part = agent.part();
+        let me = part.agent;
+        for out in outs {
+            let (key, to, tick, body) = match out {
+                Out::Exit => {
+                    let _ = self.events.send(Event::Stopped);
+                    continue;
+                }
+                Out::Table { to, tick, costs } => (
+                    keys::table(&self.run, to),
+                    Some(to),
+                    tick,
+                    Body::Table { costs },
+                ),
+                Out::Choice { to, tick, entry } => (
+                    keys::choice(&self.run, to),
+                    Some(to),
+                    tick,
+                    Body::Choice { entry },
+                ),
+                Out::Decision { tick, mut decision } => {
+                    info!(
+                        "{}: tick {tick} {} ops {:?} entry {:?} cost {:?} in {} µs",
+                        part.name,
+                        decision.mode.name(),
+                        decision
+                            .ops
+                            .iter()
+                            .map(|&o| &part.domain.operators[o as usize].name)
+                            .collect::<Vec<_>>(),
+                        decision.entry,
+                        decision.cost,
+                        decision.latency_us
+                    );
+                    decision.counters = agent.counters;
+                    (
+                        keys::decision(&self.run),
+                        None,
+                        tick,
+                        Body::Decision(decision),
+                    )
+                }
+            };
+            let e = Envelope {
+                protocol: PROTOCOL,
+                tag: self.tag,
+                tick,
+                sender: Peer::Agent(me as u32),
+                body,
+            };
+            let (what, bytes) = (Sent::of(&e), wire::encode(&e));
+            outbox.send(&key, to, tick, bytes, what, &mut agent.counters);
+        }
     }
 }
 
@@ -301,7 +447,34 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     })?;
     let (tx, mut rx) = mpsc::unbounded_channel::<Event>();
 
-    // Subscriptions first, the liveliness token last: once the coordinator sees the
+    // The state machine and its publishers first: a message may arrive as soon as its
+    // subscription is declared, and is handled in the subscription's callback.
+    let part: &'static Part = Box::leak(Box::new(part));
+    let mut agent = Agent::new(part);
+    if let Some(ms) = opts.tick_ms {
+        agent = agent.with_period(Duration::from_millis(ms));
+    }
+    let mut targets: Vec<String> = part
+        .children
+        .iter()
+        .map(|&c| keys::choice(&run, c))
+        .collect();
+    targets.extend(part.parent.map(|p| keys::table(&run, p)));
+    targets.push(keys::decision(&run));
+    let outbox = Outbox::declare(&session, &name, targets, inject).await?;
+    let core = Arc::new(Core {
+        state: Mutex::new(State {
+            agent,
+            outbox,
+            logged: LogOnce::default(),
+        }),
+        run: run.clone(),
+        tag,
+        deadline_moved: Notify::new(),
+        events: tx.clone(),
+    });
+
+    // Subscriptions next, the liveliness token last: once the coordinator sees the
     // token, nothing addressed to this agent can be missed.
     let zerr = |what: &str, e: zenoh::Error| format!("{name}: {what}: {e}");
     let mut subs = Vec::new();
@@ -310,14 +483,13 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         (keys::table(&run, me), Channel::Table),
         (keys::choice(&run, me), Channel::Choice),
     ] {
-        let tx = tx.clone();
+        let core = core.clone();
         let s = session
             .declare_subscriber(key)
             .callback(move |s| {
                 // Contiguous payloads (all small ones) decode without a copy.
                 let bytes = s.payload().to_bytes();
-                let e = wire::decode(&bytes, tag);
-                let _ = tx.send(Event::Msg(ch, Box::new(e)));
+                core.on_message(ch, wire::decode(&bytes, tag));
             })
             .await
             .map_err(|e| zerr("subscribe", e))?;
@@ -350,17 +522,10 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             .await
             .map_err(|e| zerr("liveliness", e))?
     };
-    let mut targets: Vec<String> = part
-        .children
-        .iter()
-        .map(|&c| keys::choice(&run, c))
-        .collect();
-    targets.extend(part.parent.map(|p| keys::table(&run, p)));
-    targets.push(keys::decision(&run));
-    let mut outbox = Outbox::declare(&session, &name, targets, inject).await?;
     if let Links::Direct { .. } = opts.links {
         let links = part.children.len() + usize::from(part.parent.is_some());
-        if !direct_links_ready(&session, &outbox, &run, links, links_due).await {
+        let pubs = core.lock().outbox.publishers_but(&keys::decision(&run));
+        if !direct_links_ready(&session, &pubs, links, links_due).await {
             warn!(
                 "{name}: joining without all {links} direct links after {} ms; what they \
                  carry is lost until they are up",
@@ -390,48 +555,39 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     }
     drop(tx);
 
-    let mut agent = Agent::new(&part);
-    if let Some(ms) = opts.tick_ms {
-        agent = agent.with_period(Duration::from_millis(ms));
-    }
     let mut sigterm = signal(tokio::signal::unix::SignalKind::terminate())?;
     let mut sigint = signal(tokio::signal::unix::SignalKind::interrupt())?;
     // Until the coordinator is first seen, and whenever its token is gone: the time by
     // which it must be back.
     let mut world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
     let mut world_seen = false;
-    let mut logged = LogOnce::default();
     let exit = loop {
-        let deadline = agent.deadline().map(tokio::time::Instant::from_std);
-        let mut channel = None;
-        let outs = tokio::select! {
+        let deadline = core
+            .lock()
+            .agent
+            .deadline()
+            .map(tokio::time::Instant::from_std);
+        tokio::select! {
             ev = rx.recv() => match ev {
-                Some(Event::Msg(ch, e)) => {
-                    channel = Some(ch);
-                    match *e {
-                        Ok(e) => agent.handle(e, ch, Instant::now()),
-                        Err(why) => {
-                            agent.counters.count(why);
-                            Vec::new()
-                        }
-                    }
-                }
                 Some(Event::Alive(a, alive)) => {
                     if a != me {
                         debug!("{name}: agent {a} alive={alive}");
                     }
-                    agent.child_liveliness(a, alive, Instant::now())
+                    core.act(|agent| agent.child_liveliness(a, alive, Instant::now()));
                 }
-                Some(Event::World(true)) => { world_seen = true; world_wait = None; Vec::new() }
+                Some(Event::World(true)) => { world_seen = true; world_wait = None; }
                 Some(Event::World(false)) => {
                     warn!("{name}: the coordinator's token is gone; waiting up to {:?} for it", opts.world_timeout);
                     world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
-                    Vec::new()
                 }
+                Some(Event::Stopped) => break Exit::Stopped,
+                Some(Event::Panicked) => return Err(format!("{name}: the state machine panicked")),
                 Some(Event::StdinClosed) => break Exit::StdinClosed,
                 None => break Exit::WorldGone,
             },
-            _ = sleep_until(deadline) => agent.on_deadline(Instant::now()),
+            _ = sleep_until(deadline) => core.act(|agent| agent.on_deadline(Instant::now())),
+            // A message moved the deadline: look again.
+            _ = core.deadline_moved.notified() => {}
             _ = sigterm.recv() => break Exit::Signal,
             _ = sigint.recv() => break Exit::Signal,
             _ = sleep_until(world_wait) => {
@@ -440,72 +596,16 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                 }
                 break Exit::WorldGone;
             }
-        };
-        logged.check(&agent.counters, |why| {
-            let msg = format!(
-                "{name}: dropped a {} message on {:?} (tick {:?}); further ones are only counted",
-                why.name(),
-                channel.unwrap_or(Channel::Tick),
-                agent.current_tick()
-            );
-            if why == Reject::Stale {
-                info!("{msg}")
-            } else {
-                warn!("{msg}")
-            }
-        });
-        let mut stop = false;
-        for out in outs {
-            let (key, to, tick, body) = match out {
-                Out::Exit => {
-                    stop = true;
-                    continue;
-                }
-                Out::Table { to, tick, costs } => {
-                    (keys::table(&run, to), Some(to), tick, Body::Table { costs })
-                }
-                Out::Choice { to, tick, entry } => (
-                    keys::choice(&run, to),
-                    Some(to),
-                    tick,
-                    Body::Choice { entry },
-                ),
-                Out::Decision { tick, mut decision } => {
-                    info!(
-                        "{name}: tick {tick} {} ops {:?} entry {:?} cost {:?} in {} µs",
-                        decision.mode.name(),
-                        decision
-                            .ops
-                            .iter()
-                            .map(|&o| &part.domain.operators[o as usize].name)
-                            .collect::<Vec<_>>(),
-                        decision.entry,
-                        decision.cost,
-                        decision.latency_us
-                    );
-                    decision.counters = agent.counters;
-                    (keys::decision(&run), None, tick, Body::Decision(decision))
-                }
-            };
-            let e = Envelope {
-                protocol: PROTOCOL,
-                tag,
-                tick,
-                sender: Peer::Agent(me as u32),
-                body,
-            };
-            let (what, bytes) = (Sent::of(&e), wire::encode(&e));
-            outbox
-                .send(&key, to, tick, bytes, what, &mut agent.counters)
-                .await;
-        }
-        if stop {
-            break Exit::Stopped;
         }
     };
-    info!("{name}: leaving ({exit:?}); counters {:?}", agent.counters);
+    // No callback may act after this: the subscriptions go first.
+    drop(subs);
+    info!(
+        "{name}: leaving ({exit:?}); counters {:?}",
+        core.lock().agent.counters
+    );
     drop(token);
-    drop((subs, alive_sub, world_sub, outbox));
+    drop((alive_sub, world_sub, core));
     // A graceful close tells the router at once. The wait is bounded, and short when the
     // coordinator is gone, since then the router is most likely gone with it.
     let grace = if exit == Exit::Stopped { 1000 } else { 200 };

@@ -4,8 +4,10 @@
 //! The benchmark opens a Zenoh router in-process on 127.0.0.1 (configured as `uplan
 //! launch`'s embedded router: multicast scouting off, no scouting delay) and starts
 //! `uplan bench rtt-echo --connect ENDPOINT`, a client that republishes every ping as a
-//! pong. Pings go one at a time with the agents' QoS (express, blocking congestion
-//! control, interactive-high priority); each round trip is timed.
+//! pong. Pings go one at a time, with the QoS of the world's ticks (express, blocking
+//! congestion control, interactive-high priority), and the echo answers as an agent
+//! does: from the callback that received the ping, with the agents' QoS (the same but not
+//! express: see `uplan_agent::outbox`); each round trip is timed.
 //!
 //! Pings go back to back (the hot path) and paced [`GAP`] apart, as ticks meet the
 //! processes: idle. The paced direct p50 is the yardstick of the latency bound.
@@ -23,6 +25,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use uplan_compiler::{Error, Result};
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
 
 const PING: &str = "uplan-rtt/ping";
 const PONG: &str = "uplan-rtt/pong";
@@ -120,26 +123,24 @@ pub fn rtt_echo(a: &RttEchoArgs) -> Result<ExitCode> {
             .declare_publisher(PONG)
             .congestion_control(CongestionControl::Block)
             .priority(Priority::InteractiveHigh)
-            .express(true)
+            .express(false)
             .await
             .map_err(zerr("publisher"))?;
-        let (tx, mut rx) = mpsc::unbounded_channel::<Option<Vec<u8>>>();
-        let stdin_tx = tx.clone();
-        let _sub = session
+        let sub = session
             .declare_subscriber(PING)
             .callback(move |s| {
-                let _ = tx.send(Some(s.payload().to_bytes().into_owned()));
+                let _ = pong.put(s.payload().clone()).wait();
             })
             .await
             .map_err(zerr("subscriber"))?;
-        std::thread::spawn(move || {
+        // Until standard input closes.
+        tokio::task::spawn_blocking(|| {
             let mut sink = Vec::new();
             let _ = std::io::Read::read_to_end(&mut std::io::stdin(), &mut sink);
-            let _ = stdin_tx.send(None);
-        });
-        while let Some(Some(p)) = rx.recv().await {
-            let _ = pong.put(p).await;
-        }
+        })
+        .await
+        .map_err(|e| Error::io("stdin", std::io::Error::other(e.to_string())))?;
+        drop(sub);
         let _ = tokio::time::timeout(Duration::from_millis(500), session.close()).await;
         Ok(ExitCode::SUCCESS)
     })
