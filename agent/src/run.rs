@@ -3,8 +3,9 @@
 //!
 //! **Where messages are handled.** A protocol message (tick, table, choice) is decoded and
 //! handled in its subscription's callback, on the Zenoh thread that received it, and the
-//! machine's answers are sent from there (a Zenoh `put` only queues the message; Zenoh's
-//! own ping-pong example answers from its callback too). Handing each message to a task
+//! machine's answers are sent from there: a Zenoh `put` only queues the message, and the
+//! [`Outbox`] sees to it that no put waits for the thread it is made on (Zenoh's own
+//! ping-pong example answers from its callback too). Handing each message to a task
 //! of our own instead woke a second thread per message, and on a host where K agents
 //! share two cores that wake-up waited for a core: in a trace of rovers star K = 16,
 //! n = 2 it was 352 µs at the median between the callback and the task, on every hop of
