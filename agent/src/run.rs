@@ -344,19 +344,6 @@ impl Core {
                     Body::Choice { entry },
                 ),
                 Out::Decision { tick, mut decision } => {
-                    info!(
-                        "{}: tick {tick} {} ops {:?} entry {:?} cost {:?} in {} µs",
-                        part.name,
-                        decision.mode.name(),
-                        decision
-                            .ops
-                            .iter()
-                            .map(|&o| &part.domain.operators[o as usize].name)
-                            .collect::<Vec<_>>(),
-                        decision.entry,
-                        decision.cost,
-                        decision.latency_us
-                    );
                     decision.counters = agent.counters;
                     (
                         keys::decision(&self.run),
@@ -375,6 +362,22 @@ impl Core {
             };
             let (what, bytes) = (Sent::of(&e), wire::encode(&e));
             outbox.send(&key, to, tick, bytes, what, &mut agent.counters);
+            // Logged once it is on its way: the log line is a write to a file, and the
+            // world's tick waits for the last decision.
+            if let Body::Decision(d) = &e.body {
+                info!(
+                    "{}: tick {tick} {} ops {:?} entry {:?} cost {:?} in {} µs",
+                    part.name,
+                    d.mode.name(),
+                    d.ops
+                        .iter()
+                        .map(|&o| &part.domain.operators[o as usize].name)
+                        .collect::<Vec<_>>(),
+                    d.entry,
+                    d.cost,
+                    d.latency_us
+                );
+            }
         }
     }
 }
