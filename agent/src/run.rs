@@ -52,10 +52,17 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, Notify};
-use tracing::{debug, info, warn};
+use tracing::{debug, info, trace, warn};
 use uplan_compiler::distribute::Part;
 use zenoh::pubsub::Publisher;
 use zenoh::sample::SampleKind;
+
+/// The tracing target of one event per message received and sent, with its tick, at
+/// `trace` level: `RUST_LOG=info,zenoh=warn,uplan_timeline=trace uplan launch ...` writes
+/// them into every agent's log, and the world's into the launch's standard error, each
+/// timestamped by the one clock of the host, so that a tick's way through the processes
+/// can be followed hop by hop (docs/design.md, *Handled where it arrives*).
+pub const TIMELINE: &str = "uplan_timeline";
 
 /// Test hook: an agent of this name exits with status 1 right after loading its part.
 pub const ENV_FAIL_AT_START: &str = "UPLAN_AGENT_FAIL_AT_START";
@@ -362,6 +369,7 @@ impl Core {
             };
             let (what, bytes) = (Sent::of(&e), wire::encode(&e));
             outbox.send(&key, to, tick, bytes, what, &mut agent.counters);
+            trace!(target: TIMELINE, tick, to, "sent a {}", what.name());
             // Logged once it is on its way: the log line is a write to a file, and the
             // world's tick waits for the last decision.
             if let Body::Decision(d) = &e.body {
@@ -493,7 +501,11 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             .callback(move |s| {
                 // Contiguous payloads (all small ones) decode without a copy.
                 let bytes = s.payload().to_bytes();
-                core.on_message(ch, wire::decode(&bytes, tag));
+                let e = wire::decode(&bytes, tag);
+                if let Ok(e) = &e {
+                    trace!(target: TIMELINE, tick = e.tick, from = ?e.sender, "received {ch:?}");
+                }
+                core.on_message(ch, e);
             })
             .await
             .map_err(|e| zerr("subscribe", e))?;

@@ -263,6 +263,16 @@ impl Sent {
             (Body::Tick { .. } | Body::Stop, _) => Sent::Other,
         }
     }
+
+    /// A word for logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sent::Table { .. } => "table",
+            Sent::Choice => "choice",
+            Sent::Decision => "decision",
+            Sent::Other => "other",
+        }
+    }
 }
 
 /// Bytes of a table's costs on the wire: the byte string's header and each cost.

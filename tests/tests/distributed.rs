@@ -78,22 +78,20 @@ fn reaches_goal(l: &Launch, by_tick: u64) {
     assert!(s["goal_reached_at"].as_u64().unwrap() <= by_tick, "{s}");
 }
 
+/// Levels, state and goal of the two rovers' runs: r1 sends its sample over the shared
+/// channel while r2 takes one.
+const ROVERS: &[&str] = &[
+    "-n",
+    "3",
+    "--state",
+    "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=ridge,sample-r2=f,sent-r2=f,channel=free",
+    "--goal",
+    "sent-r1=t,sample-r2=t",
+];
+
 #[test]
 fn rovers_without_faults() {
-    let l = fault_free(
-        "rovers",
-        "rovers.dom",
-        &[
-            "-n",
-            "3",
-            "--state",
-            "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=ridge,sample-r2=f,sent-r2=f,channel=free",
-            "--goal",
-            "sent-r1=t,sample-r2=t",
-        ],
-        4,
-        2,
-    );
+    let l = fault_free("rovers", "rovers.dom", ROVERS, 4, 2);
     reaches_goal(&l, 3);
     // The shared channel was used in a coordinated tick.
     let world = l.jsonl("world.jsonl");
@@ -155,6 +153,61 @@ fn satellites_through_the_router_without_faults() {
         3,
     );
     reaches_goal(&l, 3);
+}
+
+/// `RUST_LOG=...,uplan_timeline=trace` writes one event per message into the logs: the
+/// world's published ticks to the launch's standard error, each agent's received and sent
+/// messages to its log, so that a tick can be followed hop by hop on the host's one clock.
+/// Every tick is there for every agent, and no agent receives a tick before the world
+/// published it.
+#[test]
+fn the_timeline_follows_every_tick_through_every_agent() {
+    let d = domain("rovers.dom");
+    let mut args = vec![d.to_str().unwrap()];
+    args.extend_from_slice(ROVERS);
+    args.extend_from_slice(&["--ticks", "3", "--tick-ms", "250"]);
+    let env = [("RUST_LOG", "info,zenoh=warn,uplan_timeline=trace")];
+    let mut l = Launch::start("timeline", &args, &env);
+    let st = l.wait(Duration::from_secs(60));
+    assert!(st.success(), "{st}\n{}", l.stderr());
+    // The time stamp of the first line holding `what` (RFC 3339, UTC, fixed width: they
+    // compare as strings).
+    let stamp = |log: &str, what: &str| -> Option<String> {
+        let line = log
+            .lines()
+            .find(|l| l.contains("uplan_timeline") && l.ends_with(what))?;
+        Some(line.split_whitespace().next()?.to_string())
+    };
+    let world = l.stderr();
+    for tick in 0..3 {
+        let published = stamp(&world, &format!("publishing tick tick={tick}"))
+            .unwrap_or_else(|| panic!("tick {tick} not published in:\n{world}"));
+        for agent in 0..2 {
+            let log = std::fs::read_to_string(l.out.join(format!("logs/{agent}.log"))).unwrap();
+            let got = stamp(&log, &format!("received Tick tick={tick} from=World"))
+                .unwrap_or_else(|| panic!("agent {agent}, tick {tick}:\n{log}"));
+            assert!(
+                published <= got,
+                "agent {agent} got tick {tick} at {got}, sent {published}"
+            );
+            assert!(
+                stamp(&log, &format!("sent a decision tick={tick}")).is_some(),
+                "agent {agent}, tick {tick}:\n{log}"
+            );
+        }
+    }
+    // Agent 1 is agent 0's child: a table up and a choice down, every tick.
+    let log = std::fs::read_to_string(l.out.join("logs/1.log")).unwrap();
+    for tick in 0..3 {
+        assert!(
+            stamp(&log, &format!("sent a table tick={tick} to=0")).is_some(),
+            "{log}"
+        );
+        assert!(
+            stamp(&log, &format!("received Choice tick={tick} from=Agent(0)")).is_some(),
+            "{log}"
+        );
+    }
 }
 
 /// The value after `flag` in a process's command line.

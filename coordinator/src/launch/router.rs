@@ -122,6 +122,7 @@ impl Net {
             session
                 .declare_subscriber(keys::decision(run))
                 .callback(move |s| {
+                    tracing::trace!(target: uplan_agent::run::TIMELINE, "received a decision");
                     let _ = tx.send(Event::Decision(s.payload().to_bytes().into_owned()));
                 })
                 .await

@@ -199,6 +199,11 @@ impl<'a> World<'a> {
     }
 
     pub async fn publish(&mut self, tick: u64, body: Body) {
+        let what = if matches!(body, Body::Stop) {
+            "stop"
+        } else {
+            "tick"
+        };
         let bytes = wire::encode(&Envelope {
             protocol: PROTOCOL,
             tag: self.tag,
@@ -207,6 +212,7 @@ impl<'a> World<'a> {
             body,
         });
         let len = bytes.len() as u64;
+        tracing::trace!(target: uplan_agent::run::TIMELINE, tick, "publishing {what}");
         match self.tick_pub.put(bytes).await {
             Ok(()) => self.counters.sent(Sent::Other, len),
             Err(e) => tracing::warn!("publishing tick {tick}: {e}"),
