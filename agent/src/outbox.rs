@@ -71,11 +71,7 @@ impl Outbox {
     ) -> Result<Outbox, String> {
         let mut pubs = HashMap::new();
         for key in keys {
-            let p = session
-                .declare_publisher(key.clone())
-                .congestion_control(CongestionControl::Block)
-                .priority(Priority::InteractiveHigh)
-                .express(false)
+            let p = declare_publisher(session, key.clone())
                 .await
                 .map_err(|e| format!("{name}: publisher {key}: {e}"))?;
             pubs.insert(key, Arc::new(p));
@@ -148,15 +144,17 @@ impl Outbox {
         // In flight from now: until they are put, every other message queues behind
         // them (module doc), which also keeps them in order.
         self.in_flight.fetch_add(sends.len(), Ordering::SeqCst);
-        let queue = self.queue.clone();
+        let (queue, in_flight) = (self.queue.clone(), self.in_flight.clone());
         let start = tokio::time::Instant::now();
         self.runtime.spawn(async move {
             // In order: a reordered message released by this one must still come after it.
             for Send { after, bytes } in sends {
                 tokio::time::sleep_until(start + after).await;
                 let publisher = p.clone();
-                // (The queue outlives the agent's sends; if not, nothing is left to do.)
-                let _ = queue.send(Queued { publisher, bytes });
+                if queue.send(Queued { publisher, bytes }).is_err() {
+                    // The sender thread is gone, and with it the agent's sends.
+                    in_flight.fetch_sub(1, Ordering::SeqCst);
+                }
             }
         });
     }
@@ -165,13 +163,22 @@ impl Outbox {
     fn put(&mut self, p: Arc<Publisher<'static>>, bytes: Vec<u8>, what: Sent, c: &mut Counters) {
         let len = bytes.len() as u64;
         if bytes.len() > INLINE_MAX || self.in_flight.load(Ordering::SeqCst) > 0 {
+            // Counted before it is queued: the sender thread may put it and count it off
+            // at once.
             self.in_flight.fetch_add(1, Ordering::SeqCst);
             let queued = Queued {
                 publisher: p,
                 bytes,
             };
-            if self.queue.send(queued).is_ok() {
-                c.sent(what, len);
+            match self.queue.send(queued) {
+                Ok(()) => c.sent(what, len),
+                Err(_) => {
+                    self.in_flight.fetch_sub(1, Ordering::SeqCst);
+                    warn!(
+                        "{}: the sender thread is gone; a message is lost",
+                        self.name
+                    );
+                }
             }
             return;
         }
@@ -180,6 +187,20 @@ impl Outbox {
             Err(e) => warn!("{}: send on {} failed: {e}", self.name, p.key_expr()),
         }
     }
+}
+
+/// A publisher with the agents' QoS (module doc): blocking congestion control, the
+/// highest interactive priority, not express.
+pub async fn declare_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> zenoh::Result<Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::InteractiveHigh)
+        .express(false)
+        .await
 }
 
 /// Whether every one of `pubs` has a subscriber to reach.

@@ -461,6 +461,8 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
 
     // The state machine and its publishers first: a message may arrive as soon as its
     // subscription is declared, and is handled in the subscription's callback.
+    // The callbacks hold the machine for as long as Zenoh holds them, so it borrows a
+    // part that lives as long as the process.
     let part: &'static Part = Box::leak(Box::new(part));
     let mut agent = Agent::new(part);
     if let Some(ms) = opts.tick_ms {

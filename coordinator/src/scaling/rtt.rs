@@ -6,8 +6,9 @@
 //! `uplan bench rtt-echo --connect ENDPOINT`, a client that republishes every ping as a
 //! pong. Pings go one at a time, with the QoS of the world's ticks (express, blocking
 //! congestion control, interactive-high priority), and the echo answers as an agent
-//! does: from the callback that received the ping, with the agents' QoS (the same but not
-//! express: see `uplan_agent::outbox`); each round trip is timed.
+//! does: from the callback that received the ping, on a publisher of the agents' QoS
+//! (`uplan_agent::outbox::declare_publisher`: the same but not express); each round trip
+//! is timed.
 //!
 //! Pings go back to back (the hot path) and paced [`GAP`] apart, as ticks meet the
 //! processes: idle. The paced direct p50 is the yardstick of the latency bound.
@@ -119,11 +120,7 @@ pub fn rtt_echo(a: &RttEchoArgs) -> Result<ExitCode> {
     rt.block_on(async {
         let config = client_config(&a.connect)?;
         let session = zenoh::open(config).await.map_err(zerr("open"))?;
-        let pong = session
-            .declare_publisher(PONG)
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::InteractiveHigh)
-            .express(false)
+        let pong = uplan_agent::outbox::declare_publisher(&session, PONG.to_string())
             .await
             .map_err(zerr("publisher"))?;
         let sub = session
