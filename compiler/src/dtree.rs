@@ -67,6 +67,49 @@ pub struct DtreeOptions {
     /// than one group, its split keeps every group whole, on the side chosen for it by a
     /// bisection of the groups themselves; below that the clauses split freely.
     pub groups: Option<Vec<u32>>,
+    /// How the groups are split while a node holds several: the shape of the agent tree.
+    pub group_split: GroupSplit,
+}
+
+/// How a node that holds clauses of several groups splits them. With agents as groups,
+/// this is the shape of the agent tree ([`crate::distribute`]): a node above the agents
+/// is held by the head of its larger child, so the top of the dtree decides who is whose
+/// parent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GroupSplit {
+    /// A min-cut bisection of the groups' hypergraph with balanced sides, as everywhere
+    /// else in the dtree: the agent tree is balanced, about log₂ K + 1 deep, and its
+    /// edges carry the smallest separators the bisection finds.
+    #[default]
+    Balanced,
+    /// Peel one group off at a time, the one with the lightest nets to the rest: every
+    /// peeled agent becomes a child of the last one, and the agent tree is two levels deep
+    /// whatever K. Each tree edge carries what its child shares with all the others.
+    Flat,
+}
+
+impl GroupSplit {
+    pub fn name(self) -> &'static str {
+        match self {
+            GroupSplit::Balanced => "balanced",
+            GroupSplit::Flat => "flat",
+        }
+    }
+}
+
+impl std::str::FromStr for GroupSplit {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "balanced" => Ok(GroupSplit::Balanced),
+            "flat" => Ok(GroupSplit::Flat),
+            _ => Err(format!(
+                "unknown agent tree '{s}' (expected balanced or flat)"
+            )),
+        }
+    }
 }
 
 impl Default for DtreeOptions {
@@ -75,6 +118,7 @@ impl Default for DtreeOptions {
             bisect: BisectOptions::default(),
             context_weight_percent: 25,
             groups: None,
+            group_split: GroupSplit::Balanced,
         }
     }
 }
@@ -286,6 +330,8 @@ impl Builder<'_> {
         h.num_vertices = present.len();
         let group_side = if present.len() == 2 {
             vec![false, true]
+        } else if self.opts.group_split == GroupSplit::Flat {
+            peel_lightest(&h)
         } else {
             bisect(&h, &vec![None; present.len()], &[], self.opts.bisect, rng)
         };
@@ -360,6 +406,22 @@ impl Builder<'_> {
         }
         h
     }
+}
+
+/// [`GroupSplit::Flat`]'s side of each vertex: the vertex whose nets weigh least goes left
+/// alone (every net of it is cut, since a net reaches two vertices at least), the lowest
+/// such vertex on a tie; the rest go right.
+fn peel_lightest(h: &Hypergraph) -> Vec<bool> {
+    let mut weight = vec![0u64; h.num_vertices];
+    for (net, &w) in h.nets.iter().zip(&h.weights) {
+        for &v in net {
+            weight[v as usize] += w as u64;
+        }
+    }
+    let peeled = (0..h.num_vertices)
+        .min_by_key(|&v| (weight[v], v))
+        .expect("two vertices at least");
+    (0..h.num_vertices).map(|v| v != peeled).collect()
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ use std::path::Path;
 use uplan_compiler::compile::{compile, CompileOptions};
 use uplan_compiler::distribute::{aligned_volume, unaligned_volume, Distribution};
 use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::encode::encode;
 use uplan_compiler::{Error, Result};
 
@@ -120,16 +121,23 @@ pub fn agent_stats_text(v: &Value) -> String {
 }
 
 /// `uplan stats --agents [--compare-unaligned]`.
-pub fn stats(a: &SourceArgs, json_out: bool, compare_unaligned: bool) -> Result<()> {
+pub fn stats(
+    a: &SourceArgs,
+    json_out: bool,
+    compare_unaligned: bool,
+    agent_tree: GroupSplit,
+) -> Result<()> {
     let Some(n) = a.levels else {
         return Err(Error::Invalid("--agents needs a domain and -n".into()));
     };
     let domain = read_domain(&a.input)?;
+    let mut opts = compile_options(a);
+    opts.dtree.group_split = agent_tree;
     let v = agent_stats(
         domain,
         n,
         semantics(&a.semantics)?.unwrap_or_default(),
-        &compile_options(a),
+        &opts,
         compare_unaligned,
     )?;
     if json_out {

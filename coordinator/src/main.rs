@@ -19,6 +19,7 @@ use input::{load, Source};
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::{planfile, Error};
 
@@ -93,6 +94,14 @@ enum Command {
         /// report what its dtree would send between agents (slow on large domains).
         #[arg(long, requires = "agents")]
         compare_unaligned: bool,
+        /// With --agents: the agent tree's shape, as `uplan launch --agent-tree`.
+        #[arg(
+            long,
+            requires = "agents",
+            value_name = "balanced|flat",
+            default_value = "balanced"
+        )]
+        agent_tree: GroupSplit,
     },
     /// Run the executive loop (paper, Figure 3): follow a cycle of subgoals under random
     /// disturbances and count failure signals (ticks with no n-level plan).
@@ -212,8 +221,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             json,
             agents: true,
             compare_unaligned,
+            agent_tree,
         } => {
-            alignment::stats(&source, json, compare_unaligned)?;
+            alignment::stats(&source, json, compare_unaligned, agent_tree)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Run(args) => executive::run(&args),

@@ -39,6 +39,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
+use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::{Error, Result};
 
 pub use probe::{compile_probe, CompileArgs};
@@ -63,6 +64,10 @@ pub struct ScalingArgs {
     /// Couplings, comma-separated: none, chain, star (see `uplan gen`).
     #[arg(long, value_delimiter = ',', default_value = "none,chain,star")]
     pub coupling: Vec<String>,
+    /// Agent-tree shapes, comma-separated: balanced, flat (as `uplan launch --agent-tree`).
+    /// With both, the page compares them at equal K; its other sections use balanced.
+    #[arg(long, value_delimiter = ',', default_value = "balanced")]
+    pub agent_tree: Vec<GroupSplit>,
     /// Levels: a list (1,2) or a range (1..3).
     #[arg(short = 'n', long = "levels", default_value = "1..4")]
     pub levels: String,
@@ -117,6 +122,19 @@ pub struct Config {
     pub coupling: String,
     pub agents: usize,
     pub levels: u32,
+    /// The agent tree's shape; results saved before the option existed ran balanced.
+    #[serde(default)]
+    pub agent_tree: GroupSplit,
+}
+
+impl Config {
+    /// The coupling, and the agent tree when it is not the default.
+    pub fn label(&self) -> String {
+        match self.agent_tree {
+            GroupSplit::Balanced => self.coupling.clone(),
+            t => format!("{} ({})", self.coupling, t.name()),
+        }
+    }
 }
 
 /// What happened to one configuration, with everything measured.
@@ -231,6 +249,10 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
         s += &format!(" -n {} --ticks {ticks}", n.join(","));
     }
     s += &format!(" --coupling {}", a.coupling.join(","));
+    if a.agent_tree != [GroupSplit::Balanced] {
+        let t: Vec<&str> = a.agent_tree.iter().map(|t| t.name()).collect();
+        s += &format!(" --agent-tree {}", t.join(","));
+    }
     if a.family != "rovers" {
         s += &format!(" --family {}", a.family);
     }
@@ -374,41 +396,50 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         "measuring the Zenoh round trip ({pings} pings per path)"
     ));
     let rtt_before = rt.block_on(rtt::measure(&exe, pings))?;
+    let mut trees = a.agent_tree.clone();
+    trees.sort_by_key(|t| t.name() != "balanced");
+    trees.dedup();
     let mut runs = Vec::new();
     for coupling in &couplings {
-        for &n in &levels {
-            let mut stop: Option<String> = None;
-            for &k in &agents {
-                let config = Config {
-                    family: a.family.clone(),
-                    coupling: coupling.name().to_string(),
-                    agents: k,
-                    levels: n,
-                };
-                let record = match &stop {
-                    Some(why) => Record {
-                        config,
-                        status: "skipped".into(),
-                        reason: Some(why.clone()),
-                        sizes: None,
-                        run: None,
-                        derived: None,
-                    },
-                    None => {
-                        let dir = scratch
-                            .dir
-                            .join(format!("{}-{}-n{n}-k{k}", a.family, coupling));
-                        let mut r =
-                            rt.block_on(runner::configuration(&env, config, *coupling, &dir));
-                        r.reason = r.reason.as_deref().map(short_reason);
-                        say(&runner::line(&r));
-                        if r.status != "ran" {
-                            stop = Some(format!("K = {k}: {}", r.status));
+        for &tree in &trees {
+            for &n in &levels {
+                let mut stop: Option<String> = None;
+                for &k in &agents {
+                    let config = Config {
+                        family: a.family.clone(),
+                        coupling: coupling.name().to_string(),
+                        agents: k,
+                        levels: n,
+                        agent_tree: tree,
+                    };
+                    let record = match &stop {
+                        Some(why) => Record {
+                            config,
+                            status: "skipped".into(),
+                            reason: Some(why.clone()),
+                            sizes: None,
+                            run: None,
+                            derived: None,
+                        },
+                        None => {
+                            let dir = scratch.dir.join(format!(
+                                "{}-{}-{}-n{n}-k{k}",
+                                a.family,
+                                coupling,
+                                tree.name()
+                            ));
+                            let mut r =
+                                rt.block_on(runner::configuration(&env, config, *coupling, &dir));
+                            r.reason = r.reason.as_deref().map(short_reason);
+                            say(&runner::line(&r));
+                            if r.status != "ran" {
+                                stop = Some(format!("K = {k}: {}", r.status));
+                            }
+                            r
                         }
-                        r
-                    }
-                };
-                runs.push(record);
+                    };
+                    runs.push(record);
+                }
             }
         }
     }
@@ -417,8 +448,14 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     for r in &mut runs {
         r.derived = derive(r, &rtt);
     }
-    let fits = report::fits(&runs);
-    let limits = report::limits(&runs);
+    // Fits and limits describe the default tree; a flat one is compared on its own.
+    let balanced: Vec<Record> = runs
+        .iter()
+        .filter(|r| r.config.agent_tree == GroupSplit::Balanced)
+        .cloned()
+        .collect();
+    let fits = report::fits(&balanced);
+    let limits = report::limits(&balanced);
     let result = Scaling {
         command: command_line(a, &agents, &levels, ticks),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -478,11 +515,22 @@ fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
     })
 }
 
+impl Scaling {
+    /// The result with its balanced-tree runs alone: what every section of the page but
+    /// the comparison of agent trees describes.
+    pub fn balanced(&self) -> Scaling {
+        let mut s = self.clone();
+        s.runs
+            .retain(|r| r.config.agent_tree == GroupSplit::Balanced);
+        s
+    }
+}
+
 /// Write `dir/scaling.md` and the figures into `dir/img/`.
 fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     let img = dir.join("img");
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
-    let figures = figures::draw_all(&img, s)?;
+    let figures = figures::draw_all(&img, &s.balanced())?;
     let text = report::markdown(s, &figures);
     crate::bench::write_atomically(&dir.join("scaling.md"), &text)
 }

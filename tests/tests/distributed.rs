@@ -14,7 +14,11 @@ use uplan_tests::{bin, domain, Scratch};
 /// A fault-free run: every decision coordinated, every tick's joint cost equal to the
 /// centralized evaluation of the same compiled plan, nothing unsafe.
 fn fault_free(tag: &str, dom: &str, args: &[&str], ticks: usize, agents: usize) -> Launch {
-    let d = domain(dom);
+    fault_free_at(tag, &domain(dom), args, ticks, agents)
+}
+
+/// [`fault_free`] of a domain file anywhere.
+fn fault_free_at(tag: &str, d: &Path, args: &[&str], ticks: usize, agents: usize) -> Launch {
     let ticks_s = ticks.to_string();
     let mut all = vec![d.to_str().unwrap()];
     all.extend_from_slice(args);
@@ -283,6 +287,23 @@ fn long_run(
     let mut l = Launch::start(tag, &args, env);
     l.wait_ticks(2, Duration::from_secs(30));
     l
+}
+
+/// `--agent-tree flat`: the chain of four agents, whose balanced tree is 3 deep, runs as a
+/// root and three children, with the same fault-free guarantees.
+#[test]
+fn a_flat_agent_tree_runs_without_faults() {
+    let (_s, dom) = chain4("flat-dom");
+    let args = ["-n", "2", "--goal", "pos-a0=crater", "--agent-tree", "flat"];
+    let l = fault_free_at("flat", &dom, &args, 4, 4);
+    let s = l.summary();
+    assert_eq!(
+        (&s["agent_tree"], &s["depth"]),
+        (&"flat".into(), &2.into()),
+        "{s}"
+    );
+    let world = l.jsonl("world.jsonl");
+    assert_eq!(world[0]["centralized_status"], "plan", "{}", world[0]);
 }
 
 /// With `--links direct` every child holds a TCP link to its parent's listening port and

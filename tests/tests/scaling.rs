@@ -173,6 +173,44 @@ fn quick_scaling_holds_its_structural_claims() {
         "{md3}"
     );
     assert!(md2.contains("Each run's bound uses the RTT measured right after that run"));
+    // Flat-tree runs beside the balanced ones: the page compares each with the balanced
+    // run of the same configuration, and every other section reads the balanced runs
+    // alone. (Made from the measured runs, halving their latency: what the comparison
+    // says is worked out from the numbers, so made-up ones check it.)
+    let mut both = v.clone();
+    let flat: Vec<Value> = runs
+        .iter()
+        .filter(|r| r["agents"] == 4)
+        .map(|r| {
+            let mut r = r.clone();
+            r["agent_tree"] = "flat".into();
+            r["sizes"]["depth"] = 2.into();
+            let p50 = f(&r["run"]["tick_latency_us_p50"]);
+            r["run"]["tick_latency_us_p50"] = (p50 / 2.0).into();
+            r
+        })
+        .collect();
+    both["runs"].as_array_mut().unwrap().extend(flat);
+    let both = scratch.file("both.json", both.to_string().as_bytes());
+    let md4 = page_from_json(&both, &scratch.path("both"));
+    let deeper = runs
+        .iter()
+        .filter(|r| r["agents"] == 4 && r["sizes"]["depth"].as_u64().unwrap() > 2)
+        .count();
+    assert!(
+        md4.contains(&format!(
+            "Of {deeper} configurations where the flat tree is shallower, its tick latency p50 \
+             is lower in **{deeper}**; flat ÷ balanced has a median of **0.50**"
+        )),
+        "{md4}"
+    );
+    assert_eq!(md4.matches("| 4 | 2, 2 |").count() + deeper, 3, "{md4}");
+    assert_eq!(
+        md4.split("## Every configuration").nth(1),
+        md2.split("## Every configuration").nth(1),
+        "flat runs stay out of every section but the comparison"
+    );
+    assert!(!md2.contains("Depth at equal K"));
     let junk = scratch.file("junk.json", "{\"runs\": 3}");
     let out = Command::new(bin("uplan"))
         .args(["bench", "scaling", "--from-json", &junk, "--out"])

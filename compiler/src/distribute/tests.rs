@@ -13,8 +13,11 @@ fn bundled(name: &str) -> Domain {
 /// The whole DNNF of the agent-aligned dtree and the parts evaluated together answer
 /// like the monolithic plan. (The full check, joint plans replayed, is in the tests crate.)
 fn check_costs(d: Domain, levels: u32) {
-    let dist =
-        Distribution::compile(d.clone(), levels, Semantics::Forall, &Default::default()).unwrap();
+    check_costs_of(&d, levels, &Default::default());
+}
+
+fn check_costs_of(d: &Domain, levels: u32, opts: &CompileOptions) -> Distribution {
+    let dist = Distribution::compile(d.clone(), levels, Semantics::Forall, opts).unwrap();
     let mono =
         UniversalPlan::compile(d.clone(), levels, Semantics::Forall, &Default::default()).unwrap();
     let mut rng = StdRng::seed_from_u64(9);
@@ -40,6 +43,40 @@ fn check_costs(d: Domain, levels: u32) {
             Answer::Unreachable => INFINITE,
         };
         assert_eq!(dist.evaluate(&q)[dist.root].cost, want, "{q:?}");
+    }
+    dist
+}
+
+/// `GroupSplit::Flat` peels one agent at a time off the top of the dtree: every other
+/// agent is a child of the root, and the split is as exact as the balanced one.
+#[test]
+fn a_flat_agent_tree_has_one_root_and_its_children() {
+    // Five agents in a ring: each writes its own bit and reads its neighbour's.
+    let ring: String = (0..5)
+        .map(|i| {
+            format!(
+                "(make-var :name x{i} :values (0 1) :agent a{i})\n\
+                 (make-op :name set{i} :prec (x{i}=0 x{j}=1) :post (x{i}=1) :agent a{i})\n\
+                 (make-op :name clear{i} :prec (x{i}=1) :post (x{i}=0) :agent a{i} :cost 2)\n",
+                j = (i + 1) % 5
+            )
+        })
+        .collect();
+    let ring = parse_domain("ring.dom", &ring).unwrap();
+    for (name, d, levels) in [
+        ("satellites.dom", bundled("satellites.dom"), 2),
+        ("ring", ring, 3),
+    ] {
+        let mut opts = CompileOptions::default();
+        opts.dtree.group_split = crate::dtree::GroupSplit::Flat;
+        let dist = check_costs_of(&d, levels, &opts);
+        assert_eq!(dist.depth(), 2, "{name}");
+        for p in &dist.parts {
+            if p.agent != dist.root {
+                assert_eq!(p.parent, Some(dist.root), "{name}: {}", p.name);
+            }
+        }
+        assert_eq!(dist.parts[dist.root].children.len(), d.agents.len() - 1);
     }
 }
 

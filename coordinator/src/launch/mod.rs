@@ -47,6 +47,7 @@ use uplan_agent::wire::Body;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::Domain;
+use uplan_compiler::dtree::{DtreeOptions, GroupSplit};
 use uplan_compiler::planfile;
 use uplan_compiler::query::Query;
 use uplan_compiler::{Error, Result};
@@ -103,6 +104,11 @@ pub struct LaunchArgs {
     /// Dtrees to try when compiling; the smallest distribution is kept.
     #[arg(long, default_value_t = 4)]
     pub tries: usize,
+    /// The agent tree's shape: balanced, from a min-cut bisection of the agents (about
+    /// log2 K + 1 deep), or flat, one root with every other agent its child (2 deep; each
+    /// edge carries all its child shares with the rest). docs/design.md, *Agent tree shape*
+    #[arg(long, value_name = "balanced|flat", default_value = "balanced")]
+    pub agent_tree: GroupSplit,
     /// Inject faults, e.g. 'drop=0.3', 'delay=20ms:r1>r2@5..9', 'dup=0.1', 'reorder=0.1',
     /// 'kill=r1@3', 'restart=r1@6', 'stop=r2@4..6', 'router-restart@8', several joined
     /// by commas. Random ones are seeded by --seed. See docs/faults.md.
@@ -208,6 +214,10 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
                 keep_zero_leaves: plan.keep_zero_leaves,
                 seed: plan.seed,
                 tries: a.tries.max(1),
+                dtree: DtreeOptions {
+                    group_split: a.agent_tree,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
             let sem = sem.unwrap_or(plan.semantics());
@@ -223,6 +233,10 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             let opts = CompileOptions {
                 seed: a.seed,
                 tries: a.tries.max(1),
+                dtree: DtreeOptions {
+                    group_split: a.agent_tree,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
             (
@@ -489,6 +503,8 @@ impl Ctx<'_> {
         extra.insert("fingerprint".into(), json!(dist.fingerprint()));
         extra.insert("agents".into(), json!(dist.plan.domain.agents));
         extra.insert("root".into(), json!(dist.parts[dist.root].name));
+        extra.insert("agent_tree".into(), json!(a.agent_tree.name()));
+        extra.insert("depth".into(), json!(dist.depth()));
         extra.insert("levels".into(), json!(dist.plan.levels()));
         extra.insert("tick_ms".into(), json!(a.tick_ms));
         extra.insert("deadline_ms".into(), json!(self.deadline_ms));

@@ -1,12 +1,13 @@
 //! Compiling one configuration in a child process (`uplan bench scaling-compile`), under a
 //! time budget and a memory cap.
 //!
-//! The child compiles the domain exactly as `uplan launch` does (same seed, tries and
+//! The child compiles the domain exactly as `uplan launch` does (same seed, tries, agent tree and
 //! semantics, so the same distribution: the fingerprints are compared afterwards), prints
 //! the sizes of every part, times the centralized evaluation of the whole plan, and picks
 //! the run's initial state and goal ([`walk`]). The parent ([`probe`]) kills it by its pid
 //! when it overruns the budget or the cap; that outcome is a measured limit.
 
+use super::runner::Env;
 use serde::{Deserialize, Serialize};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -15,6 +16,7 @@ use std::time::{Duration, Instant};
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::dtree::{DtreeOptions, GroupSplit};
 use uplan_compiler::query::{apply, Query};
 use uplan_compiler::{Error, Result};
 
@@ -29,6 +31,8 @@ pub struct CompileArgs {
     pub seed: u64,
     #[arg(long, default_value_t = 4)]
     pub tries: usize,
+    #[arg(long, default_value = "balanced")]
+    pub agent_tree: GroupSplit,
 }
 
 /// Sizes of one compiled distribution, and the query its run starts from.
@@ -75,6 +79,10 @@ pub fn compile_probe(a: &CompileArgs) -> Result<ExitCode> {
     let opts = CompileOptions {
         seed: a.seed,
         tries: a.tries.max(1),
+        dtree: DtreeOptions {
+            group_split: a.agent_tree,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let start = Instant::now();
@@ -190,22 +198,21 @@ pub fn proc_kib(pid: u32, field: &str) -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// The parent: run the child for `domain` under `budget` and `memory_kib`.
+/// The parent: run the child for `domain` under the budget and memory cap of `env`.
 pub async fn probe(
-    exe: &Path,
+    env: &Env,
     domain: &Path,
     levels: u32,
-    seed: u64,
-    tries: usize,
-    budget: Duration,
-    memory_kib: u64,
+    agent_tree: GroupSplit,
 ) -> std::result::Result<Sizes, Failure> {
+    let (exe, budget, memory_kib) = (&env.exe, env.budget, env.memory_kib);
     let mut child = Command::new(exe)
         .args(["bench", "scaling-compile"])
         .arg(domain)
         .args(["-n", &levels.to_string()])
-        .args(["--seed", &seed.to_string()])
-        .args(["--tries", &tries.to_string()])
+        .args(["--seed", &env.seed.to_string()])
+        .args(["--tries", &env.tries.to_string()])
+        .args(["--agent-tree", agent_tree.name()])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
 mod claims;
+mod trees;
 use claims::claims;
 
 /// Least-squares fit of total DNNF nodes against K for one coupling and n.
@@ -185,7 +186,9 @@ fn size_rows(s: &Scaling) -> String {
             writeln!(
                 t,
                 "| {} | {} | {} | {status} | | | | | | | | |",
-                c.coupling, c.levels, c.agents
+                c.label(),
+                c.levels,
+                c.agents
             )
             .unwrap();
             continue;
@@ -202,7 +205,7 @@ fn size_rows(s: &Scaling) -> String {
             t,
             "| {} | {} | {} | {status} | {} | {} | {:.1} | {} | {instances} | {entries} | {:.0} | \
              {:.1} |",
-            c.coupling,
+            c.label(),
             c.levels,
             c.agents,
             z.depth,
@@ -251,7 +254,7 @@ fn run_rows(s: &Scaling) -> String {
             t,
             "| {} | {} | {} | {} | {:.0} / {:.0} | {:.0} ({:.0}) | {:.2} | {}, {} | {:.0} | {:.0} | {:.0} | \
              {} | {envelope} | {rss} | {}/{} |",
-            c.coupling,
+            c.label(),
             c.levels,
             c.agents,
             z.depth,
@@ -306,8 +309,10 @@ fn direct_links(s: &Scaling) -> bool {
     s.links == Some(Links::Direct)
 }
 
-/// The page, with the figures that were drawn (`Err`: why none were).
-pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) -> String {
+/// The page, with the figures that were drawn (`Err`: why none were). Every section but
+/// the comparison of agent trees reads the balanced runs alone.
+pub fn markdown(all: &Scaling, figures: &Result<Vec<(String, String)>, String>) -> String {
+    let s = &all.balanced();
     let mut t = String::new();
     writeln!(t, "# Scaling across agent counts, measured\n").unwrap();
     writeln!(
@@ -360,6 +365,7 @@ pub fn markdown(s: &Scaling, figures: &Result<Vec<(String, String)>, String>) ->
     )
     .unwrap();
     t += &claims(s);
+    t += &trees::comparison(all);
     t += "\n## Every configuration\n\n";
     t += COLUMNS;
     t += "\n### Sizes\n\n";

@@ -156,17 +156,7 @@ pub async fn configuration(
         return failed(config, "compile-error", e.to_string(), None);
     }
     let budget_s = env.budget.as_secs_f64();
-    let sizes = match probe::probe(
-        &env.exe,
-        &domain,
-        config.levels,
-        env.seed,
-        env.tries,
-        env.budget,
-        env.memory_kib,
-    )
-    .await
-    {
+    let sizes = match probe::probe(env, &domain, config.levels, config.agent_tree).await {
         Ok(s) => s,
         Err(Failure::Timeout) => {
             let why = format!("did not compile within {budget_s:.0} s");
@@ -415,6 +405,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .args(["--port", &port.to_string()])
         .args(["--join-timeout-ms", &join_ms.to_string()])
         .args(["--links", env.links.name()])
+        .args(["--agent-tree", c.agent_tree.name()])
         .arg("--out")
         .arg(&run)
         .stdin(Stdio::null())
@@ -657,7 +648,7 @@ pub fn recompute_tables(parts: &[Part], world: &[Value]) -> Result<Recomputed, S
 /// The progress line of a finished configuration.
 pub fn line(r: &Record) -> String {
     let c = &r.config;
-    let head = format!("{} {} n={} K={}", c.family, c.coupling, c.levels, c.agents);
+    let head = format!("{} {} n={} K={}", c.family, c.label(), c.levels, c.agents);
     match (&r.sizes, &r.run) {
         (Some(s), Some(m)) => format!(
             "{head}: {} nodes, depth {}, compile {:.0} ms; {}/{} ticks coordinated, tick latency \
