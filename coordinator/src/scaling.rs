@@ -530,7 +530,7 @@ impl Scaling {
 fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     let img = dir.join("img");
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
-    let figures = figures::draw_all(&img, &s.balanced())?;
+    let figures = figures::draw_all(&img, s)?;
     let text = report::markdown(s, &figures);
     crate::bench::write_atomically(&dir.join("scaling.md"), &text)
 }

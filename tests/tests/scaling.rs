@@ -205,12 +205,24 @@ fn quick_scaling_holds_its_structural_claims() {
         "{md4}"
     );
     assert_eq!(md4.matches("| 4 | 2, 2 |").count() + deeper, 3, "{md4}");
+    let tables = |md: &str| {
+        let after = md
+            .split("## Every configuration")
+            .nth(1)
+            .unwrap_or("")
+            .to_string();
+        after.split("## Figures").next().unwrap_or("").to_string()
+    };
     assert_eq!(
-        md4.split("## Every configuration").nth(1),
-        md2.split("## Every configuration").nth(1),
+        tables(&md4),
+        tables(&md2),
         "flat runs stay out of every section but the comparison"
     );
-    assert!(!md2.contains("Depth at equal K"));
+    assert!(!md2.contains("Depth at equal K") && !md2.contains("scaling-trees"));
+    assert!(
+        md4.contains("(img/scaling-trees.svg)") || md4.contains("Not drawn:"),
+        "{md4}"
+    );
     let junk = scratch.file("junk.json", "{\"runs\": 3}");
     let out = Command::new(bin("uplan"))
         .args(["bench", "scaling", "--from-json", &junk, "--out"])

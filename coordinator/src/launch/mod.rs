@@ -24,6 +24,7 @@ mod client;
 mod faults;
 mod output;
 mod router;
+pub use router::declare_tick_publisher;
 mod supervise;
 mod world;
 

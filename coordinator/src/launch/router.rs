@@ -32,6 +32,22 @@ pub struct Router {
 /// endpoint and scouting are always ours. Multicast scouting is off (one host, nothing to
 /// discover), and so is the scouting delay, which otherwise holds a router's open for
 /// about half a second (ZENOH-NOTES).
+/// The world's tick publisher, and the only statement of its QoS: the RTT probe
+/// (`bench scaling`) pings with it too, so that its yardstick travels as a tick does.
+/// Blocking, so that no tick is dropped to relieve congestion; the highest interactive
+/// priority; express, since a tick is the one message the world sends at a time and
+/// batching could only hold it back.
+pub fn declare_tick_publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> impl zenoh::Resolve<zenoh::Result<Publisher<'static>>> + '_ {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::InteractiveHigh)
+        .express(true)
+}
+
 fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Config, String> {
     let mut c = match base {
         Some(p) => Config::from_file(p)
@@ -142,11 +158,7 @@ impl Net {
                 .await
                 .map_err(|e| zerr("liveliness subscriber", e))?
         };
-        let tick_pub = session
-            .declare_publisher(keys::tick(run))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::InteractiveHigh)
-            .express(true)
+        let tick_pub = declare_tick_publisher(session, keys::tick(run))
             .await
             .map_err(|e| zerr("publisher", e))?;
 

@@ -9,6 +9,8 @@ use plotters::prelude::*;
 use std::path::Path;
 use uplan_compiler::Result;
 
+mod trees;
+
 const SIZE: (u32, u32) = (1280, 560);
 
 fn colour_of(coupling: &str) -> RGBColor {
@@ -20,29 +22,38 @@ fn colour_of(coupling: &str) -> RGBColor {
 }
 
 /// Draw every figure into `img`; returns (file stem, caption) of each, or why none could
-/// be drawn (no font on this machine).
+/// be drawn (no font on this machine). Every figure but the comparison of agent trees
+/// (drawn when a flat tree ran) shows the balanced runs alone.
 pub fn draw_all(
     img: &Path,
-    s: &Scaling,
+    all: &Scaling,
 ) -> Result<std::result::Result<Vec<(String, String)>, String>> {
-    type Draw<'a> = &'a dyn Fn(&Path) -> Result<()>;
-    let figs: [(&str, &str, Draw); 3] = [
+    type Draw<'a> = Box<dyn Fn(&Path) -> Result<()> + 'a>;
+    let s = &all.balanced();
+    let mut figs: Vec<(&str, &str, Draw)> = vec![
         (
             "scaling-nodes",
             "DNNF nodes of independent agents (coupling none) against K, with the least-squares line; nodes per agent",
-            &|p| save_both(&Nodes(s), p, SIZE),
+            Box::new(|p| save_both(&Nodes(s), p, SIZE)),
         ),
         (
             "scaling-latency",
             "Tick latency against K with the 3 × depth × RTT bound, and against the depth of the agent tree",
-            &|p| save_both(&Latency(s), p, SIZE),
+            Box::new(|p| save_both(&Latency(s), p, SIZE)),
         ),
         (
             "scaling-bytes",
             "Bytes per tick against the DPOP lower bound",
-            &|p| save_both(&Bytes(s), p, SIZE),
+            Box::new(|p| save_both(&Bytes(s), p, SIZE)),
         ),
     ];
+    if !super::report::trees::pairs(all).is_empty() {
+        figs.push((
+            "scaling-trees",
+            "A flat agent tree (depth 2) against the balanced one at the same K: tick latency and DNNF nodes",
+            Box::new(|p| save_both(&trees::Trees(all), p, SIZE)),
+        ));
+    }
     if let Err(e) = crate::plot::font() {
         return Ok(Err(e.to_string()));
     }
@@ -90,6 +101,23 @@ fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .draw()
+}
+
+/// One coupling's points as dots of its colour, with a legend entry.
+fn dots<'a, DB: DrawingBackend + 'a, CT: CoordTranslate<From = (f64, f64)>>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    coupling: &str,
+    pts: &[(f64, f64)],
+) -> DrawResult<DB> {
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let colour = colour_of(coupling);
+    chart
+        .draw_series(pts.iter().map(|&p| Circle::new(p, 5, colour.filled())))?
+        .label(coupling)
+        .legend(move |(x, y)| Circle::new((x + 12, y), 5, colour.filled()));
+    Ok(())
 }
 
 struct Nodes<'a>(&'a Scaling);
@@ -373,19 +401,12 @@ impl Figure for Latency<'_> {
                 PathElement::new(vec![(x, y), (x + 24, y)], grey.stroke_width(1))
             });
         for coupling in ["none", "chain", "star"] {
-            let colour = colour_of(coupling);
             let pts: Vec<(f64, f64)> = all
                 .iter()
                 .filter(|r| r.config.coupling == coupling)
                 .filter_map(|r| r.sizes.as_ref().map(|z| (z.depth as f64, ratio(r))))
                 .collect();
-            if pts.is_empty() {
-                continue;
-            }
-            chart
-                .draw_series(pts.iter().map(|&p| Circle::new(p, 5, colour.filled())))?
-                .label(coupling)
-                .legend(move |(x, y)| Circle::new((x + 12, y), 5, colour.filled()));
+            dots(&mut chart, coupling, &pts)?;
         }
         legend(&mut chart, SeriesLabelPosition::LowerRight)
     }

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
 mod claims;
-mod trees;
+pub(super) mod trees;
 use claims::claims;
 
 /// Least-squares fit of total DNNF nodes against K for one coupling and n.

@@ -4,8 +4,9 @@
 //! The benchmark opens a Zenoh router in-process on 127.0.0.1 (configured as `uplan
 //! launch`'s embedded router: multicast scouting off, no scouting delay) and starts
 //! `uplan bench rtt-echo --connect ENDPOINT`, a client that republishes every ping as a
-//! pong. Pings go one at a time, with the QoS of the world's ticks (express, blocking
-//! congestion control, interactive-high priority), and the echo answers as an agent
+//! pong. Pings go one at a time, on a publisher of the world's ticks
+//! ([`crate::launch::declare_tick_publisher`]: express, blocking congestion control,
+//! interactive-high priority), and the echo answers as an agent
 //! does: from the callback that received the ping, on a publisher of the agents' QoS
 //! (`uplan_agent::outbox::declare_publisher`: the same but not express); each round trip
 //! is timed.
@@ -25,7 +26,6 @@ use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use uplan_compiler::{Error, Result};
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 const PING: &str = "uplan-rtt/ping";
@@ -200,11 +200,7 @@ async fn ping_pong(session: &zenoh::Session, pings: usize, gap: Duration) -> Res
         })
         .await
         .map_err(zerr("subscriber"))?;
-    let ping = session
-        .declare_publisher(PING)
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::InteractiveHigh)
-        .express(true)
+    let ping = crate::launch::declare_tick_publisher(session, PING.to_string())
         .await
         .map_err(zerr("publisher"))?;
     // Until the echo answers (its subscription has to reach this session first).

@@ -10,13 +10,14 @@ use std::fmt::Write as _;
 use uplan_compiler::dtree::GroupSplit;
 
 /// A balanced run and the flat run of the same configuration.
-struct Pair<'a> {
-    balanced: &'a Record,
-    flat: &'a Record,
+#[derive(Clone, Copy)]
+pub(in crate::scaling) struct Pair<'a> {
+    pub balanced: &'a Record,
+    pub flat: &'a Record,
 }
 
 impl Pair<'_> {
-    fn depths(&self) -> (usize, usize) {
+    pub fn depths(&self) -> (usize, usize) {
         (depth(self.balanced), depth(self.flat))
     }
 
@@ -49,20 +50,55 @@ fn table_bytes(r: &Record) -> f64 {
     r.run.as_ref().map_or(0.0, |m| m.wire.table_bytes)
 }
 
-fn pairs(s: &Scaling) -> Vec<Pair<'_>> {
+fn nodes(r: &Record) -> usize {
+    r.sizes.as_ref().map_or(0, |z| z.total_nodes)
+}
+
+fn compile_ms(r: &Record) -> f64 {
+    r.sizes.as_ref().map_or(0.0, |z| z.compile_ms)
+}
+
+fn max_separator(r: &Record) -> usize {
+    r.sizes.as_ref().map_or(0, |z| z.max_separator)
+}
+
+/// The balanced run of `flat`'s configuration, if there was one.
+fn balanced_of<'a>(runs: &'a [Record], flat: &Record) -> Option<&'a Record> {
+    let c = &flat.config;
+    runs.iter().find(|b| {
+        let d = &b.config;
+        d.agent_tree == GroupSplit::Balanced
+            && (&d.family, &d.coupling, d.levels, d.agents)
+                == (&c.family, &c.coupling, c.levels, c.agents)
+    })
+}
+
+/// Configurations that ran with a flat tree and not with the balanced one, and why the
+/// balanced one did not.
+fn flat_only(runs: &[Record]) -> Vec<String> {
+    runs.iter()
+        .filter(|r| r.config.agent_tree == GroupSplit::Flat && r.status == "ran")
+        .filter_map(|flat| {
+            let (c, balanced) = (&flat.config, balanced_of(runs, flat)?);
+            (balanced.status != "ran").then(|| {
+                format!(
+                    "{} n = {} K = {} (balanced: {})",
+                    c.coupling, c.levels, c.agents, balanced.status
+                )
+            })
+        })
+        .collect()
+}
+
+/// Every configuration that ran with both trees (the figure's points too).
+pub(in crate::scaling) fn pairs(s: &Scaling) -> Vec<Pair<'_>> {
     let ran = |r: &&Record| r.status == "ran" && r.run.is_some() && r.sizes.is_some();
     s.runs
         .iter()
         .filter(|r| r.config.agent_tree == GroupSplit::Flat)
         .filter(ran)
         .filter_map(|flat| {
-            let c = &flat.config;
-            let balanced = s.runs.iter().filter(ran).find(|b| {
-                let d = &b.config;
-                d.agent_tree == GroupSplit::Balanced
-                    && (&d.family, &d.coupling, d.levels, d.agents)
-                        == (&c.family, &c.coupling, c.levels, c.agents)
-            })?;
+            let balanced = balanced_of(&s.runs, flat).filter(|b| ran(b))?;
             Some(Pair { balanced, flat })
         })
         .collect()
@@ -92,6 +128,14 @@ pub(super) fn comparison(s: &Scaling) -> String {
     let saved = median(shallower.iter().map(|p| p.p50s().0 - p.p50s().1).collect());
     let predicted = median(shallower.iter().map(|p| p.saving_by_depth()).collect());
     let ratio = median(ratios.clone());
+    let smaller = pairs
+        .iter()
+        .filter(|p| nodes(p.flat) < nodes(p.balanced))
+        .count();
+    let larger = pairs
+        .iter()
+        .filter(|p| nodes(p.flat) > nodes(p.balanced))
+        .count();
     let mut t = String::from(
         "\n**Depth at equal K: a balanced against a flat agent tree.** The runs above change \
          K and depth together. `--agent-tree flat` peels one agent at a time off the top of \
@@ -112,10 +156,26 @@ pub(super) fn comparison(s: &Scaling) -> String {
         )
         .unwrap();
     }
+    writeln!(
+        t,
+        "\nThe shape also changes what is compiled. Of {} pairs, the flat tree's parts hold \
+         fewer DNNF nodes in **{smaller}** and more in {larger}. {}",
+        pairs.len(),
+        match flat_only(&s.runs).as_slice() {
+            [] => "No configuration ran flat that did not also run balanced.".to_string(),
+            only => format!(
+                "These ran flat and not balanced: {}; the flat series go on where the balanced \
+                 ones stop.",
+                only.join(", ")
+            ),
+        }
+    )
+    .unwrap();
     t += "\n| coupling | n | K | depth balanced, flat | tick latency p50 µs balanced, flat | \
           flat ÷ balanced | p99 µs balanced, flat | saved µs, measured | saved µs, one RTT per \
-          level | B/tick tables balanced, flat |\n|";
-    t += &"---|".repeat(10);
+          level | nodes balanced, flat | max sep balanced, flat | compile ms balanced, flat | \
+          B/tick tables balanced, flat |\n|";
+    t += &"---|".repeat(13);
     t.push('\n');
     for p in &pairs {
         let c = &p.balanced.config;
@@ -123,7 +183,7 @@ pub(super) fn comparison(s: &Scaling) -> String {
         writeln!(
             t,
             "| {} | {} | {} | {db}, {df} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | \
-             {:.0} | {:.0}, {:.0} |",
+             {:.0} | {}, {} | {}, {} | {:.0}, {:.0} | {:.0}, {:.0} |",
             c.coupling,
             c.levels,
             c.agents,
@@ -132,6 +192,12 @@ pub(super) fn comparison(s: &Scaling) -> String {
             p99(p.flat),
             pb - pf,
             p.saving_by_depth(),
+            nodes(p.balanced),
+            nodes(p.flat),
+            max_separator(p.balanced),
+            max_separator(p.flat),
+            compile_ms(p.balanced),
+            compile_ms(p.flat),
             table_bytes(p.balanced),
             table_bytes(p.flat),
         )
@@ -156,6 +222,40 @@ fn verdict(ratio: f64, saved: f64, predicted: f64) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn record(k: usize, tree: GroupSplit, status: &str) -> Record {
+        Record {
+            config: crate::scaling::Config {
+                family: "rovers".into(),
+                coupling: "chain".into(),
+                agents: k,
+                levels: 4,
+                agent_tree: tree,
+            },
+            status: status.into(),
+            reason: None,
+            sizes: None,
+            run: None,
+            derived: None,
+        }
+    }
+
+    #[test]
+    fn flat_runs_where_the_balanced_did_not_are_named() {
+        use GroupSplit::{Balanced, Flat};
+        let runs = [
+            record(8, Balanced, "ran"),
+            record(16, Balanced, "compile-timeout"),
+            record(32, Balanced, "skipped"),
+            record(8, Flat, "ran"),
+            record(16, Flat, "ran"),
+            record(32, Flat, "compile-timeout"),
+        ];
+        assert_eq!(
+            flat_only(&runs),
+            ["chain n = 4 K = 16 (balanced: compile-timeout)"]
+        );
+    }
 
     #[test]
     fn medians_and_verdicts() {
