@@ -418,4 +418,31 @@ fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
         uplan(&["stats", d, "-n", "2", "--compare-unaligned"], ""),
         &["--agents"],
     );
+
+    // --agent-tree flat: a chain of four agents, 3 deep balanced, as a root and three
+    // children.
+    let scratch = Scratch::new("cli-agent-tree");
+    let chain = uplan_tests::generated(&scratch.path("chain4.dom"), "rovers", 4, "chain");
+    let chain = chain.to_str().unwrap();
+    let depth = |tree: &str| {
+        let o = uplan(
+            &["stats", chain, "-n", "2", "--agents", "--agent-tree", tree],
+            "",
+        );
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{err}");
+        out.lines().next().unwrap_or("").to_string()
+    };
+    assert_eq!(depth("balanced"), "4 agents, agent tree depth 3");
+    assert_eq!(depth("flat"), "4 agents, agent tree depth 2");
+    invalid(
+        uplan(
+            &["stats", d, "-n", "2", "--agents", "--agent-tree", "wide"],
+            "",
+        ),
+        &[
+            "--agent-tree",
+            "unknown agent tree 'wide' (expected balanced or flat)",
+        ],
+    );
 }
