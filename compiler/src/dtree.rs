@@ -85,7 +85,9 @@ pub enum GroupSplit {
     Balanced,
     /// Peel one group off at a time, the one with the lightest nets to the rest: every
     /// peeled agent becomes a child of the last one, and the agent tree is two levels deep
-    /// whatever K. Each tree edge carries what its child shares with all the others.
+    /// whatever K. (A peeled agent with more clauses than all the agents left would head
+    /// the node itself, one level deeper; agents of one domain family never come close.)
+    /// Each tree edge carries what its child shares with all the others.
     Flat,
 }
 
