@@ -397,7 +397,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     ));
     let rtt_before = rt.block_on(rtt::measure(&exe, pings))?;
     let mut trees = a.agent_tree.clone();
-    trees.sort_by_key(|t| t.name() != "balanced");
+    trees.sort_by_key(|&t| t != GroupSplit::Balanced);
     trees.dedup();
     let mut runs = Vec::new();
     for coupling in &couplings {
@@ -448,15 +448,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     for r in &mut runs {
         r.derived = derive(r, &rtt);
     }
-    // Fits and limits describe the default tree; a flat one is compared on its own.
-    let balanced: Vec<Record> = runs
-        .iter()
-        .filter(|r| r.config.agent_tree == GroupSplit::Balanced)
-        .cloned()
-        .collect();
-    let fits = report::fits(&balanced);
-    let limits = report::limits(&balanced);
-    let result = Scaling {
+    let mut result = Scaling {
         command: command_line(a, &agents, &levels, ticks),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
         release_build: !cfg!(debug_assertions),
@@ -467,12 +459,16 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         compile_memory_mib: a.compile_memory,
         rtt,
         runs,
-        fits,
-        limits,
+        fits: Vec::new(),
+        limits: Vec::new(),
         wall_s: started.elapsed().as_secs_f64(),
         protocol: Some(uplan_agent::wire::PROTOCOL),
         links: Some(a.links),
     };
+    // Fits and limits describe the default tree; a flat one is compared on its own.
+    let balanced = result.balanced();
+    result.fits = report::fits(&balanced.runs);
+    result.limits = report::limits(&balanced.runs);
     if let Some(dir) = &a.out {
         write_docs(dir, &result)?;
     }

@@ -24,9 +24,10 @@ mod client;
 mod faults;
 mod output;
 mod router;
-pub use router::declare_tick_publisher;
 mod supervise;
 mod world;
+
+pub use router::declare_tick_publisher;
 
 use crate::input;
 use clap::Args;
@@ -48,7 +49,7 @@ use uplan_agent::wire::Body;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::Domain;
-use uplan_compiler::dtree::{DtreeOptions, GroupSplit};
+use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::planfile;
 use uplan_compiler::query::Query;
 use uplan_compiler::{Error, Result};
@@ -201,7 +202,7 @@ fn run_id() -> String {
 /// The distribution to run, from a domain or from the domain inside a `.unp`.
 fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     let sem = input::semantics(&a.semantics)?;
-    let (domain, levels, semantics, opts) = match input::kind(&a.input) {
+    let (domain, levels, semantics, mut opts) = match input::kind(&a.input) {
         input::Source::PlanFile => {
             let plan = planfile::read(&a.input)?;
             if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
@@ -215,10 +216,6 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
                 keep_zero_leaves: plan.keep_zero_leaves,
                 seed: plan.seed,
                 tries: a.tries.max(1),
-                dtree: DtreeOptions {
-                    group_split: a.agent_tree,
-                    ..Default::default()
-                },
                 ..Default::default()
             };
             let sem = sem.unwrap_or(plan.semantics());
@@ -234,10 +231,6 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             let opts = CompileOptions {
                 seed: a.seed,
                 tries: a.tries.max(1),
-                dtree: DtreeOptions {
-                    group_split: a.agent_tree,
-                    ..Default::default()
-                },
                 ..Default::default()
             };
             (
@@ -254,6 +247,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             a.input.display()
         )));
     }
+    opts.dtree.group_split = a.agent_tree;
     Distribution::compile(domain, levels, semantics, &opts)
 }
 

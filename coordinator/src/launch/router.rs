@@ -28,10 +28,6 @@ pub struct Router {
     pub endpoint: String,
 }
 
-/// The router's configuration: the user's file (if any) as the base; mode, listen
-/// endpoint and scouting are always ours. Multicast scouting is off (one host, nothing to
-/// discover), and so is the scouting delay, which otherwise holds a router's open for
-/// about half a second (ZENOH-NOTES).
 /// The world's tick publisher, and the only statement of its QoS: the RTT probe
 /// (`bench scaling`) pings with it too, so that its yardstick travels as a tick does.
 /// Blocking, so that no tick is dropped to relieve congestion; the highest interactive
@@ -48,6 +44,10 @@ pub fn declare_tick_publisher(
         .express(true)
 }
 
+/// The router's configuration: the user's file (if any) as the base; mode, listen
+/// endpoint and scouting are always ours. Multicast scouting is off (one host, nothing to
+/// discover), and so is the scouting delay, which otherwise holds a router's open for
+/// about half a second (ZENOH-NOTES).
 fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Config, String> {
     let mut c = match base {
         Some(p) => Config::from_file(p)

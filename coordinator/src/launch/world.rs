@@ -199,11 +199,7 @@ impl<'a> World<'a> {
     }
 
     pub async fn publish(&mut self, tick: u64, body: Body) {
-        let what = if matches!(body, Body::Stop) {
-            "stop"
-        } else {
-            "tick"
-        };
+        let what = body.kind();
         let bytes = wire::encode(&Envelope {
             protocol: PROTOCOL,
             tag: self.tag,

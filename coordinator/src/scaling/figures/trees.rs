@@ -5,7 +5,7 @@
 
 use super::{dots, legend};
 use crate::plot::{DrawResult, Figure};
-use crate::scaling::report::trees::{pairs, Pair};
+use crate::scaling::report::trees::{pairs, Pair, Side};
 use crate::scaling::Scaling;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -18,11 +18,11 @@ fn panel<DB: DrawingBackend>(
     pairs: &[Pair],
     caption: &str,
     unit: &str,
-    value: fn(&crate::scaling::Record) -> f64,
+    value: fn(&Side) -> f64,
 ) -> DrawResult<DB> {
     let all = pairs
         .iter()
-        .flat_map(|p| [value(p.balanced), value(p.flat)])
+        .flat_map(|p| [value(&p.balanced), value(&p.flat)])
         .filter(|&v| v > 0.0);
     let (lo, hi) = all.fold((f64::INFINITY, 1.0f64), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
@@ -56,8 +56,8 @@ fn panel<DB: DrawingBackend>(
     for coupling in ["none", "chain", "star"] {
         let pts: Vec<(f64, f64)> = pairs
             .iter()
-            .filter(|p| p.balanced.config.coupling == coupling)
-            .map(|p| (value(p.balanced), value(p.flat)))
+            .filter(|p| p.balanced.record.config.coupling == coupling)
+            .map(|p| (value(&p.balanced), value(&p.flat)))
             .filter(|&(b, f)| b > 0.0 && f > 0.0)
             .collect();
         dots(&mut chart, coupling, &pts)?;
@@ -75,24 +75,20 @@ impl Figure for Trees<'_> {
         let panels = root.split_evenly((1, 2));
         // Only pairs whose depths differ say anything about depth.
         let all = pairs(self.0);
-        let deeper: Vec<Pair> = all
-            .iter()
-            .filter(|p| p.depths().1 < p.depths().0)
-            .copied()
-            .collect();
+        let deeper: Vec<Pair> = all.iter().filter(|p| p.shallower()).copied().collect();
         panel(
             &panels[0],
             &deeper,
             "tick latency p50, where the flat tree is shallower",
             "µs",
-            |r| r.run.as_ref().map_or(0.0, |m| m.tick_latency_us_p50),
+            |side| side.run.tick_latency_us_p50,
         )?;
         panel(
             &panels[1],
             &all,
             "DNNF nodes, summed over the parts",
             "nodes",
-            |r| r.sizes.as_ref().map_or(0.0, |z| z.total_nodes as f64),
+            |side| side.sizes.total_nodes as f64,
         )
     }
 }

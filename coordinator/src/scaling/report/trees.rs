@@ -5,61 +5,62 @@
 //! cost its round trip, the flat tree would save about one RTT per level it removes.
 
 use super::Scaling;
-use crate::scaling::Record;
+use crate::scaling::probe::Sizes;
+use crate::scaling::rtt::pct;
+use crate::scaling::runner::Measured;
+use crate::scaling::{Derived, Record};
 use std::fmt::Write as _;
 use uplan_compiler::dtree::GroupSplit;
+
+/// One run of a pair, with what it measured (a pair is only made of runs that ran).
+#[derive(Clone, Copy)]
+pub(in crate::scaling) struct Side<'a> {
+    pub record: &'a Record,
+    pub sizes: &'a Sizes,
+    pub run: &'a Measured,
+    pub derived: &'a Derived,
+}
+
+impl<'a> Side<'a> {
+    fn of(r: &'a Record) -> Option<Side<'a>> {
+        if r.status != "ran" {
+            return None;
+        }
+        Some(Side {
+            record: r,
+            sizes: r.sizes.as_ref()?,
+            run: r.run.as_ref()?,
+            derived: r.derived.as_ref()?,
+        })
+    }
+
+    fn p50(&self) -> f64 {
+        self.run.tick_latency_us_p50
+    }
+}
 
 /// A balanced run and the flat run of the same configuration.
 #[derive(Clone, Copy)]
 pub(in crate::scaling) struct Pair<'a> {
-    pub balanced: &'a Record,
-    pub flat: &'a Record,
+    pub balanced: Side<'a>,
+    pub flat: Side<'a>,
 }
 
 impl Pair<'_> {
-    pub fn depths(&self) -> (usize, usize) {
-        (depth(self.balanced), depth(self.flat))
-    }
-
-    fn p50s(&self) -> (f64, f64) {
-        (p50(self.balanced), p50(self.flat))
+    pub fn shallower(&self) -> bool {
+        self.flat.sizes.depth < self.balanced.sizes.depth
     }
 
     /// What the flat tree would save if every level cost one round trip (a tick crosses
     /// it up and down): the levels removed × the balanced run's RTT.
     fn saving_by_depth(&self) -> f64 {
-        let (b, f) = self.depths();
-        let rtt = self.balanced.derived.as_ref().map_or(0.0, |d| d.rtt_us);
-        b.saturating_sub(f) as f64 * rtt
+        let removed = self
+            .balanced
+            .sizes
+            .depth
+            .saturating_sub(self.flat.sizes.depth);
+        removed as f64 * self.balanced.derived.rtt_us
     }
-}
-
-fn depth(r: &Record) -> usize {
-    r.sizes.as_ref().map_or(0, |z| z.depth)
-}
-
-fn p50(r: &Record) -> f64 {
-    r.run.as_ref().map_or(0.0, |m| m.tick_latency_us_p50)
-}
-
-fn p99(r: &Record) -> f64 {
-    r.run.as_ref().map_or(0.0, |m| m.tick_latency_us_p99)
-}
-
-fn table_bytes(r: &Record) -> f64 {
-    r.run.as_ref().map_or(0.0, |m| m.wire.table_bytes)
-}
-
-fn nodes(r: &Record) -> usize {
-    r.sizes.as_ref().map_or(0, |z| z.total_nodes)
-}
-
-fn compile_ms(r: &Record) -> f64 {
-    r.sizes.as_ref().map_or(0.0, |z| z.compile_ms)
-}
-
-fn max_separator(r: &Record) -> usize {
-    r.sizes.as_ref().map_or(0, |z| z.max_separator)
 }
 
 /// The balanced run of `flat`'s configuration, if there was one.
@@ -92,25 +93,17 @@ fn flat_only(runs: &[Record]) -> Vec<String> {
 
 /// Every configuration that ran with both trees (the figure's points too).
 pub(in crate::scaling) fn pairs(s: &Scaling) -> Vec<Pair<'_>> {
-    let ran = |r: &&Record| r.status == "ran" && r.run.is_some() && r.sizes.is_some();
     s.runs
         .iter()
         .filter(|r| r.config.agent_tree == GroupSplit::Flat)
-        .filter(ran)
         .filter_map(|flat| {
-            let balanced = balanced_of(&s.runs, flat).filter(|b| ran(b))?;
-            Some(Pair { balanced, flat })
+            let balanced = Side::of(balanced_of(&s.runs, flat)?)?;
+            Some(Pair {
+                balanced,
+                flat: Side::of(flat)?,
+            })
         })
         .collect()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
 }
 
 /// The section, or nothing when no configuration ran with both trees.
@@ -119,22 +112,25 @@ pub(super) fn comparison(s: &Scaling) -> String {
     if pairs.is_empty() {
         return String::new();
     }
-    let shallower: Vec<&Pair> = pairs
+    let shallower: Vec<&Pair> = pairs.iter().filter(|p| p.shallower()).collect();
+    let median = |f: &dyn Fn(&Pair) -> f64| {
+        pct(&mut shallower.iter().map(|p| f(p)).collect::<Vec<_>>(), 0.5)
+    };
+    let lower = shallower
         .iter()
-        .filter(|p| p.depths().1 < p.depths().0)
-        .collect();
-    let ratios: Vec<f64> = shallower.iter().map(|p| p.p50s().1 / p.p50s().0).collect();
-    let lower = ratios.iter().filter(|&&r| r < 1.0).count();
-    let saved = median(shallower.iter().map(|p| p.p50s().0 - p.p50s().1).collect());
-    let predicted = median(shallower.iter().map(|p| p.saving_by_depth()).collect());
-    let ratio = median(ratios.clone());
+        .filter(|p| p.flat.p50() < p.balanced.p50())
+        .count();
+    let ratio = median(&|p| p.flat.p50() / p.balanced.p50());
+    let saved = median(&|p| p.balanced.p50() - p.flat.p50());
+    let predicted = median(&|p| p.saving_by_depth());
+    let nodes = |side: &Side| side.sizes.total_nodes;
     let smaller = pairs
         .iter()
-        .filter(|p| nodes(p.flat) < nodes(p.balanced))
+        .filter(|p| nodes(&p.flat) < nodes(&p.balanced))
         .count();
     let larger = pairs
         .iter()
-        .filter(|p| nodes(p.flat) > nodes(p.balanced))
+        .filter(|p| nodes(&p.flat) > nodes(&p.balanced))
         .count();
     let mut t = String::from(
         "\n**Depth at equal K: a balanced against a flat agent tree.** The runs above change \
@@ -178,28 +174,31 @@ pub(super) fn comparison(s: &Scaling) -> String {
     t += &"---|".repeat(13);
     t.push('\n');
     for p in &pairs {
-        let c = &p.balanced.config;
-        let ((db, df), (pb, pf)) = (p.depths(), p.p50s());
+        let (b, f) = (&p.balanced, &p.flat);
+        let c = &b.record.config;
+        let (pb, pf) = (b.p50(), f.p50());
         writeln!(
             t,
-            "| {} | {} | {} | {db}, {df} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | \
+            "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | \
              {:.0} | {}, {} | {}, {} | {:.0}, {:.0} | {:.0}, {:.0} |",
             c.coupling,
             c.levels,
             c.agents,
+            b.sizes.depth,
+            f.sizes.depth,
             pf / pb,
-            p99(p.balanced),
-            p99(p.flat),
+            b.run.tick_latency_us_p99,
+            f.run.tick_latency_us_p99,
             pb - pf,
             p.saving_by_depth(),
-            nodes(p.balanced),
-            nodes(p.flat),
-            max_separator(p.balanced),
-            max_separator(p.flat),
-            compile_ms(p.balanced),
-            compile_ms(p.flat),
-            table_bytes(p.balanced),
-            table_bytes(p.flat),
+            b.sizes.total_nodes,
+            f.sizes.total_nodes,
+            b.sizes.max_separator,
+            f.sizes.max_separator,
+            b.sizes.compile_ms,
+            f.sizes.compile_ms,
+            b.run.wire.table_bytes,
+            f.run.wire.table_bytes,
         )
         .unwrap();
     }
@@ -258,9 +257,7 @@ mod tests {
     }
 
     #[test]
-    fn medians_and_verdicts() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+    fn verdicts() {
         assert!(verdict(1.02, 50.0, 1000.0).contains("not depth"));
         assert!(verdict(0.6, 900.0, 1000.0).contains("depth counts"));
         assert!(verdict(0.8, 300.0, 1000.0).contains("less than half"));
