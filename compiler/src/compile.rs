@@ -348,6 +348,16 @@ impl<'a> Conditioner<'a> {
         }
     }
 
+    /// The same conditioner with every cache keyed by the context's values, as those of
+    /// contexts wider than 64 bits are.
+    #[cfg(test)]
+    fn with_wide_caches(mut self) -> Self {
+        for cache in &mut self.cache {
+            *cache = ContextCache::Wide(HashMap::default());
+        }
+        self
+    }
+
     /// The same conditioner without unit propagation: the paper's plain enumeration.
     #[cfg(test)]
     fn without_propagation(mut self) -> Self {
@@ -392,9 +402,11 @@ impl<'a> Conditioner<'a> {
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
                 let part = self.part(n);
                 let result = self.builders[part].or(&disjuncts);
-                let wide = std::mem::take(&mut self.key);
-                self.cache[n].insert(key, &wide, result);
-                self.key = wide;
+                // The children have used the scratch for their own keys since: take n's
+                // again. α still holds its context's values (the enumeration restores
+                // every separator variable it set).
+                let key = self.cache[n].key(&node.context, &self.alpha, &mut self.key);
+                self.cache[n].insert(key, &self.key, result);
                 result
             }
         }
@@ -700,6 +712,42 @@ mod tests {
                     assert_eq!(a.propagate(&q), b.propagate(&q), "{name}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn wide_caches_compile_what_packed_caches_compile() {
+        // Only large domains have contexts wider than 64 bits; here every cache is made
+        // wide. A wide cache once filed each result under the last key that a descendant
+        // had put in the shared scratch: entries under the wrong values, never found
+        // again, and a wrong result wherever another node's values matched them.
+        let domains = [
+            ("paper.dom", include_str!("../../domains/paper.dom"), 3),
+            ("robot.dom", include_str!("../../domains/robot.dom"), 3),
+            ("coffee.dom", include_str!("../../domains/coffee.dom"), 2),
+            ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
+            ("rovers.dom", include_str!("../../domains/rovers.dom"), 2),
+        ];
+        let mut rng = StdRng::seed_from_u64(11);
+        for (name, text, levels) in domains {
+            let domain = parse_domain(name, text).unwrap();
+            let enc = encode(&domain, levels, Semantics::Forall);
+            let dtree = Dtree::build(&enc, &DtreeOptions::default(), &mut rng);
+            let compiled = |c: Conditioner| {
+                let mut c = c;
+                let root = c.node(dtree.root);
+                let cache: usize = c.cache.iter().map(|m| m.len()).sum();
+                (c.builders.pop().unwrap().finish(root), cache)
+            };
+            let packed = Conditioner::new(&enc, &dtree, false);
+            assert!(packed
+                .cache
+                .iter()
+                .all(|c| matches!(c, ContextCache::Packed { .. })));
+            let wide = Conditioner::new(&enc, &dtree, false).with_wide_caches();
+            let ((p, p_entries), (w, w_entries)) = (compiled(packed), compiled(wide));
+            assert_eq!(p, w, "{name}: the same DNNF");
+            assert_eq!(p_entries, w_entries, "{name}: the same cache entries");
         }
     }
 
