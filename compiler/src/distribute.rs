@@ -435,20 +435,16 @@ pub fn cross_agent_volume(
             }
         })
         .collect();
+    let cut = |n: usize| parent[n].is_some_and(|up| agent[n] != agent[up]);
     let mut c = Conditioner::new(enc, dtree, false);
-    c.leaf_contexts = Some(vec![Default::default(); nodes]);
+    c.uncached_contexts = Some((0..nodes).map(|n| cut(n).then(Default::default)).collect());
     c.node(dtree.root);
-    let seen = c.leaf_contexts.take().unwrap();
     let mut v = CrossAgentVolume::default();
     for n in 0..nodes {
-        let Some(up) = parent[n] else { continue };
-        if agent[n] != agent[up] {
+        if cut(n) {
             v.cut_edges += 1;
             v.separator_vars += dtree.nodes[n].context.len();
-            v.table_entries += match dtree.nodes[n].kind {
-                DtreeKind::Leaf { .. } => seen[n].len(),
-                DtreeKind::Internal { .. } => c.cache[n].len(),
-            };
+            v.table_entries += c.contexts_reached(n);
         }
     }
     v
