@@ -13,7 +13,8 @@
 //! with the two optimisations the paper takes from Darwiche (2002):
 //!
 //! * **caching** — `dnnf(N, α)` depends on α only through N's *context*, so results are
-//!   cached per dtree node under the context's values;
+//!   cached per dtree node under the context's values, except at nodes where a cache
+//!   could never hit (the `cache` module);
 //! * **node merging** — every node goes through the [`DnnfBuilder`]'s unique table.
 //!
 //! Two refinements do not change the result. The instance enumeration assigns the
@@ -36,11 +37,14 @@ use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions, DtreeWidth};
 use crate::encode::{Encoding, Lit, VarKind, FALSE};
 use crate::propagate::{Units, LONG_CLAUSE};
+use cache::{ContextCache, ContextMap};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rustc_hash::FxHashMap as HashMap;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
+
+mod cache;
 
 const UNASSIGNED: u16 = u16::MAX;
 
@@ -240,30 +244,33 @@ pub fn compile_dtree(
 /// merge as they do in the whole DNNF. Instances are kept apart only where the part must
 /// know which one the parent chose: the values of its own level-0 actions, which the
 /// parent fixes and the part executes ([`Conditioner::entry_own_actions`]).
-#[derive(Default)]
 pub(crate) struct Entries {
-    /// The index of every instance reached (in the order the parent reached them), by
-    /// its context values. The values are kept here only, not also in a list (kept
-    /// twice, they took 1.3 GB at rovers star K = 32, n = 3); [`Self::instances`] lists
-    /// them at the end.
-    instance_of: HashMap<Box<[u16]>, u32>,
+    /// The entry of every instance reached, by its context values.
+    entry_at: ContextMap<u16>,
     /// Entry of each (DNNF node, own level-0 action values).
     entry_of: HashMap<(NodeId, Box<[u16]>), u16>,
     /// The part's DNNF node of each entry, in its own builder.
     pub(crate) roots: Vec<NodeId>,
-    /// The entry of each instance.
+    /// The context values of each entry's first instance. The part needs no more of the
+    /// instance its parent chose than this: all instances of an entry agree on the
+    /// values that matter to it, its own level-0 actions.
+    pub(crate) entry_instance: Vec<Vec<u16>>,
+    /// The entry of each instance, in the order the parent reached them: DPOP's rows.
+    /// Their values are not kept; at rovers star K = 32, n = 3 they were 2.5 GB of the
+    /// compile's 3.4 (every try's parts, 495 251 instances of up to 190 variables).
     pub(crate) instance_entry: Vec<u16>,
 }
 
 impl Entries {
-    /// The context values of every instance, in the order the parent reached them.
-    pub(crate) fn instances(&mut self) -> Vec<Vec<u16>> {
-        let mut by_index: Vec<(u32, Box<[u16]>)> = std::mem::take(&mut self.instance_of)
-            .into_iter()
-            .map(|(k, i)| (i, k))
-            .collect();
-        by_index.sort_unstable_by_key(|&(i, _)| i);
-        by_index.into_iter().map(|(_, k)| k.into_vec()).collect()
+    /// The entries of a part whose top node has `context`.
+    fn new(domain_sizes: &[u16], context: &[u32]) -> Entries {
+        Entries {
+            entry_at: ContextMap::new(domain_sizes, context),
+            entry_of: HashMap::default(),
+            roots: Vec::new(),
+            entry_instance: Vec::new(),
+            instance_entry: Vec::new(),
+        }
     }
 }
 
@@ -304,8 +311,8 @@ pub(crate) struct Conditioner<'a> {
     pub(crate) entry_own_actions: Vec<Vec<usize>>,
     /// Set when a part needs more entries than a literal value can name.
     pub(crate) overflow: bool,
-    /// Scratch for cache keys, so a lookup allocates only on a miss.
-    key: Vec<u16>,
+    /// Scratch for wide cache keys, so a lookup allocates only on a miss.
+    key: Vec<u64>,
     /// Scratch for a leaf's surviving literals.
     leaf_kids: Vec<NodeId>,
     /// Live domains, narrowed by unit propagation ([`crate::propagate`]).
@@ -331,6 +338,19 @@ impl<'a> Conditioner<'a> {
         parts: usize,
     ) -> Self {
         let checks = falsifiable_clauses(enc, dtree);
+        let mut top_of_part = vec![None; parts];
+        for (n, p) in part_top.iter().enumerate() {
+            if let Some(p) = p {
+                top_of_part[*p as usize] = Some(n);
+            }
+        }
+        let entries = top_of_part
+            .iter()
+            .map(|top| {
+                let context = top.map_or(&[][..], |t| &dtree.nodes[t].context[..]);
+                Entries::new(&enc.domain_sizes, context)
+            })
+            .collect();
         Conditioner {
             enc,
             dtree,
@@ -338,18 +358,11 @@ impl<'a> Conditioner<'a> {
             alpha: vec![UNASSIGNED; enc.num_vars()],
             checks,
             builders: (0..parts).map(|_| DnnfBuilder::new()).collect(),
-            cache: never_repeated(dtree)
-                .into_iter()
-                .zip(&dtree.nodes)
-                .map(|(never, node)| match never {
-                    true => ContextCache::Never,
-                    false => ContextCache::new(&enc.domain_sizes, &node.context),
-                })
-                .collect(),
+            cache: ContextCache::for_every_node(&enc.domain_sizes, dtree),
             uncached_contexts: None,
             part_of,
             part_top,
-            entries: (0..parts).map(|_| Entries::default()).collect(),
+            entries,
             entry_own_actions: Vec::new(),
             overflow: false,
             key: Vec::new(),
@@ -365,20 +378,25 @@ impl<'a> Conditioner<'a> {
     fn caching_every_node(mut self) -> Self {
         for (cache, node) in self.cache.iter_mut().zip(&self.dtree.nodes) {
             if matches!(cache, ContextCache::Never) {
-                *cache = ContextCache::new(&self.enc.domain_sizes, &node.context);
+                *cache =
+                    ContextCache::Cached(ContextMap::new(&self.enc.domain_sizes, &node.context));
             }
         }
         self
     }
 
-    /// The same conditioner with every cache keyed by the context's values, as those of
-    /// contexts wider than 64 bits are.
+    /// The same conditioner with every cache and instance map keyed by a boxed slice of
+    /// words, as those of contexts wider than 64 bits are.
     #[cfg(test)]
-    fn with_wide_caches(mut self) -> Self {
+    fn with_wide_keys(mut self) -> Self {
         for cache in &mut self.cache {
-            if !matches!(cache, ContextCache::Never) {
-                *cache = ContextCache::Wide(HashMap::default());
+            if let ContextCache::Cached(map) = std::mem::replace(cache, ContextCache::Never) {
+                *cache = ContextCache::Cached(map.into_many());
             }
+        }
+        for e in &mut self.entries {
+            let map = std::mem::replace(&mut e.entry_at, ContextMap::new(&[], &[]));
+            e.entry_at = map.into_many();
         }
         self
     }
@@ -415,23 +433,27 @@ impl<'a> Conditioner<'a> {
                 {
                     self.calls[n] += 1;
                 }
-                if matches!(self.cache[n], ContextCache::Never) {
-                    self.note_context(n);
-                }
-                let key = self.cache[n].key(&node.context, &self.alpha, &mut self.key);
-                if let Some(hit) = self.cache[n].get(&key, &self.key) {
-                    return hit;
+                match &self.cache[n] {
+                    ContextCache::Cached(map) => {
+                        let key = map.key(&node.context, &self.alpha, &mut self.key);
+                        if let Some(hit) = map.get(key, &self.key) {
+                            return hit;
+                        }
+                    }
+                    ContextCache::Never => self.note_context(n),
                 }
                 let mut lits = Vec::with_capacity(node.separator.len() + 2);
                 let mut disjuncts = Vec::new();
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
                 let part = self.part(n);
                 let result = self.builders[part].or(&disjuncts);
-                // The children have used the scratch for their own keys since: take n's
-                // again. α still holds its context's values (the enumeration restores
-                // every separator variable it set).
-                let key = self.cache[n].key(&node.context, &self.alpha, &mut self.key);
-                self.cache[n].insert(key, &self.key, result);
+                if let ContextCache::Cached(map) = &mut self.cache[n] {
+                    // The children have used the scratch for their own keys since: take
+                    // n's again. α still holds its context's values (the enumeration
+                    // restores every separator variable it set).
+                    let key = map.key(&node.context, &self.alpha, &mut self.key);
+                    map.insert(key, &self.key, result);
+                }
                 result
             }
         }
@@ -450,9 +472,7 @@ impl<'a> Conditioner<'a> {
     /// not measuring it).
     pub(crate) fn contexts_reached(&self, n: DtreeId) -> usize {
         match (&self.dtree.nodes[n].kind, &self.cache[n]) {
-            (DtreeKind::Internal { .. }, cache) if !matches!(cache, ContextCache::Never) => {
-                cache.len()
-            }
+            (DtreeKind::Internal { .. }, ContextCache::Cached(map)) => map.len(),
             _ => self
                 .uncached_contexts
                 .as_ref()
@@ -472,39 +492,40 @@ impl<'a> Conditioner<'a> {
             return r;
         }
         let context = &self.dtree.nodes[c].context;
-        let mut key = std::mem::take(&mut self.key);
-        key.clear();
-        key.extend(context.iter().map(|&x| self.alpha[x as usize]));
         let e = &mut self.entries[p as usize];
-        let k = match e.instance_of.get(key.as_slice()) {
-            Some(&i) => e.instance_entry[i as usize],
+        let key = e.entry_at.key(context, &self.alpha, &mut self.key);
+        let k = match e.entry_at.get(key, &self.key) {
+            Some(k) => k,
             None => {
                 let own: Box<[u16]> = self
                     .entry_own_actions
                     .get(p as usize)
-                    .map(|at| at.iter().map(|&i| key[i]).collect())
+                    .map(|at| {
+                        at.iter()
+                            .map(|&i| self.alpha[context[i] as usize])
+                            .collect()
+                    })
                     .unwrap_or_default();
                 let k = match e.entry_of.get(&(r, own.clone())) {
                     Some(&k) => k,
                     None if e.roots.len() >= u16::MAX as usize => {
                         self.overflow = true;
-                        self.key = key;
                         return DnnfBuilder::FALSE;
                     }
                     None => {
                         let k = e.roots.len() as u16;
                         e.roots.push(r);
+                        e.entry_instance
+                            .push(context.iter().map(|&x| self.alpha[x as usize]).collect());
                         e.entry_of.insert((r, own), k);
                         k
                     }
                 };
-                let i = e.instance_entry.len() as u32;
-                e.instance_of.insert(key.as_slice().into(), i);
+                e.entry_at.insert(key, &self.key, k);
                 e.instance_entry.push(k);
                 k
             }
         };
-        self.key = key;
         let var = self.enc.num_vars() as u32 + p;
         self.builders[parent_part].lit(Lit { var, value: k })
     }
@@ -591,43 +612,6 @@ impl<'a> Conditioner<'a> {
     }
 }
 
-/// The dtree nodes whose cache could never hit: those whose context holds all of their
-/// parent's *cluster*, the parent's context and separator.
-///
-/// Why such a cache never hits: the parent P is reached at most once per value of its
-/// context (it is cached, or by induction never reached twice), and under one value of
-/// its context it reaches a child C once per instance of its separator. When C's context
-/// holds both, every call of C comes with context values no earlier call had. In a
-/// distributed compile this is common: the variables an agent shares with the rest run
-/// down its whole subtree, each node of it keeps them all in its context, and each such
-/// node's cache held one entry per separator instance that was never read. For rovers
-/// star K = 32, n = 3 (the hub's actions in every spoke's context), leaving them uncached
-/// took the distributed compile from 6.8 GB and 66 s to 4.1 GB and 37 s.
-fn never_repeated(dtree: &Dtree) -> Vec<bool> {
-    let mut never = vec![false; dtree.nodes.len()];
-    for parent in &dtree.nodes {
-        let DtreeKind::Internal { left, right } = parent.kind else {
-            continue;
-        };
-        let cluster = parent.context.len() + parent.separator.len();
-        for c in [left, right] {
-            // A child's context lies within its parent's cluster (the dtree's invariant,
-            // which `holds_all` also checks): holding all of it is a question of size.
-            let context = &dtree.nodes[c].context;
-            never[c] = context.len() == cluster
-                && holds_all(context, &parent.context)
-                && holds_all(context, &parent.separator);
-        }
-    }
-    never
-}
-
-/// Does the sorted `set` hold every variable of the sorted `of`?
-fn holds_all(set: &[u32], of: &[u32]) -> bool {
-    let mut rest = set.iter();
-    of.iter().all(|x| rest.any(|y| y == x))
-}
-
 /// For every internal node N and separator position k: the long clauses (more than
 /// [`LONG_CLAUSE`] literals, which do not propagate) below N whose variables all lie in
 /// N's context and N's separator up to k, the k-th among them. α assigns no other
@@ -669,83 +653,6 @@ fn falsifiable_clauses(enc: &Encoding, dtree: &Dtree) -> Vec<Vec<Box<[u32]>>> {
             at.into_iter().map(Vec::into_boxed_slice).collect()
         })
         .collect()
-}
-
-/// The cache of one dtree node: `dnnf(N, α)` by the values α gives N's context. When the
-/// context's values fit in 64 bits (each variable in as many bits as its domain needs) the
-/// key is that word, which needs no allocation; a wider context keys by the values.
-pub(crate) enum ContextCache {
-    /// Not cached: the node is never reached twice under the same context values
-    /// ([`never_repeated`]), so a cache would only take memory.
-    Never,
-    Packed {
-        /// Per context variable, its bit width, in context order.
-        bits: Box<[u8]>,
-        map: HashMap<u64, NodeId>,
-    },
-    Wide(HashMap<Box<[u16]>, NodeId>),
-}
-
-impl ContextCache {
-    fn new(domain_sizes: &[u16], context: &[u32]) -> ContextCache {
-        // UNASSIGNED never occurs in a context value: every context variable is set.
-        let bits: Vec<u8> = context
-            .iter()
-            .map(|&x| (u16::BITS - (domain_sizes[x as usize].max(2) - 1).leading_zeros()) as u8)
-            .collect();
-        if bits.iter().map(|&b| b as u32).sum::<u32>() <= 64 {
-            ContextCache::Packed {
-                bits: bits.into(),
-                map: HashMap::default(),
-            }
-        } else {
-            ContextCache::Wide(HashMap::default())
-        }
-    }
-
-    /// The packed key (0 for a wide cache, which reads the values from `wide`).
-    fn key(&self, context: &[u32], alpha: &[u16], wide: &mut Vec<u16>) -> u64 {
-        match self {
-            ContextCache::Packed { bits, .. } => context
-                .iter()
-                .zip(bits.iter())
-                .fold(0u64, |k, (&x, &b)| k << b | alpha[x as usize] as u64),
-            ContextCache::Never => 0,
-            ContextCache::Wide(_) => {
-                wide.clear();
-                wide.extend(context.iter().map(|&x| alpha[x as usize]));
-                0
-            }
-        }
-    }
-
-    fn get(&self, key: &u64, wide: &[u16]) -> Option<NodeId> {
-        match self {
-            ContextCache::Never => None,
-            ContextCache::Packed { map, .. } => map.get(key).copied(),
-            ContextCache::Wide(map) => map.get(wide).copied(),
-        }
-    }
-
-    fn insert(&mut self, key: u64, wide: &[u16], value: NodeId) {
-        match self {
-            ContextCache::Never => {}
-            ContextCache::Packed { map, .. } => {
-                map.insert(key, value);
-            }
-            ContextCache::Wide(map) => {
-                map.insert(wide.into(), value);
-            }
-        }
-    }
-
-    pub(crate) fn len(&self) -> usize {
-        match self {
-            ContextCache::Never => 0,
-            ContextCache::Packed { map, .. } => map.len(),
-            ContextCache::Wide(map) => map.len(),
-        }
-    }
 }
 
 #[cfg(test)]
@@ -836,8 +743,8 @@ mod tests {
             assert!(packed
                 .cache
                 .iter()
-                .all(|c| !matches!(c, ContextCache::Wide(_))));
-            let wide = Conditioner::new(&enc, &dtree, false).with_wide_caches();
+                .all(|c| !matches!(c, ContextCache::Cached(ContextMap::Many { .. }))));
+            let wide = Conditioner::new(&enc, &dtree, false).with_wide_keys();
             let ((p, p_entries), (w, w_entries)) = (compiled(packed), compiled(wide));
             assert_eq!(p, w, "{name}: the same DNNF");
             assert_eq!(p_entries, w_entries, "{name}: the same cache entries");
@@ -874,7 +781,7 @@ mod tests {
                     ..DtreeOptions::default()
                 };
                 let dtree = Dtree::build(&enc, &opts, &mut rng);
-                let never = never_repeated(&dtree);
+                let never = cache::never_repeated(&dtree);
                 let mut c = Conditioner::new(&enc, &dtree, false);
                 c.uncached_contexts =
                     Some(never.iter().map(|&u| u.then(Default::default)).collect());
@@ -895,65 +802,5 @@ mod tests {
             }
         }
         assert!(uncached > 0, "no node was left uncached");
-    }
-
-    /// Every assignment of `context` over `sizes`, as α vectors.
-    fn assignments(sizes: &[u16], context: &[u32]) -> Vec<Vec<u16>> {
-        let mut out = vec![vec![UNASSIGNED; sizes.len()]];
-        for &x in context {
-            out = out
-                .into_iter()
-                .flat_map(|a| {
-                    (0..sizes[x as usize]).map(move |v| {
-                        let mut a = a.clone();
-                        a[x as usize] = v;
-                        a
-                    })
-                })
-                .collect();
-        }
-        out
-    }
-
-    #[test]
-    fn context_keys_tell_every_instance_apart() {
-        // Domain sizes 2, 3, 4, 5 need 1, 2, 2, 3 bits; a context of them packs.
-        let sizes = [2, 3, 4, 5, 7];
-        let context = [0, 1, 2, 3, 4];
-        let mut c = ContextCache::new(&sizes, &context);
-        assert!(matches!(c, ContextCache::Packed { .. }));
-        let mut scratch = Vec::new();
-        let all = assignments(&sizes, &context);
-        for (i, a) in all.iter().enumerate() {
-            let k = c.key(&context, a, &mut scratch);
-            assert_eq!(c.get(&k, &scratch), None, "a collision at {a:?}");
-            c.insert(k, &scratch, i as NodeId);
-        }
-        for (i, a) in all.iter().enumerate() {
-            let k = c.key(&context, a, &mut scratch);
-            assert_eq!(c.get(&k, &scratch), Some(i as NodeId));
-        }
-        assert_eq!(c.len(), 2 * 3 * 4 * 5 * 7);
-    }
-
-    #[test]
-    fn a_context_wider_than_64_bits_keys_by_its_values() {
-        // 33 ternary variables: 66 bits.
-        let sizes = vec![3u16; 33];
-        let context: Vec<u32> = (0..33).collect();
-        let mut c = ContextCache::new(&sizes, &context);
-        assert!(matches!(c, ContextCache::Wide(_)));
-        let mut scratch = Vec::new();
-        let mut a = vec![0u16; 33];
-        let k = c.key(&context, &a, &mut scratch);
-        c.insert(k, &scratch, 7);
-        a[32] = 2;
-        let k = c.key(&context, &a, &mut scratch);
-        assert_eq!(c.get(&k, &scratch), None);
-        c.insert(k, &scratch, 8);
-        a[32] = 0;
-        let k = c.key(&context, &a, &mut scratch);
-        assert_eq!(c.get(&k, &scratch), Some(7));
-        assert_eq!(c.len(), 2);
     }
 }

@@ -64,11 +64,12 @@ pub struct Part {
     pub entries: Vec<NodeId>,
     /// The variables of the tree edge to the parent: the top node's context.
     pub separator: Vec<CnfVar>,
-    /// The separator values of every instance the parent reached: the rows of DPOP's
-    /// table for this edge.
-    pub instances: Vec<Vec<u16>>,
-    /// The entry that prices each instance. Instances whose DNNFs merged share one, so
-    /// the table sent holds one cost per entry, not per instance.
+    /// The separator values of one instance of each entry, the first the parent reached:
+    /// what the part must know of its parent's choice ([`PartEvaluator::decide`]).
+    pub entry_instances: Vec<Vec<u16>>,
+    /// The entry that prices each instance the parent reached, in the order it reached
+    /// them: the rows of DPOP's table for this edge. Instances whose DNNFs merged share
+    /// one, so the table sent holds one cost per entry, not per instance.
     pub instance_entry: Vec<u16>,
 }
 
@@ -87,7 +88,8 @@ pub struct PartDecision {
 }
 
 const MAGIC: &str = "uplan agent part";
-const VERSION: u32 = 2;
+/// 3: one instance per entry (`entry_instances`), not every instance.
+const VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct PartFile {
@@ -104,7 +106,7 @@ impl Part {
 
     /// Rows of DPOP's table for the edge to the parent: the separator instances reached.
     pub fn instances(&self) -> usize {
-        self.instances.len()
+        self.instance_entry.len()
     }
 
     /// DPOP's table for the edge to the parent, from the one this part sends: the cost of
@@ -114,17 +116,6 @@ impl Part {
             .iter()
             .map(|&k| table.get(k as usize).copied().unwrap_or(INFINITE))
             .collect()
-    }
-
-    /// The first instance of every entry (`usize::MAX` for an entry without one).
-    fn first_instances(&self) -> Vec<usize> {
-        let mut first = vec![usize::MAX; self.entries.len()];
-        for (i, &k) in self.instance_entry.iter().enumerate().rev() {
-            if let Some(f) = first.get_mut(k as usize) {
-                *f = i;
-            }
-        }
-        first
     }
 
     pub fn cost_model(&self) -> Result<CostModel> {
@@ -179,18 +170,29 @@ impl Part {
         let n = p.dnnf.nodes.len() as u32;
         if p.entries.is_empty()
             || p.entries.iter().any(|&e| e >= n)
-            || p.instances.len() != p.instance_entry.len()
-            || p.instances.iter().any(|v| v.len() != p.separator.len())
+            || p.entry_instances.len() != p.entries.len()
+            || p.entry_instances
+                .iter()
+                .any(|v| v.len() != p.separator.len())
             || p.instance_entry
                 .iter()
                 .any(|&k| k as usize >= p.entries.len())
-            || p.first_instances().contains(&usize::MAX)
+            || !every_entry_priced(&p.instance_entry, p.entries.len())
         {
             return Err("corrupt part: bad entries".into());
         }
         CostModel::new(&p.domain, p.encoding.levels).map_err(|e| format!("corrupt part: {e}"))?;
         Ok(p)
     }
+}
+
+/// Does some instance use each of the `entries` entries?
+fn every_entry_priced(instance_entry: &[u16], entries: usize) -> bool {
+    let mut priced = vec![false; entries];
+    for &k in instance_entry {
+        priced[k as usize] = true;
+    }
+    priced.into_iter().all(|p| p)
 }
 
 /// A universal(n) plan cut into parts, one per agent.
@@ -602,16 +604,15 @@ fn compile_parts(
     let mut parts = Vec::with_capacity(agents);
     let builders = std::mem::take(&mut c.builders);
     let entries = std::mem::take(&mut c.entries);
-    for (a, (builder, mut e)) in builders.into_iter().zip(entries).enumerate() {
+    for (a, (builder, e)) in builders.into_iter().zip(entries).enumerate() {
         let one = (vec![Vec::new()], vec![0]);
-        let (roots, (instances, instance_entry), separator, parent_part) = match tops[a] {
+        let (roots, (entry_instances, instance_entry), separator, parent_part) = match tops[a] {
             Some(_) if a == root_part => (vec![root_node], one, Vec::new(), None),
             Some(t) => {
                 let up = part_of[parent[t].expect("a non-root top has a parent")] as usize;
-                let instances = e.instances();
                 (
                     e.roots,
-                    (instances, e.instance_entry),
+                    (e.entry_instance, e.instance_entry),
                     dtree.nodes[t].context.clone(),
                     Some(up),
                 )
@@ -620,14 +621,14 @@ fn compile_parts(
             None => (vec![DnnfBuilder::TRUE], one, Vec::new(), Some(root_part)),
         };
         // A part none of whose entries was ever reached still sends a one-entry table.
-        let (roots, instances, instance_entry) = if roots.is_empty() {
+        let (roots, entry_instances, instance_entry) = if roots.is_empty() {
             (
                 vec![DnnfBuilder::FALSE],
                 vec![vec![0; separator.len()]],
                 vec![0],
             )
         } else {
-            (roots, instances, instance_entry)
+            (roots, entry_instances, instance_entry)
         };
         let (dnnf, entries) = builder.finish_many(&roots);
         parts.push(Part {
@@ -641,7 +642,7 @@ fn compile_parts(
             dnnf,
             entries,
             separator,
-            instances,
+            entry_instances,
             instance_entry,
         });
     }
@@ -676,9 +677,6 @@ pub struct PartEvaluator<'a> {
     part: &'a Part,
     eval: Evaluator<'a>,
     table: Vec<u64>,
-    /// The first instance of every entry: its separator values fix the agent's own
-    /// level-0 actions, the same in every instance of the entry.
-    first_instance: Vec<usize>,
 }
 
 impl<'a> PartEvaluator<'a> {
@@ -691,7 +689,6 @@ impl<'a> PartEvaluator<'a> {
             part,
             eval: Evaluator::new(&part.dnnf, &part.encoding, &costs, model),
             table: Vec::new(),
-            first_instance: part.first_instances(),
         }
     }
 
@@ -761,7 +758,7 @@ impl<'a> PartEvaluator<'a> {
             .part
             .separator
             .iter()
-            .zip(&self.part.instances[self.first_instance[k as usize]])
+            .zip(&self.part.entry_instances[k as usize])
         {
             if let VarKind::Action { op, level: 0 } = enc.kind(x) {
                 if v == TRUE && mine(op) {

@@ -218,8 +218,20 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
         let plain = compile_parts(&d, &enc, &dtree, &groups, false, false).unwrap();
         let root = merged.iter().position(|p| p.parent.is_none()).unwrap();
         for (m, p) in merged.iter().zip(&plain) {
-            assert_eq!(m.instances, p.instances, "{name}: same instances reached");
             assert_eq!(p.entries(), p.instances(), "{name}: the baseline is DPOP's");
+            assert_eq!(
+                m.instances(),
+                p.instances(),
+                "{name}: same instances reached"
+            );
+            // The baseline's entries are its instances, in the order reached; a merged
+            // entry keeps the values of the first instance it prices.
+            for (k, values) in m.entry_instances.iter().enumerate() {
+                let first = m.instance_entry.iter().position(|&e| e as usize == k);
+                let first = first.expect("every entry prices an instance");
+                let baseline = p.instance_entry[first] as usize;
+                assert_eq!(values, &p.entry_instances[baseline], "{name}: entry {k}");
+            }
             assert!(m.entries() <= m.instances(), "{name}");
             merged_somewhere |= m.entries() < m.instances();
         }
