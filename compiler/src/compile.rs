@@ -222,16 +222,7 @@ pub fn compile_dtree(
     dtree: &Dtree,
     keep_zero_leaves: bool,
 ) -> (Dnnf, usize, usize) {
-    let mut c = Conditioner::new(enc, dtree, keep_zero_leaves);
-    let root = if dtree.is_empty() {
-        DnnfBuilder::TRUE
-    } else {
-        c.node(dtree.root)
-    };
-    let entries = c.cache.iter().map(|m| m.len()).sum();
-    let builder = c.builders.pop().expect("one builder");
-    let made = builder.made();
-    (builder.finish(root), entries, made)
+    Conditioner::new(enc, dtree, keep_zero_leaves).compile_whole()
 }
 
 /// The entry points of one part: the distinct compiled results of its top dtree node.
@@ -371,6 +362,20 @@ impl<'a> Conditioner<'a> {
             #[cfg(test)]
             calls: vec![0; dtree.nodes.len()],
         }
+    }
+
+    /// `dnnf(root, ∅)` in the one builder of an undivided compilation: the DNNF, the
+    /// cache entries made and the nodes made. The caches stay, for a caller to inspect.
+    pub(crate) fn compile_whole(&mut self) -> (Dnnf, usize, usize) {
+        let root = if self.dtree.is_empty() {
+            DnnfBuilder::TRUE
+        } else {
+            self.node(self.dtree.root)
+        };
+        let entries = self.cache.iter().map(|m| m.len()).sum();
+        let builder = self.builders.pop().expect("one builder");
+        let made = builder.made();
+        (builder.finish(root), entries, made)
     }
 
     /// The same conditioner with a cache at every internal node.
@@ -664,17 +669,19 @@ mod tests {
     use crate::query::{CostModel, Query};
     use rand::Rng;
 
+    /// Bundled single-agent domains and their levels, small enough to compile quickly.
+    const BUNDLED: [(&str, &str, u32); 5] = [
+        ("paper.dom", include_str!("../../domains/paper.dom"), 3),
+        ("robot.dom", include_str!("../../domains/robot.dom"), 3),
+        ("coffee.dom", include_str!("../../domains/coffee.dom"), 2),
+        ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
+        ("rovers.dom", include_str!("../../domains/rovers.dom"), 2),
+    ];
+
     #[test]
     fn unit_propagation_changes_nothing_but_the_work() {
-        let domains = [
-            ("paper.dom", include_str!("../../domains/paper.dom"), 3),
-            ("robot.dom", include_str!("../../domains/robot.dom"), 3),
-            ("coffee.dom", include_str!("../../domains/coffee.dom"), 2),
-            ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
-            ("rovers.dom", include_str!("../../domains/rovers.dom"), 2),
-        ];
         let mut rng = StdRng::seed_from_u64(7);
-        for (name, text, levels) in domains {
+        for (name, text, levels) in BUNDLED {
             let domain = parse_domain(name, text).unwrap();
             for semantics in [Semantics::Forall, Semantics::Sequential] {
                 let enc = encode(&domain, levels, semantics);
@@ -684,11 +691,10 @@ mod tests {
                     if !propagate {
                         c = c.without_propagation();
                     }
-                    let root = c.node(dtree.root);
-                    let cache: usize = c.cache.iter().map(|m| m.len()).sum();
-                    (c.builders.pop().unwrap().finish(root), cache)
+                    c.compile_whole()
                 };
-                let ((with, cache_with), (plain, cache_plain)) = (compiled(true), compiled(false));
+                let ((with, cache_with, _), (plain, cache_plain, _)) =
+                    (compiled(true), compiled(false));
                 assert_eq!(with.node_count(), plain.node_count(), "{name}");
                 assert_eq!(with.edge_count(), plain.edge_count(), "{name}");
                 assert!(cache_with <= cache_plain, "{name}: propagation adds work");
@@ -721,31 +727,19 @@ mod tests {
         // wide. A wide cache once filed each result under the last key that a descendant
         // had put in the shared scratch: entries under the wrong values, never found
         // again, and a wrong result wherever another node's values matched them.
-        let domains = [
-            ("paper.dom", include_str!("../../domains/paper.dom"), 3),
-            ("robot.dom", include_str!("../../domains/robot.dom"), 3),
-            ("coffee.dom", include_str!("../../domains/coffee.dom"), 2),
-            ("3blocks.dom", include_str!("../../domains/3blocks.dom"), 2),
-            ("rovers.dom", include_str!("../../domains/rovers.dom"), 2),
-        ];
         let mut rng = StdRng::seed_from_u64(11);
-        for (name, text, levels) in domains {
+        for (name, text, levels) in BUNDLED {
             let domain = parse_domain(name, text).unwrap();
             let enc = encode(&domain, levels, Semantics::Forall);
             let dtree = Dtree::build(&enc, &DtreeOptions::default(), &mut rng);
-            let compiled = |c: Conditioner| {
-                let mut c = c;
-                let root = c.node(dtree.root);
-                let cache: usize = c.cache.iter().map(|m| m.len()).sum();
-                (c.builders.pop().unwrap().finish(root), cache)
-            };
-            let packed = Conditioner::new(&enc, &dtree, false);
+            let mut packed = Conditioner::new(&enc, &dtree, false);
             assert!(packed
                 .cache
                 .iter()
                 .all(|c| !matches!(c, ContextCache::Cached(ContextMap::Many { .. }))));
-            let wide = Conditioner::new(&enc, &dtree, false).with_wide_keys();
-            let ((p, p_entries), (w, w_entries)) = (compiled(packed), compiled(wide));
+            let mut wide = Conditioner::new(&enc, &dtree, false).with_wide_keys();
+            let ((p, p_entries, _), (w, w_entries, _)) =
+                (packed.compile_whole(), wide.compile_whole());
             assert_eq!(p, w, "{name}: the same DNNF");
             assert_eq!(p_entries, w_entries, "{name}: the same cache entries");
         }
@@ -785,7 +779,7 @@ mod tests {
                 let mut c = Conditioner::new(&enc, &dtree, false);
                 c.uncached_contexts =
                     Some(never.iter().map(|&u| u.then(Default::default)).collect());
-                let root = c.node(dtree.root);
+                let (with, _, _) = c.compile_whole();
                 for n in (0..dtree.nodes.len()).filter(|&n| never[n]) {
                     if let DtreeKind::Internal { .. } = dtree.nodes[n].kind {
                         uncached += 1;
@@ -793,11 +787,7 @@ mod tests {
                     }
                 }
                 let mut every = Conditioner::new(&enc, &dtree, false).caching_every_node();
-                let every_root = every.node(dtree.root);
-                let (with, without) = (
-                    c.builders.pop().unwrap().finish(root),
-                    every.builders.pop().unwrap().finish(every_root),
-                );
+                let (without, _, _) = every.compile_whole();
                 assert_eq!(with, without, "{name}: the same DNNF");
             }
         }

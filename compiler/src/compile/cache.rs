@@ -28,22 +28,21 @@ impl Packing {
             .iter()
             .map(|&x| (u16::BITS - (domain_sizes[x as usize].max(2) - 1).leading_zeros()) as u8)
             .collect();
-        let words = Self::layout(&bits).last().map_or(1, |&(w, _)| w + 1);
+        let words = Self::layout(&bits).last().map_or(1, |&w| w + 1);
         Packing { bits, words }
     }
 
-    /// The word of every variable, and whether it starts that word.
-    fn layout(bits: &[u8]) -> Vec<(usize, bool)> {
+    /// The word of every variable: the next one when it does not fit in what is left.
+    fn layout(bits: &[u8]) -> Vec<usize> {
         let (mut word, mut used) = (0, 0u32);
         bits.iter()
             .map(|&b| {
-                let fresh = used == 0 || used + b as u32 > 64;
-                if fresh && used > 0 {
+                if used + b as u32 > 64 {
                     word += 1;
                     used = 0;
                 }
                 used += b as u32;
-                (word, fresh)
+                word
             })
             .collect()
     }
@@ -81,10 +80,10 @@ impl Packing {
         // Within a word the first variable sits highest: read each word from its end.
         let mut end = self.bits.len();
         while end > 0 {
-            let word_of_end = layout[end - 1].0;
+            let word_of_end = layout[end - 1];
             let mut w = words[word_of_end];
             let mut i = end;
-            while i > 0 && layout[i - 1].0 == word_of_end {
+            while i > 0 && layout[i - 1] == word_of_end {
                 let b = self.bits[i - 1];
                 values[i - 1] = (w & ((1u64 << b) - 1)) as u16;
                 w >>= b;
