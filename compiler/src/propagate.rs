@@ -16,11 +16,17 @@
 //! unsatisfiability, so an instance (or a prefix of one) it rejects is one that the
 //! enumeration would have dropped anyway, and the DNNF is the same.
 //!
-//! **Why caching stays sound.** Propagation at N reads only the clauses below N (their
-//! positions in [`Dtree::leaf_order`] form N's range). The variables of those clauses are
-//! N's context, which α fixes, and variables local to N's subtree, which no clause outside
-//! it mentions. So the domains that reach a node are a function of its context values,
-//! like the node's cached result.
+//! **Why caching stays sound.** Propagation at N reads only the clauses below N, and it
+//! needs no filter for that. A variable of a clause below N that some clause outside N
+//! also mentions lies in both subtrees of an ancestor, so it is in that ancestor's
+//! separator or acutset: it is in N's context, which α fixes to one value, and a clause
+//! cannot narrow it further. Every variable that does narrow, the separator variable set
+//! and whatever follows, is therefore local to N's subtree, and so is every clause of it.
+//! So the domains that reach a node are a function of its context values, like the
+//! node's cached result. (Visits once went through a binary search for the clauses inside
+//! N's leaf range: measured on rovers chain and star, K = 16, n = 3, that run was always
+//! the whole list, and the search a quarter of propagation. Tests and debug builds now
+//! check that every clause visited lies in the range.)
 //!
 //! Only clauses of at most [`LONG_CLAUSE`] literals propagate; the conditioner checks
 //! longer ones once the enumeration has assigned all their variables.
@@ -63,11 +69,13 @@ pub(crate) struct Units<'a> {
     /// more, [`WIDE`] plus the value it is set to plus one, or plus 0 while it is free.
     domain: Vec<u64>,
     /// For every literal `x = v` (at `first_literal[x] + v`): the clauses that can change
-    /// when `v` leaves `x`'s domain, as (position in the dtree's leaf order, clause),
-    /// sorted by position, so that those below a dtree node are one run of each list.
-    /// These are the clauses with that literal; a clause whose literals all name one
-    /// variable is in the lists of all its values (see [`Self::new`]).
-    occurs: Vec<Box<[(u32, u32)]>>,
+    /// when `v` leaves `x`'s domain. These are the clauses with that literal; a clause
+    /// whose literals all name one variable is in the lists of all its values (see
+    /// [`Self::new`]).
+    occurs: Vec<Box<[u32]>>,
+    /// Each clause's position in the dtree's leaf order (`u32::MAX` for none), to check
+    /// in tests that propagation stays below the node (module docs).
+    position: Vec<u32>,
     /// Where each variable's literals start in `occurs`.
     first_literal: Vec<u32>,
     /// (variable, previous domain) for every narrowing, oldest first.
@@ -93,12 +101,13 @@ impl<'a> Units<'a> {
             first_literal.push(all_literals);
             all_literals += u32::from(d);
         }
-        let mut occurs: Vec<Vec<(u32, u32)>> = vec![Vec::new(); all_literals as usize];
+        let mut occurs: Vec<Vec<u32>> = vec![Vec::new(); all_literals as usize];
         for (c, clause) in enc.clauses.iter().enumerate() {
-            if clause.len() > LONG_CLAUSE {
+            // A clause that is no leaf of the dtree is below no node.
+            if clause.len() > LONG_CLAUSE || position[c] == u32::MAX {
                 continue;
             }
-            let at = (position[c], c as u32);
+            let at = c as u32;
             // Listed by literal (module docs); a clause on one variable under every value
             // of it.
             let var = clause.first().map(|l| l.var);
@@ -124,6 +133,7 @@ impl<'a> Units<'a> {
             enabled: true,
             domain,
             occurs: occurs.into_iter().map(Vec::into_boxed_slice).collect(),
+            position,
             first_literal,
             trail: Vec::new(),
             queue: Vec::new(),
@@ -161,10 +171,10 @@ impl<'a> Units<'a> {
         }
     }
 
-    /// Set `x = value` and propagate over the clauses at leaf positions `clauses` (a dtree
-    /// node's range). `false` means a clause there has no value left: no extension of α
-    /// satisfies them. Either way, [`Self::undo`] to a mark taken before restores.
-    pub(crate) fn assign(&mut self, x: u32, value: u16, clauses: &Range<u32>) -> bool {
+    /// Set `x = value`, a variable of the node whose leaf positions are `below`, and
+    /// propagate. `false` means a clause below the node has no value left: no extension
+    /// of α satisfies them. Either way, [`Self::undo`] to a mark taken before restores.
+    pub(crate) fn assign(&mut self, x: u32, value: u16, below: &Range<u32>) -> bool {
         if !self.enabled {
             return true;
         }
@@ -184,7 +194,7 @@ impl<'a> Units<'a> {
                     // A wide variable only goes from free to set (nothing narrows it).
                     before == WIDE && after != WIDE && after != WIDE + u64::from(value) + 1
                 };
-                if removed && !self.propagate_literal(base + value, clauses) {
+                if removed && !self.propagate_literal(base + value, below) {
                     self.queue.clear();
                     return false;
                 }
@@ -193,17 +203,21 @@ impl<'a> Units<'a> {
         true
     }
 
-    /// Revisit the clauses below the node (leaf positions `clauses`) that lost the literal
-    /// at `occurs[literal]`; `false` on a clause with nothing left.
-    fn propagate_literal(&mut self, literal: u32, clauses: &Range<u32>) -> bool {
-        // Only the clauses below the node propagate: a run of the sorted list, found by
-        // binary search rather than by testing every clause of the literal (most of
-        // them lie outside a deep node's range; that was ~70 % of compiling).
-        let occurs = &self.occurs[literal as usize];
-        let from = occurs.partition_point(|&(p, _)| p < clauses.start);
-        let to = from + occurs[from..].partition_point(|&(p, _)| p < clauses.end);
-        for i in from..to {
-            let c = self.occurs[literal as usize][i].1;
+    /// Revisit the clauses that lost the literal at `occurs[literal]`; `false` on a clause
+    /// with nothing left. All of them lie below the node, at leaf positions `below`
+    /// (module docs); tests and debug builds check it.
+    fn propagate_literal(&mut self, literal: u32, below: &Range<u32>) -> bool {
+        if cfg!(any(test, debug_assertions)) {
+            let outside = self.occurs[literal as usize]
+                .iter()
+                .find(|&&c| !below.contains(&self.position[c as usize]));
+            assert!(
+                outside.is_none(),
+                "propagation left the node: clause {outside:?}"
+            );
+        }
+        for i in 0..self.occurs[literal as usize].len() {
+            let c = self.occurs[literal as usize][i];
             match self.survivors(c) {
                 Survivors::None => return false,
                 Survivors::One(y, _) if self.is_wide(y) => {}
@@ -309,8 +323,8 @@ mod tests {
     /// removes) reaches exactly the fixpoint of propagation by variable: the same verdict
     /// and, when there is no conflict, the same domains. On real encodings with random
     /// one-variable clauses added (the case that needs care), and on random CNFs over a
-    /// real encoding's variables, along random nested assignments at random dtree nodes,
-    /// undone as the conditioner undoes them.
+    /// real encoding's variables, along random nested assignments, undone as the
+    /// conditioner undoes them.
     #[test]
     fn propagation_by_literal_reaches_the_fixpoint_by_variable() {
         let mut rng = StdRng::seed_from_u64(11);
@@ -364,10 +378,10 @@ mod tests {
             );
             let dtree = Dtree::build(enc, &DtreeOptions::default(), &mut rng);
             let mut units = Units::new(enc, &dtree);
+            // Every clause is below the root, so any variable may be set there; deeper
+            // nodes only ever set their own (module docs).
+            let range = 0..dtree.leaf_order.len() as u32;
             for _ in 0..200 {
-                let range = dtree.nodes[rng.gen_range(0..dtree.nodes.len())]
-                    .leaves
-                    .clone();
                 let vars: Vec<u32> = range
                     .clone()
                     .flat_map(|p| &enc.clauses[dtree.leaf_order[p as usize] as usize])
