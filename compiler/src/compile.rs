@@ -438,26 +438,25 @@ impl<'a> Conditioner<'a> {
                 {
                     self.calls[n] += 1;
                 }
-                match &self.cache[n] {
+                let key = match &self.cache[n] {
                     ContextCache::Cached(map) => {
-                        let key = map.key(&node.context, &self.alpha, &mut self.key);
-                        if let Some(hit) = map.get(key, &self.key) {
-                            return hit;
+                        match map.find(&node.context, &self.alpha, &mut self.key) {
+                            Ok(hit) => return hit,
+                            Err(key) => Some(key),
                         }
                     }
-                    ContextCache::Never => self.note_context(n),
-                }
+                    ContextCache::Never => {
+                        self.note_context(n);
+                        None
+                    }
+                };
                 let mut lits = Vec::with_capacity(node.separator.len() + 2);
                 let mut disjuncts = Vec::new();
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
                 let part = self.part(n);
                 let result = self.builders[part].or(&disjuncts);
-                if let ContextCache::Cached(map) = &mut self.cache[n] {
-                    // The children have used the scratch for their own keys since: take
-                    // n's again. α still holds its context's values (the enumeration
-                    // restores every separator variable it set).
-                    let key = map.key(&node.context, &self.alpha, &mut self.key);
-                    map.insert(key, &self.key, result);
+                if let (ContextCache::Cached(map), Some(key)) = (&mut self.cache[n], key) {
+                    map.insert(key, result);
                 }
                 result
             }
@@ -498,10 +497,9 @@ impl<'a> Conditioner<'a> {
         }
         let context = &self.dtree.nodes[c].context;
         let e = &mut self.entries[p as usize];
-        let key = e.entry_at.key(context, &self.alpha, &mut self.key);
-        let k = match e.entry_at.get(key, &self.key) {
-            Some(k) => k,
-            None => {
+        let k = match e.entry_at.find(context, &self.alpha, &mut self.key) {
+            Ok(k) => k,
+            Err(key) => {
                 let own: Box<[u16]> = self
                     .entry_own_actions
                     .get(p as usize)
@@ -526,7 +524,7 @@ impl<'a> Conditioner<'a> {
                         k
                     }
                 };
-                e.entry_at.insert(key, &self.key, k);
+                e.entry_at.insert(key, k);
                 e.instance_entry.push(k);
                 k
             }

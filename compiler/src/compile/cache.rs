@@ -125,33 +125,40 @@ impl<V: Copy> ContextMap<V> {
         }
     }
 
-    /// The key of α's values on `context`: the word, or (for a wide key, returning 0) the
-    /// words written into `scratch`.
-    pub(crate) fn key(&self, context: &[u32], alpha: &[u16], scratch: &mut Vec<u64>) -> u64 {
+    /// The value filed under α's values on `context`, or, when there is none, the key to
+    /// file one under. A wide key is packed into `scratch` for the lookup and boxed only on
+    /// a miss, the box that [`Self::insert`] then keeps. The key is the caller's to hold:
+    /// a node keeps it across the compilation of its children, who use the scratch too.
+    pub(crate) fn find(
+        &self,
+        context: &[u32],
+        alpha: &[u16],
+        scratch: &mut Vec<u64>,
+    ) -> Result<V, ContextKey> {
         match self {
-            ContextMap::One { packing, .. } => packing.pack_one(context, alpha),
-            ContextMap::Many { packing, .. } => {
+            ContextMap::One { packing, map } => {
+                let key = packing.pack_one(context, alpha);
+                map.get(&key).copied().ok_or(ContextKey::One(key))
+            }
+            ContextMap::Many { packing, map } => {
                 packing.pack(context, alpha, scratch);
-                0
+                map.get(&scratch[..])
+                    .copied()
+                    .ok_or_else(|| ContextKey::Many(scratch[..].into()))
             }
         }
     }
 
-    pub(crate) fn get(&self, key: u64, scratch: &[u64]) -> Option<V> {
-        match self {
-            ContextMap::One { map, .. } => map.get(&key).copied(),
-            ContextMap::Many { map, .. } => map.get(scratch).copied(),
-        }
-    }
-
-    pub(crate) fn insert(&mut self, key: u64, scratch: &[u64], value: V) {
-        match self {
-            ContextMap::One { map, .. } => {
+    /// File `value` under a key that [`Self::find`] of this map returned.
+    pub(crate) fn insert(&mut self, key: ContextKey, value: V) {
+        match (self, key) {
+            (ContextMap::One { map, .. }, ContextKey::One(key)) => {
                 map.insert(key, value);
             }
-            ContextMap::Many { map, .. } => {
-                map.insert(scratch.into(), value);
+            (ContextMap::Many { map, .. }, ContextKey::Many(key)) => {
+                map.insert(key, value);
             }
+            _ => unreachable!("a key of another map's packing"),
         }
     }
 
@@ -176,6 +183,12 @@ impl<V: Copy> ContextMap<V> {
             many => many,
         }
     }
+}
+
+/// The packed values of one context, as a [`ContextMap`] files them.
+pub(crate) enum ContextKey {
+    One(u64),
+    Many(Box<[u64]>),
 }
 
 /// The cache of one dtree node: `dnnf(N, α)` by the values α gives N's context.
@@ -273,13 +286,13 @@ mod tests {
     fn round_trip(c: &mut ContextMap<u32>, context: &[u32], all: &[Vec<u16>]) {
         let mut scratch = Vec::new();
         for (i, a) in all.iter().enumerate() {
-            let k = c.key(context, a, &mut scratch);
-            assert_eq!(c.get(k, &scratch), None, "a collision at {a:?}");
-            c.insert(k, &scratch, i as u32);
+            match c.find(context, a, &mut scratch) {
+                Ok(v) => panic!("a collision at {a:?}: {v}"),
+                Err(key) => c.insert(key, i as u32),
+            }
         }
         for (i, a) in all.iter().enumerate() {
-            let k = c.key(context, a, &mut scratch);
-            assert_eq!(c.get(k, &scratch), Some(i as u32));
+            assert_eq!(c.find(context, a, &mut scratch).ok(), Some(i as u32));
         }
         assert_eq!(c.len(), all.len());
     }
@@ -357,9 +370,11 @@ mod tests {
     fn an_empty_context_keys_by_one_word() {
         let mut c: ContextMap<u32> = ContextMap::new(&[2, 2], &[]);
         let mut scratch = Vec::new();
-        let k = c.key(&[], &[0, 1], &mut scratch);
-        c.insert(k, &scratch, 9);
-        assert_eq!(c.get(c.key(&[], &[1, 0], &mut scratch), &scratch), Some(9));
+        let Err(key) = c.find(&[], &[0, 1], &mut scratch) else {
+            panic!("found in an empty map");
+        };
+        c.insert(key, 9);
+        assert_eq!(c.find(&[], &[1, 0], &mut scratch).ok(), Some(9));
         assert_eq!(c.len(), 1);
     }
 }
