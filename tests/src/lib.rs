@@ -7,6 +7,9 @@ pub mod launch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Once;
+use uplan_compiler::distribute::PartDecision;
+use uplan_compiler::domain::{Domain, OpId};
+use uplan_compiler::parse::parse_domain;
 
 /// The workspace root.
 pub fn root() -> PathBuf {
@@ -90,6 +93,33 @@ pub fn generated(file: &Path, family: &str, agents: usize, coupling: &str) -> Pa
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     file.to_path_buf()
+}
+
+/// The domain of `uplan gen FAMILY --agents K --coupling C`, parsed; named after them.
+pub fn generated_domain(family: &str, agents: usize, coupling: &str) -> Domain {
+    let k = agents.to_string();
+    let o = uplan(&["gen", family, "--agents", &k, "--coupling", coupling], "");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let what = format!("{family} K={agents} {coupling}");
+    parse_domain(&what, &String::from_utf8(o.stdout).expect("UTF-8"))
+        .unwrap_or_else(|e| panic!("{what}: {e}"))
+}
+
+/// The joint plan that the parts' decisions make up: every part's actions, sorted (an
+/// action that two parts decided appears twice).
+pub fn joint_plan(decisions: &[PartDecision]) -> Vec<(u32, OpId)> {
+    let mut joint: Vec<(u32, OpId)> = decisions.iter().flat_map(|p| p.actions.clone()).collect();
+    joint.sort_unstable();
+    joint
+}
+
+/// What agent `a` executes of a joint plan: its own operators at level 0.
+pub fn own_level0(d: &Domain, joint: &[(u32, OpId)], a: usize) -> Vec<OpId> {
+    joint
+        .iter()
+        .filter(|&&(l, o)| l == 0 && d.operators[o].agent == Some(a))
+        .map(|&(_, o)| o)
+        .collect()
 }
 
 /// A fresh directory under the system temp dir, removed when dropped.

@@ -11,7 +11,7 @@ use uplan_compiler::domain::{Domain, OpId, Semantics};
 use uplan_compiler::parse::parse_domain;
 use uplan_compiler::query::{apply, Answer, Query, INFINITE};
 use uplan_compiler::universal::UniversalPlan;
-use uplan_tests::{domain, uplan};
+use uplan_tests::{domain, generated_domain, joint_plan, own_level0};
 
 /// Random queries over `d`, seeded.
 fn queries(d: &Domain, count: usize, seed: u64) -> Vec<Query> {
@@ -57,9 +57,7 @@ fn check_exact(what: &str, d: Domain, levels: u32, semantics: Semantics, count: 
             continue;
         }
         // The union of every part's actions is one model: a valid plan of that cost.
-        let mut joint: Vec<(u32, OpId)> =
-            decisions.iter().flat_map(|p| p.actions.clone()).collect();
-        joint.sort_unstable();
+        let mut joint = joint_plan(&decisions);
         let before = joint.len();
         joint.dedup();
         assert_eq!(
@@ -92,12 +90,11 @@ fn check_exact(what: &str, d: Domain, levels: u32, semantics: Semantics, count: 
         );
         // Each agent executes exactly its own level-0 operators of the joint plan.
         for (a, dec) in decisions.iter().enumerate() {
-            let mine: Vec<OpId> = joint
-                .iter()
-                .filter(|&&(l, o)| l == 0 && d.operators[o].agent == Some(a))
-                .map(|&(_, o)| o)
-                .collect();
-            assert_eq!(dec.own_level0, mine, "{what}: agent {a}");
+            assert_eq!(
+                dec.own_level0,
+                own_level0(&d, &joint, a),
+                "{what}: agent {a}"
+            );
         }
     }
 }
@@ -122,12 +119,8 @@ fn generated_families_split_exactly() {
     for family in ["rovers", "workshop", "satellites"] {
         for coupling in ["none", "chain", "star"] {
             for k in [1, 2, 4] {
-                let k = k.to_string();
-                let o = uplan(&["gen", family, "--agents", &k, "--coupling", coupling], "");
-                assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-                let text = String::from_utf8(o.stdout).unwrap();
                 let what = format!("{family} K={k} {coupling}");
-                let d = parse_domain(&what, &text).unwrap();
+                let d = generated_domain(family, k, coupling);
                 for n in 1..=2 {
                     check_exact(&what, d.clone(), n, Semantics::Forall, 60);
                 }
