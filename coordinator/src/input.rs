@@ -5,6 +5,7 @@ use crate::SourceArgs;
 use std::path::Path;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::domain::{Domain, Semantics};
+use uplan_compiler::error::{DomainError, Pos};
 use uplan_compiler::query::Query;
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::{parse, planfile, prune, sas, Error, Result};
@@ -30,8 +31,32 @@ fn is_sas(path: &Path) -> bool {
 
 fn read_text(path: &Path) -> Result<(String, String)> {
     let shown = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(&shown, e))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
+    let text = String::from_utf8(bytes).map_err(|e| not_text(&shown, &e))?;
     Ok((shown, text))
+}
+
+/// A domain that is not UTF-8 text is invalid input (SPEC §3), named where its first
+/// bad byte is, as the parser names positions: line, and column in characters.
+fn not_text(file: &str, e: &std::string::FromUtf8Error) -> Error {
+    let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+    let valid = std::str::from_utf8(valid).unwrap_or_default();
+    let line = valid.matches('\n').count() + 1;
+    let col = valid
+        .rsplit('\n')
+        .next()
+        .unwrap_or_default()
+        .chars()
+        .count()
+        + 1;
+    Error::Domain(DomainError {
+        file: file.to_string(),
+        pos: Pos {
+            line: line as u32,
+            col: col as u32,
+        },
+        message: "not valid UTF-8; a domain file must be UTF-8 text".into(),
+    })
 }
 
 /// Read and parse a domain file: `.sas` as SAS+, anything else as the domain language.

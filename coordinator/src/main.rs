@@ -274,7 +274,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                     "plan needs --state and --goal, or --queries FILE".into(),
                 ));
             };
-            let reader: Box<dyn BufRead> = if path == "-" {
+            let mut reader: Box<dyn BufRead> = if path == "-" {
                 Box::new(std::io::stdin().lock())
             } else {
                 let f = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
@@ -283,16 +283,34 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let stdout = std::io::stdout();
             let mut out = std::io::BufWriter::new(stdout.lock());
             let mut bad = 0usize;
-            for (i, line) in reader.lines().enumerate() {
-                let line = line.map_err(|e| Error::io(&path, e))?;
-                if line.trim().is_empty() {
+            let mut bytes = Vec::new();
+            for line in 1.. {
+                bytes.clear();
+                if reader
+                    .read_until(b'\n', &mut bytes)
+                    .map_err(|e| Error::io(&path, e))?
+                    == 0
+                {
+                    break;
+                }
+                // A line that is not UTF-8 is one malformed query: answered with an
+                // error, and the batch goes on (SPEC §3).
+                let parsed = std::str::from_utf8(&bytes)
+                    .map_err(|e| {
+                        Error::Query(format!(
+                            "not UTF-8 text (byte {} of the line)",
+                            e.valid_up_to() + 1
+                        ))
+                    })
+                    .map(|l| l.trim_end_matches(['\n', '\r']));
+                if parsed.as_ref().is_ok_and(|l| l.trim().is_empty()) {
                     continue;
                 }
-                let text = match output::parse_query_line(&plan.domain, &line) {
+                let text = match parsed.and_then(|l| output::parse_query_line(&plan.domain, l)) {
                     Ok(q) => output::answer_json(&plan, &answer(&q)),
                     Err(e) => {
                         bad += 1;
-                        eprintln!("uplan: {path}:{}: {e}", i + 1);
+                        eprintln!("uplan: {path}:{line}: {e}");
                         output::error_json(&e)
                     }
                 };

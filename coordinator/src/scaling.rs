@@ -310,8 +310,8 @@ impl Drop for Scratch {
 pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     if let (Some(file), Some(dir)) = (&a.from_json, &a.out) {
         let shown = file.display().to_string();
-        let text = std::fs::read_to_string(file).map_err(|e| Error::io(&shown, e))?;
-        let mut result: Scaling = serde_json::from_str(&text)
+        let bytes = std::fs::read(file).map_err(|e| Error::io(&shown, e))?;
+        let mut result: Scaling = serde_json::from_slice(&bytes)
             .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
         // Ratios follow from what was measured, so they are worked out again: a result
         // saved by an older version gets the fields it lacks.

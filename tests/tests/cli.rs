@@ -202,6 +202,61 @@ fn bad_domains_name_file_line_and_column() {
 }
 
 #[test]
+fn input_that_is_not_utf8_text_is_invalid_input() {
+    let s = Scratch::new("cli-not-utf8");
+    let out = s.path("x.unp");
+    let out = out.to_str().unwrap();
+    // A domain file (either language) is named at its first bad byte, columns counted in
+    // characters as the parser counts them; nothing is written.
+    let dom = s.file(
+        "latin1.dom",
+        b"(make-op :name caf\xc3\xa9\n  :post (x=\xe9))\n",
+    );
+    invalid(
+        uplan(&["compile", &dom, "-n", "1", "-o", out], ""),
+        &["latin1.dom:2:12:", "not valid UTF-8"],
+    );
+    assert!(!s.path("x.unp").exists(), "a plan was written");
+    let sas = s.file("bad.sas", b"begin_version\n3\xff\nend_version\n");
+    invalid(
+        uplan(&["compile", &sas, "-n", "1", "-o", out], ""),
+        &["bad.sas:2:2:", "not valid UTF-8"],
+    );
+    // A query line that is not UTF-8 is one malformed query: the lines around it, one of
+    // them ending in CR LF, are still answered, in order.
+    let queries = s.file(
+        "queries.jsonl",
+        b"{\"state\": {\"at\": \"a\"}, \"goal\": {\"at\": \"b\"}}\r\n\
+          {\"state\": {\"at\": \"\xff\"}, \"goal\": {}}\n\
+          {\"state\": {\"at\": \"b\"}, \"goal\": {}}\n",
+    );
+    let paper = domain("paper.dom");
+    let o = uplan(
+        &[
+            "plan",
+            paper.to_str().unwrap(),
+            "-n",
+            "1",
+            "--queries",
+            &queries,
+        ],
+        "",
+    );
+    let (stdout, stderr) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let lines: Vec<Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    assert_eq!(lines[0]["cost"], 1);
+    assert_eq!(lines[1]["status"], "error");
+    assert!(lines[1]["error"].as_str().unwrap().contains("not UTF-8"));
+    assert_eq!(lines[2]["cost"], 0);
+    assert!(stderr.contains("queries.jsonl:2:"), "{stderr}");
+}
+
+#[test]
 fn bad_queries_on_the_command_line() {
     let d = domain("paper.dom");
     let d = d.to_str().unwrap();
