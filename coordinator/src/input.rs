@@ -32,7 +32,11 @@ fn is_sas(path: &Path) -> bool {
 fn read_text(path: &Path) -> Result<(String, String)> {
     let shown = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
-    let text = String::from_utf8(bytes).map_err(|e| not_text(&shown, &e))?;
+    let mut text = String::from_utf8(bytes).map_err(|e| not_text(&shown, &e))?;
+    // A byte-order mark, which some editors write first, is not part of the text.
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
     Ok((shown, text))
 }
 

@@ -302,7 +302,15 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                             e.valid_up_to() + 1
                         ))
                     })
-                    .map(|l| l.trim_end_matches(['\n', '\r']));
+                    .map(|l| l.trim_end_matches(['\n', '\r']))
+                    // Nor is a byte-order mark before the first line part of a query.
+                    .map(|l| {
+                        if line == 1 {
+                            l.trim_start_matches('\u{feff}')
+                        } else {
+                            l
+                        }
+                    });
                 if parsed.as_ref().is_ok_and(|l| l.trim().is_empty()) {
                     continue;
                 }

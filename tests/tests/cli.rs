@@ -217,16 +217,21 @@ fn input_that_is_not_utf8_text_is_invalid_input() {
         &["latin1.dom:2:12:", "not valid UTF-8"],
     );
     assert!(!s.path("x.unp").exists(), "a plan was written");
+    // A byte-order mark first is not text: the domain after it compiles.
+    let bom = s.file("bom.dom", format!("\u{feff}{PAPER}"));
+    let o = uplan(&["compile", &bom, "-n", "1", "-o", out], "");
+    assert!(o.status.success(), "{:?}", text(&o));
+    std::fs::remove_file(out).unwrap();
     let sas = s.file("bad.sas", b"begin_version\n3\xff\nend_version\n");
     invalid(
         uplan(&["compile", &sas, "-n", "1", "-o", out], ""),
         &["bad.sas:2:2:", "not valid UTF-8"],
     );
-    // A query line that is not UTF-8 is one malformed query: the lines around it, one of
-    // them ending in CR LF, are still answered, in order.
+    // A query line that is not UTF-8 is one malformed query: the lines around it, the
+    // first after a byte-order mark and ending in CR LF, are still answered, in order.
     let queries = s.file(
         "queries.jsonl",
-        b"{\"state\": {\"at\": \"a\"}, \"goal\": {\"at\": \"b\"}}\r\n\
+        b"\xef\xbb\xbf{\"state\": {\"at\": \"a\"}, \"goal\": {\"at\": \"b\"}}\r\n\
           {\"state\": {\"at\": \"\xff\"}, \"goal\": {}}\n\
           {\"state\": {\"at\": \"b\"}, \"goal\": {}}\n",
     );
