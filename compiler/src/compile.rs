@@ -19,7 +19,7 @@
 //!
 //! Two refinements do not change the result. The instance enumeration assigns the
 //! separator one variable at a time and runs unit propagation over the clauses below N
-//! after each ([`crate::propagate`]); a prefix whose consequences falsify one of them is
+//! after each (`crate::propagate`); a prefix whose consequences falsify one of them is
 //! abandoned, and values that propagation has already ruled out are never tried. Such
 //! instances would have compiled to False and been dropped. Long clauses do not
 //! propagate; each is checked once, at the separator position that assigns the last of

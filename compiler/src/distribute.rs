@@ -1,5 +1,5 @@
 //! Distribution: one universal(n) plan cut into one part per agent (paper, *Future Work*:
-//! "the compiler [must] find acceptably small DNNF structures that group state reasoning
+//! "the compiler \[must\] find acceptably small DNNF structures that group state reasoning
 //! and action selection components by agent in order to reduce cross agent
 //! communication").
 //!

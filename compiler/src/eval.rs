@@ -23,7 +23,7 @@
 //! height-ascending order is topological too. Two things are gained. Gates of one height
 //! never read one another's cost, so consecutive iterations are independent and the
 //! processor overlaps them, where in node order a parent often comes right after the
-//! child it waits for. And within one height the gates are grouped into [`Run`]s of one
+//! child it waits for. And within one height the gates are grouped into runs of one
 //! kind and arity — most ANDs have two or three children — so the loop branches once per
 //! run rather than once per gate and the small arities are unrolled. On 3blocks, n = 4
 //! that is about 1.2× (same-process A/B); the answers cannot change, since every gate

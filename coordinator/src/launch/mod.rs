@@ -90,7 +90,7 @@ pub struct LaunchArgs {
     /// Each tick, each variable takes a random value with this probability.
     #[arg(long, default_value_t = 0.0, value_name = "P")]
     pub disturb: f64,
-    /// Output directory (default: runs/<run-id>).
+    /// Output directory (default: runs/RUN-ID).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// A JSON5 Zenoh configuration for the router and the agents; mode, listen and connect

@@ -1,6 +1,6 @@
 //! The results of `bench scaling` as numbers and words: the linear fits of DNNF size
 //! against K, the limits found, the text table, and the page `docs/scaling.md` (whose
-//! claims, each checked against the runs, are in [`claims`]).
+//! claims, each checked against the runs, are in [`claims()`]).
 
 use super::{Record, Scaling};
 use crate::launch::Links;
