@@ -36,11 +36,13 @@
 //! and narrowing `x` visits the lists of the values it removes, not every clause of `x`:
 //! setting an action true skips its frame clauses, which it satisfies, and setting a state
 //! variable skips the clauses of the value it keeps. (rovers chain K = 16, n = 3 compiled
-//! 1.9 times faster; chain K = 4, n = 4 and star K = 8, n = 3 1.2–1.3 times.) The one exception is a clause on one variable only, `x = a ∨ x = b`:
-//! it restricts `x` from the start, but propagation looks at it only once `x` narrows,
-//! whichever values go; it is listed under every value of `x`. With it, propagation
-//! reaches exactly the fixpoint of visiting every clause of every narrowed variable, the
-//! same pruning and the same DNNF (a unit test checks this against that propagation).
+//! 1.9 times faster; chain K = 4, n = 4 and star K = 8, n = 3 1.2–1.3 times.) The one
+//! exception is a clause on one variable only, `x = a ∨ x = b`: it restricts `x` from the
+//! start, but propagation looks at it only once `x` narrows, whichever values go; it is
+//! listed under every value of `x`. With it, propagation reaches exactly the fixpoint of
+//! visiting every clause of every narrowed variable, the same pruning and the same DNNF
+//! (a unit test checks this against that propagation). Two watched literals per clause
+//! in place of these lists were measured 10 % slower (design.md): the clauses are short.
 //!
 //! Domains are bit masks. A variable of 64 values or more, which no mask holds, is only
 //! ever free or set: its clauses still propagate to the others and are still found
