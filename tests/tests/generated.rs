@@ -1,6 +1,7 @@
-//! The `uplan gen` families against the independent oracle (`oracle.rs`, SPEC §2), compiled
-//! both ways: the monolithic universal(n) plan, and the distribution into one part per
-//! agent evaluated DPOP-style (tables up, choices down, in this process).
+//! The `uplan gen` families against the independent oracle (`oracle.rs`, SPEC §2), under
+//! both semantics, compiled both ways: the monolithic universal(n) plan, and the
+//! distribution into one part per agent evaluated DPOP-style (tables up, choices down, in
+//! this process).
 //!
 //! `split.rs` shows that the distribution answers as the monolithic plan does, and
 //! `correctness.rs` checks monolithic plans of the bundled domains against the oracle. The
@@ -62,8 +63,7 @@ fn queries(d: &Domain, seed: u64) -> Vec<Query> {
 
 /// Both compilations of `d` for `levels` answer every sampled query with the oracle's
 /// optimum. Returns how many queries had a plan.
-fn check(what: &str, d: &Domain, levels: u32) -> usize {
-    let semantics = Semantics::Forall;
+fn check(what: &str, d: &Domain, levels: u32, semantics: Semantics) -> usize {
     let opts = CompileOptions {
         tries: 2,
         ..Default::default()
@@ -76,7 +76,10 @@ fn check(what: &str, d: &Domain, levels: u32) -> usize {
     let mut reachable = 0;
     let mut reach: Option<(Vec<u16>, Reach)> = None;
     for q in queries(d, levels as u64) {
-        let what = format!("{what} n={levels}: state {:?} goal {:?}", q.state, q.goal);
+        let what = format!(
+            "{what} n={levels} {semantics:?}: state {:?} goal {:?}",
+            q.state, q.goal
+        );
         // The queries come state by state: one forward search for each.
         if reach.as_ref().is_none_or(|(s, _)| *s != q.state) {
             reach = Some((q.state.clone(), oracle.reach(&q.state, levels)));
@@ -129,8 +132,13 @@ fn generated_families_agree_with_the_oracle_monolithic_and_distributed() {
             for (agents, levels) in [(2, 1), (2, 2), (2, 3), (3, 2), (3, 3), (4, 2), (4, 3)] {
                 let d = generated_domain(family, agents, coupling);
                 let what = format!("{family} K={agents} {coupling}");
-                reachable += check(&what, &d, levels);
-                queries += STATES * (1 + SINGLE_GOALS + RANDOM_GOALS);
+                // One action per level too. Sequential semantics couples every pair of
+                // actions, the agents' too, so its distribution grows fast with K and n.
+                let sequential = (agents == 2 && levels >= 2).then_some(Semantics::Sequential);
+                for semantics in std::iter::once(Semantics::Forall).chain(sequential) {
+                    reachable += check(&what, &d, levels, semantics);
+                    queries += STATES * (1 + SINGLE_GOALS + RANDOM_GOALS);
+                }
             }
         }
     }
