@@ -273,8 +273,8 @@ fn is_tautology(sorted: &[Lit], domain_sizes: &[u16]) -> bool {
     false
 }
 
-/// Is sorted `a` a subset of sorted `b`?
-fn is_subset(a: &[Lit], b: &[Lit]) -> bool {
+/// Is sorted `a` a subset of sorted `b`? (Also the cache's test of contexts.)
+pub(crate) fn is_subset<T: PartialEq>(a: &[T], b: &[T]) -> bool {
     let mut bi = b.iter();
     a.iter().all(|x| bi.any(|y| y == x))
 }

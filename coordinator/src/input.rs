@@ -29,14 +29,16 @@ fn is_sas(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "sas")
 }
 
+/// The byte-order mark that some editors write first: not part of the text.
+pub const BOM: &[u8] = "\u{feff}".as_bytes();
+
 fn read_text(path: &Path) -> Result<(String, String)> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
-    let mut text = String::from_utf8(bytes).map_err(|e| not_text(&shown, &e))?;
-    // A byte-order mark, which some editors write first, is not part of the text.
-    if text.starts_with('\u{feff}') {
-        text.drain(..'\u{feff}'.len_utf8());
+    let mut bytes = std::fs::read(path).map_err(|e| Error::io(&shown, e))?;
+    if bytes.starts_with(BOM) {
+        bytes.drain(..BOM.len());
     }
+    let text = String::from_utf8(bytes).map_err(|e| not_text(&shown, &e))?;
     Ok((shown, text))
 }
 

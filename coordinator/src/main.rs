@@ -293,24 +293,21 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 {
                     break;
                 }
-                // A line that is not UTF-8 is one malformed query: answered with an
-                // error, and the batch goes on (SPEC §3).
-                let parsed = std::str::from_utf8(&bytes)
+                // A byte-order mark before the first line is not part of a query. A
+                // line that is not UTF-8 is one malformed query: answered with an error,
+                // and the batch goes on (SPEC §3).
+                let raw = match line {
+                    1 => bytes.strip_prefix(input::BOM).unwrap_or(&bytes),
+                    _ => &bytes[..],
+                };
+                let parsed = std::str::from_utf8(raw)
                     .map_err(|e| {
                         Error::Query(format!(
                             "not UTF-8 text (byte {} of the line)",
                             e.valid_up_to() + 1
                         ))
                     })
-                    .map(|l| l.trim_end_matches(['\n', '\r']))
-                    // Nor is a byte-order mark before the first line part of a query.
-                    .map(|l| {
-                        if line == 1 {
-                            l.trim_start_matches('\u{feff}')
-                        } else {
-                            l
-                        }
-                    });
+                    .map(|l| l.trim_end_matches(['\n', '\r']));
                 if parsed.as_ref().is_ok_and(|l| l.trim().is_empty()) {
                     continue;
                 }

@@ -74,34 +74,26 @@ pub fn uplan(args: &[&str], stdin: &str) -> Output {
     child.wait_with_output().expect("wait for uplan")
 }
 
+/// The text of `uplan gen FAMILY --agents K --coupling C`.
+fn generated_text(family: &str, agents: usize, coupling: &str) -> String {
+    let k = agents.to_string();
+    let o = uplan(&["gen", family, "--agents", &k, "--coupling", coupling], "");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).expect("a generated domain is UTF-8")
+}
+
 /// `uplan gen FAMILY --agents K --coupling C` written to `file` (kept if it exists).
 pub fn generated(file: &Path, family: &str, agents: usize, coupling: &str) -> PathBuf {
     if !file.exists() {
-        let k = agents.to_string();
-        let out = file.to_str().expect("a UTF-8 scratch path");
-        let args = [
-            "gen",
-            family,
-            "--agents",
-            &k,
-            "--coupling",
-            coupling,
-            "-o",
-            out,
-        ];
-        let o = uplan(&args, "");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::write(file, generated_text(family, agents, coupling)).expect("write domain");
     }
     file.to_path_buf()
 }
 
 /// The domain of `uplan gen FAMILY --agents K --coupling C`, parsed; named after them.
 pub fn generated_domain(family: &str, agents: usize, coupling: &str) -> Domain {
-    let k = agents.to_string();
-    let o = uplan(&["gen", family, "--agents", &k, "--coupling", coupling], "");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let what = format!("{family} K={agents} {coupling}");
-    parse_domain(&what, &String::from_utf8(o.stdout).expect("UTF-8"))
+    parse_domain(&what, &generated_text(family, agents, coupling))
         .unwrap_or_else(|e| panic!("{what}: {e}"))
 }
 

@@ -9,6 +9,7 @@
 //! entry again ([`never_repeated`]).
 
 use crate::dtree::{Dtree, DtreeKind};
+use crate::encode::is_subset;
 use rustc_hash::FxHashMap as HashMap;
 
 /// How the values of a context pack into 64-bit words: each variable in as many bits as
@@ -241,20 +242,14 @@ pub(crate) fn never_repeated(dtree: &Dtree) -> Vec<bool> {
         let cluster = parent.context.len() + parent.separator.len();
         for c in [left, right] {
             // A child's context lies within its parent's cluster (the dtree's invariant,
-            // which `holds_all` also checks): holding all of it is a question of size.
+            // which the subset tests also check): holding all of it is a question of size.
             let context = &dtree.nodes[c].context;
             never[c] = context.len() == cluster
-                && holds_all(context, &parent.context)
-                && holds_all(context, &parent.separator);
+                && is_subset(&parent.context, context)
+                && is_subset(&parent.separator, context);
         }
     }
     never
-}
-
-/// Does the sorted `set` hold every variable of the sorted `of`?
-fn holds_all(set: &[u32], of: &[u32]) -> bool {
-    let mut rest = set.iter();
-    of.iter().all(|x| rest.any(|y| y == x))
 }
 
 #[cfg(test)]
