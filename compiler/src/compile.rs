@@ -34,30 +34,20 @@
 //! paper). `keep_zero_leaves` turns this off and yields a DNNF equivalent to the CNF.
 
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
-use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions, DtreeWidth};
+use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions};
 use crate::encode::{Encoding, Lit, VarKind, FALSE};
 use crate::propagate::{Units, LONG_CLAUSE};
 use cache::{ContextCache, ContextMap};
-use rand::rngs::StdRng;
-use rand::SeedableRng;
 use rustc_hash::FxHashMap as HashMap;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 mod cache;
+mod tries;
+
+pub use tries::{compile, compile_with_agents, Selection};
+pub(crate) use tries::{on_every_core, Race};
 
 const UNASSIGNED: u16 = u16::MAX;
-
-/// How to choose among candidate dtrees.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Selection {
-    /// Compile every candidate and keep the smallest DNNF (nodes + edges). The default:
-    /// width bounds do not predict the compiled size well (docs/design.md).
-    #[default]
-    Size,
-    /// Compile only the candidate with the fewest separator instances at its widest node.
-    Width,
-}
 
 /// Everything that shapes a compilation.
 #[derive(Clone, Debug)]
@@ -99,6 +89,16 @@ pub struct CompileStats {
     pub tries: usize,
     /// Which try was kept, from 0.
     pub chosen_try: usize,
+    /// How many of the tries were agent-aligned dtrees (`tries` module). Absent in plan
+    /// files written before these existed, like the two fields below.
+    #[serde(default)]
+    pub aligned_tries: usize,
+    /// How many tries were abandoned as hopeless, having made too many nodes.
+    #[serde(default)]
+    pub abandoned_tries: usize,
+    /// Was the kept dtree agent-aligned?
+    #[serde(default)]
+    pub chosen_aligned: bool,
     pub compile_ms: f64,
     /// Set when what no query selects was removed ([`crate::prune`]); `nodes` and
     /// `edges` then count what is left. Absent in plan files written before pruning
@@ -121,99 +121,6 @@ pub fn omitted(enc: &Encoding, l: Lit) -> bool {
         VarKind::Action { .. } => l.value == FALSE,
         VarKind::State { level, .. } => level > 0 && level < enc.levels,
     }
-}
-
-/// Build `opts.tries` dtrees and compile the best one.
-pub fn compile(enc: &Encoding, opts: &CompileOptions) -> Compiled {
-    let start = Instant::now();
-    let mut rng = StdRng::seed_from_u64(opts.seed);
-    let tries = opts.tries.max(1);
-    let trees: Vec<Dtree> = (0..tries)
-        .map(|_| Dtree::build(enc, &opts.dtree, &mut rng))
-        .collect();
-    let candidates: Vec<usize> = match opts.selection {
-        Selection::Size => (0..tries).collect(),
-        Selection::Width => {
-            let key = |t: &Dtree| {
-                let w: DtreeWidth = t.width(enc);
-                (w.log2_max_instances, w.max_context)
-            };
-            vec![(0..tries).min_by_key(|&i| key(&trees[i])).unwrap()]
-        }
-    };
-    // Candidates are independent: compile them on every core, then keep the smallest
-    // (nodes + edges; the earliest on ties, so the result does not depend on threads).
-    let mut results: Vec<(usize, Dnnf, usize, usize)> = on_every_core(candidates.len(), |j| {
-        let i = candidates[j];
-        let (dnnf, cache, made) = compile_dtree(enc, &trees[i], opts.keep_zero_leaves);
-        (i, dnnf, cache, made)
-    });
-    for (i, d, cache, _) in &results {
-        tracing::debug!(
-            try_ = i,
-            nodes = d.node_count(),
-            edges = d.edge_count(),
-            cache,
-            "compiled a dtree"
-        );
-    }
-    results.sort_by_key(|(i, d, _, _)| (d.node_count() + d.edge_count(), *i));
-    let best = results.into_iter().next();
-    let (chosen, dnnf, cache_entries, nodes_made) = best.unwrap();
-    let dtree = trees.into_iter().nth(chosen).unwrap();
-    let w = dtree.width(enc);
-    let stats = CompileStats {
-        nodes: dnnf.node_count(),
-        edges: dnnf.edge_count(),
-        clauses: enc.clauses.len(),
-        cnf_vars: enc.num_vars(),
-        max_separator: w.max_separator,
-        max_context: w.max_context,
-        log2_max_instances: w.log2_max_instances,
-        cache_entries,
-        nodes_made,
-        tries,
-        chosen_try: chosen,
-        compile_ms: start.elapsed().as_secs_f64() * 1e3,
-        pruned: None,
-    };
-    tracing::info!(
-        nodes = stats.nodes,
-        edges = stats.edges,
-        clauses = stats.clauses,
-        chosen = stats.chosen_try,
-        ms = stats.compile_ms,
-        "compiled a universal(n) plan"
-    );
-    Compiled { dnnf, dtree, stats }
-}
-
-/// `f(0), .., f(count - 1)`, spread over the available cores (each thread takes every
-/// threads-th index), returned in index order.
-pub(crate) fn on_every_core<T: Send>(count: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(count)
-        .max(1);
-    let f = &f;
-    let mut out: Vec<(usize, T)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|t| {
-                scope.spawn(move || {
-                    (t..count)
-                        .step_by(threads)
-                        .map(|i| (i, f(i)))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .flat_map(|h| h.join().expect("compile thread"))
-            .collect()
-    });
-    out.sort_by_key(|(i, _)| *i);
-    out.into_iter().map(|(_, t)| t).collect()
 }
 
 /// Compile one dtree. Returns the DNNF, the number of cache entries and of nodes made.
@@ -308,6 +215,11 @@ pub(crate) struct Conditioner<'a> {
     leaf_kids: Vec<NodeId>,
     /// Live domains, narrowed by unit propagation ([`crate::propagate`]).
     units: Units<'a>,
+    /// The race this compilation runs in against other tries, if any (`tries` module).
+    race: Option<&'a Race>,
+    /// Set once the race has left this compilation behind: from then on every node
+    /// compiles to False at once, and the result means nothing.
+    pub(crate) abandoned: bool,
     /// How often each internal node was asked for (cache hits included).
     #[cfg(test)]
     calls: Vec<usize>,
@@ -359,6 +271,8 @@ impl<'a> Conditioner<'a> {
             key: Vec::new(),
             leaf_kids: Vec::new(),
             units: Units::new(enc, dtree),
+            race: None,
+            abandoned: false,
             #[cfg(test)]
             calls: vec![0; dtree.nodes.len()],
         }
@@ -376,6 +290,25 @@ impl<'a> Conditioner<'a> {
         let builder = self.builders.pop().expect("one builder");
         let made = builder.made();
         (builder.finish(root), entries, made)
+    }
+
+    /// The same conditioner, run in `race`: abandoned once it has made more nodes than the
+    /// race allows.
+    pub(crate) fn racing(mut self, race: &'a Race) -> Self {
+        self.race = Some(race);
+        self
+    }
+
+    /// Has this compilation made more nodes than its race allows? Once it has, it stays
+    /// abandoned.
+    fn fell_behind(&mut self) -> bool {
+        if !self.abandoned {
+            if let Some(race) = self.race {
+                let made: usize = self.builders.iter().map(DnnfBuilder::made).sum();
+                self.abandoned = made > race.limit();
+            }
+        }
+        self.abandoned
     }
 
     /// The same conditioner with a cache at every internal node.
@@ -438,6 +371,9 @@ impl<'a> Conditioner<'a> {
                 {
                     self.calls[n] += 1;
                 }
+                if self.abandoned {
+                    return DnnfBuilder::FALSE;
+                }
                 let key = match &self.cache[n] {
                     ContextCache::Cached(map) => {
                         match map.find(&node.context, &self.alpha, &mut self.key) {
@@ -450,6 +386,10 @@ impl<'a> Conditioner<'a> {
                         None
                     }
                 };
+                // A miss is where the work is, and so where a try falls behind.
+                if self.fell_behind() {
+                    return DnnfBuilder::FALSE;
+                }
                 let mut lits = Vec::with_capacity(node.separator.len() + 2);
                 let mut disjuncts = Vec::new();
                 self.instances(n, 0, left, right, &mut lits, &mut disjuncts);
@@ -563,6 +503,9 @@ impl<'a> Conditioner<'a> {
         }
         let x = sep[k];
         for value in 0..self.enc.domain_sizes[x as usize] {
+            if self.abandoned {
+                break;
+            }
             // A value that propagation has ruled out, or whose consequences falsify a
             // clause below N, cannot extend to a model there (module docs).
             if !self.units.allows(x, value) {

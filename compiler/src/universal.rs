@@ -6,7 +6,7 @@
 //! read it: the domain (names, costs), the encoding's variable layout, and the options it
 //! was compiled with.
 
-use crate::compile::{compile, CompileOptions, CompileStats, Compiled};
+use crate::compile::{compile, compile_with_agents, CompileOptions, CompileStats, Compiled};
 use crate::dnnf::Dnnf;
 use crate::domain::{Domain, Semantics};
 use crate::encode::{encode, Encoding};
@@ -29,7 +29,8 @@ pub struct UniversalPlan {
 }
 
 impl UniversalPlan {
-    /// Encode and compile `domain` for `levels` levels.
+    /// Encode and compile `domain` for `levels` levels. When the domain declares two or
+    /// more agents, every other dtree tried is agent-aligned (`compile::tries`).
     pub fn compile(
         domain: Domain,
         levels: u32,
@@ -41,7 +42,12 @@ impl UniversalPlan {
         }
         CostModel::new(&domain, levels)?;
         let encoding = encode(&domain, levels, semantics);
-        let Compiled { dnnf, stats, .. } = compile(&encoding, opts);
+        let Compiled { dnnf, stats, .. } = if domain.agents.len() > 1 {
+            let groups = crate::distribute::clause_groups(&domain, &encoding);
+            compile_with_agents(&encoding, opts, groups)
+        } else {
+            compile(&encoding, opts)
+        };
         Ok(UniversalPlan {
             domain,
             encoding,

@@ -14,13 +14,13 @@ use uplan_compiler::encode::encode;
 use uplan_compiler::{Error, Result};
 
 /// Compile `domain` per agent and report its parts and the aligned dtree's volume; with
-/// `compare_unaligned`, also compile it whole as `uplan compile` does and report the
+/// `compare_unaligned`, also compile it whole on dtrees that ignore the agents (the
+/// monolithic compiler's free min-cut, without its agent-aligned tries) and report the
 /// volume of the dtree that keeps.
 ///
-/// The comparison is asked for, not given by default: the monolithic compiler's free
-/// min-cut can take minutes where the aligned one takes seconds (rovers star K = 8,
-/// n = 3: 170 s against 6 s here), and it compiles every one of its tries to keep the
-/// smallest.
+/// The comparison is asked for, not given by default: the free min-cut can take minutes
+/// where the aligned one takes seconds (rovers star K = 8, n = 3: 170 s against 6 s
+/// here), and it compiles its tries to keep the smallest.
 pub fn agent_stats(
     domain: Domain,
     levels: u32,

@@ -90,8 +90,8 @@ enum Command {
         /// Compile per agent (SPEC §5) and report each agent's part.
         #[arg(long)]
         agents: bool,
-        /// With --agents: also compile the domain whole, as `uplan compile` does, and
-        /// report what its dtree would send between agents (slow on large domains).
+        /// With --agents: also compile the domain whole on dtrees that ignore the agents,
+        /// and report what its dtree would send between agents (slow on large domains).
         #[arg(long, requires = "agents")]
         compare_unaligned: bool,
         /// With --agents: the agent tree's shape, as `uplan launch --agent-tree`.

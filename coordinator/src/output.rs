@@ -124,6 +124,9 @@ pub fn stats_value(plan: &UniversalPlan) -> Value {
         "nodes_made": s.nodes_made,
         "tries": s.tries,
         "chosen_try": s.chosen_try,
+        "aligned_tries": s.aligned_tries,
+        "abandoned_tries": s.abandoned_tries,
+        "chosen_aligned": s.chosen_aligned,
         "seed": plan.seed,
         "compile_ms": s.compile_ms,
         "pruned": s.pruned,
@@ -146,7 +149,7 @@ pub fn stats_text(plan: &UniversalPlan) -> String {
          clauses       {} over {} CNF variables\n\
          max separator {} variables (max context {}, widest node 2^{} instances)\n\
          cache entries {}\n\
-         compile       {:.1} ms, best of {} dtrees (try {})\n\
+         compile       {:.1} ms, best of {} dtrees{} (try {}{})\n\
          peak memory   {}\n",
         plan.domain.name.as_deref().unwrap_or("-"),
         plan.domain.variables.len(),
@@ -163,7 +166,18 @@ pub fn stats_text(plan: &UniversalPlan) -> String {
         s.cache_entries,
         s.compile_ms,
         s.tries,
+        match (s.aligned_tries, s.abandoned_tries) {
+            (0, 0) => String::new(),
+            (a, 0) => format!(", {a} agent-aligned"),
+            (0, x) => format!(", {x} abandoned"),
+            (a, x) => format!(", {a} agent-aligned, {x} abandoned"),
+        },
         s.chosen_try,
+        if s.chosen_aligned {
+            ", agent-aligned"
+        } else {
+            ""
+        },
         peak_rss_kib().map_or("-".into(), |k| format!("{:.1} MiB", k as f64 / 1024.0)),
     )
 }

@@ -132,9 +132,12 @@ fn generated_families_agree_with_the_oracle_monolithic_and_distributed() {
             for (agents, levels) in [(2, 1), (2, 2), (2, 3), (3, 2), (3, 3), (4, 2), (4, 3)] {
                 let d = generated_domain(family, agents, coupling);
                 let what = format!("{family} K={agents} {coupling}");
-                // One action per level too. Sequential semantics couples every pair of
-                // actions, the agents' too, so its distribution grows fast with K and n.
-                let sequential = (agents == 2 && levels >= 2).then_some(Semantics::Sequential);
+                // One action per level too, at n ≥ 2: the monolithic compile of these
+                // once took minutes (a clique of exclusions across all agents), until its
+                // agent-aligned tries. Not at K = 4, n = 3, where the oracle's search of
+                // each state takes half a second.
+                let sequential =
+                    (levels >= 2 && (agents < 4 || levels == 2)).then_some(Semantics::Sequential);
                 for semantics in std::iter::once(Semantics::Forall).chain(sequential) {
                     reachable += check(&what, &d, levels, semantics);
                     queries += STATES * (1 + SINGLE_GOALS + RANDOM_GOALS);
