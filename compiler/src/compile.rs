@@ -32,6 +32,9 @@
 //! 1..n−1 — are compiled as True. Every node then computes the same cost for every query,
 //! the drill-down picks the same actions, and the structure shrinks (by ~25 % in the
 //! paper). `keep_zero_leaves` turns this off and yields a DNNF equivalent to the CNF.
+//!
+//! Which dtree gets compiled is the `tries` submodule's choice: several, free and
+//! agent-aligned, raced on every core, the smallest DNNF kept.
 
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::dtree::{Dtree, DtreeId, DtreeKind, DtreeOptions};
@@ -44,8 +47,9 @@ use serde::{Deserialize, Serialize};
 mod cache;
 mod tries;
 
+pub(crate) use tries::on_every_core;
+use tries::Race;
 pub use tries::{compile, compile_with_agents, Selection};
-pub(crate) use tries::{on_every_core, Race};
 
 const UNASSIGNED: u16 = u16::MAX;
 
