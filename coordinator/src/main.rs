@@ -142,7 +142,9 @@ pub struct SourceArgs {
     /// Seed of the randomised partitioning.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Dtrees to try; the smallest compiled DNNF is kept.
+    /// Dtrees to try; the smallest compiled DNNF is kept. With two or more agents, every
+    /// other one is agent-aligned (all of them in a per-agent compile), and a try that makes
+    /// 4 times the nodes of the cheapest is abandoned.
     #[arg(long, default_value_t = 4)]
     pub tries: usize,
     /// Keep the always-zero leaves (false actions, intermediate states).
