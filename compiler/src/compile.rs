@@ -303,14 +303,12 @@ impl<'a> Conditioner<'a> {
         self
     }
 
-    /// Has this compilation made more nodes than its race allows? Once it has, it stays
-    /// abandoned.
+    /// Has this compilation made more nodes than its race allows? If so it is abandoned,
+    /// for good: the nodes made only grow and the limit only falls.
     fn fell_behind(&mut self) -> bool {
-        if !self.abandoned {
-            if let Some(race) = self.race {
-                let made: usize = self.builders.iter().map(DnnfBuilder::made).sum();
-                self.abandoned = made > race.limit();
-            }
+        if let Some(race) = self.race {
+            let made: usize = self.builders.iter().map(DnnfBuilder::made).sum();
+            self.abandoned = made > race.limit();
         }
         self.abandoned
     }
