@@ -124,6 +124,8 @@ pub fn omitted(enc: &Encoding, l: Lit) -> bool {
     match enc.kind(l.var) {
         VarKind::Action { .. } => l.value == FALSE,
         VarKind::State { level, .. } => level > 0 && level < enc.levels,
+        // A write-tree node is priced at zero either way (`crate::encode`, *Write trees*).
+        VarKind::Write { .. } => true,
     }
 }
 

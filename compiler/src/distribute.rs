@@ -5,7 +5,9 @@
 //!
 //! **Agent-aligned partitioning.** Every clause belongs to an agent: a precondition or
 //! effect clause to its operator's agent, a frame clause to its variable's owner, an
-//! exclusion clause to the agent of its first operator. The dtree is then built with those
+//! exclusion clause to the agent of its first operator, and a clause of a write tree
+//! ([`crate::encode`]) to the agent of the first writer below its lowest node — so every
+//! agent's writers and the nodes of its own subtree go together. The dtree is then built with those
 //! groups ([`DtreeOptions::groups`]): while a node holds clauses of several agents, its
 //! cut keeps each agent's clauses whole — the bisection runs on the hypergraph of agents —
 //! and below the first node with a single agent, the clauses split freely. So the top of
@@ -88,8 +90,9 @@ pub struct PartDecision {
 }
 
 const MAGIC: &str = "uplan agent part";
-/// 3: one instance per entry (`entry_instances`), not every instance.
-const VERSION: u32 = 3;
+/// 3: one instance per entry (`entry_instances`), not every instance. 4: write trees
+/// ([`crate::encode`]), and the encoding is checked against the part's domain.
+const VERSION: u32 = 4;
 
 #[derive(Serialize, Deserialize)]
 struct PartFile {
@@ -162,6 +165,13 @@ impl Part {
             ));
         }
         let p = file.part;
+        // What the DNNF's literals mean comes from the encoding: it must be the one of
+        // the part's own domain, or nothing in it can be trusted.
+        crate::planfile::check_domain(&p.domain, p.encoding.levels)
+            .map_err(|e| format!("corrupt part: {e}"))?;
+        if p.encoding != encode(&p.domain, p.encoding.levels, p.encoding.semantics) {
+            return Err("corrupt part: the encoding is not that of the part's domain".into());
+        }
         let mut sizes = p.encoding.domain_sizes.clone();
         sizes.extend(std::iter::repeat_n(u16::MAX, p.domain.agents.len()));
         p.dnnf
@@ -181,7 +191,6 @@ impl Part {
         {
             return Err("corrupt part: bad entries".into());
         }
-        CostModel::new(&p.domain, p.encoding.levels).map_err(|e| format!("corrupt part: {e}"))?;
         Ok(p)
     }
 }
@@ -226,8 +235,10 @@ pub fn clause_groups(domain: &Domain, enc: &Encoding) -> Vec<u32> {
             let mut prec_effect_op = None;
             let mut first_op = None;
             let mut state_var = None;
+            let mut write_node = None;
             for l in clause {
                 match enc.kind(l.var) {
+                    VarKind::Write { node, .. } => write_node = write_node.or(Some(node)),
                     VarKind::Action { op, .. } => {
                         first_op = first_op.or(Some(op));
                         if l.value != TRUE {
@@ -243,7 +254,13 @@ pub fn clause_groups(domain: &Domain, enc: &Encoding) -> Vec<u32> {
                 // A frame clause: some writer acts, or V persists.
                 (None, Some(v), _) => owner_of_var(v),
                 (None, None, Some(o)) => domain.operators[o].agent.unwrap_or(0),
-                (None, None, None) => 0,
+                // Between write-tree nodes: the agent of the first writer below the first
+                // node, which is also its parent's (the nodes come children first).
+                (None, None, None) => write_node.map_or(0, |j| {
+                    domain.operators[enc.write_nodes[j as usize].first]
+                        .agent
+                        .unwrap_or(0)
+                }),
             };
             agent as u32
         })

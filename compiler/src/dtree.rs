@@ -350,7 +350,7 @@ impl Builder<'_> {
             .iter()
             .map(|l| match self.enc.kind(l.var) {
                 VarKind::State { level, .. } => 2 * level,
-                VarKind::Action { level, .. } => 2 * level + 1,
+                VarKind::Action { level, .. } | VarKind::Write { level, .. } => 2 * level + 1,
             })
             .sum();
         // Scaled so that means of different clauses stay distinct enough to order.
@@ -365,7 +365,8 @@ impl Builder<'_> {
         let sum: f64 = lits
             .iter()
             .map(|l| match self.enc.kind(l.var) {
-                VarKind::State { var, .. } => var as f64,
+                // A write-tree node sits with the variable it tells about.
+                VarKind::State { var, .. } | VarKind::Write { var, .. } => var as f64,
                 VarKind::Action { op, .. } => self.op_place.get(op).copied().unwrap_or(0.0),
             })
             .sum();

@@ -19,6 +19,36 @@
 //!
 //! Tautologies (a clause holding every value of a variable) are dropped, and so is every
 //! clause subsumed by another — the paper's subset rule.
+//!
+//! **Write trees** (not in the paper; for variables that many agents write). A frame
+//! clause names every writer of its variable, and the exclusion clauses join every pair of
+//! them: when the writers belong to many agents, as a hub's resource that every spoke
+//! acquires, that is one hyperedge across all those agents, and no partition of them
+//! cuts it small. Every separator between two groups of agents then holds the writers of
+//! one group, and both the separators and the compile grow with K. For a variable whose
+//! writers belong to [`WRITE_TREE_AGENTS`] or more agents, the encoding says "some writer
+//! of V acts at level i" once, through a balanced binary tree of auxiliary variables over
+//! its writers, each agent's writers one subtree ([`WriteNode`]):
+//!
+//! * every node `w` of the tree, with children `c₁`, `c₂` (writers, or nodes below):
+//!   `c₁=f ∨ w=t`, `c₂=f ∨ w=t`, `w=f ∨ c₁=t ∨ c₂=t` (w is their disjunction) and
+//!   `c₁=f ∨ c₂=f` (at most one of them: any two writers of V interfere);
+//! * the frame clauses use the root `r` for the disjunction of writers:
+//!   `r=t ∨ ⋁_{c'≠c} V_i=c' ∨ V_{i+1}=c`;
+//! * an operator that mentions V without writing it interferes with every writer:
+//!   `o_i=f ∨ r=f`;
+//! * the exclusion clause of a pair is left out when a write tree already excludes it.
+//!
+//! Every auxiliary variable is a function of the action variables (a node is the
+//! disjunction of the writers below it), so the models of the CNF are those of the plain
+//! encoding, one for one, and so are the plans and their costs. What changes is the
+//! shape: a group of agents meets the rest through one node per level, and the separators
+//! stay the same width at any K. Rovers star, n = 3, compiled whole on agent-aligned
+//! dtrees: K = 32 went from 49 174 nodes in 10.5 s to 11 931 in 1.0 s (docs/design.md,
+//! *Write trees*). A node is priced at zero, like an intermediate state, and omitted
+//! like one. Domains without agents, and variables that fewer agents write, are encoded
+//! as before: there a tree adds more variables than it saves (3blocks, n = 3, written that
+//! way for every variable: 2429 → 4245 nodes; below 8 agents, see [`WRITE_TREE_AGENTS`]).
 
 use crate::domain::{Domain, OpId, Semantics, VarId};
 use serde::{Deserialize, Serialize};
@@ -38,6 +68,29 @@ pub enum VarKind {
     State { var: VarId, level: u32 },
     /// Operator `op` at action level `level` (0..n); values [`FALSE`] and [`TRUE`].
     Action { op: OpId, level: u32 },
+    /// Node `node` of `var`'s write tree ([`Encoding::write_nodes`]) at action level
+    /// `level`: [`TRUE`] when one of the writers below it acts (module docs).
+    Write { var: VarId, node: u32, level: u32 },
+}
+
+/// Variables written by operators of at least this many agents get a write tree (module
+/// docs). Measured on the generated star families (rovers and satellites, n = 2 and 3,
+/// compiled per agent): from K = 8 on, the trees make fewer nodes, fewer table entries,
+/// narrower separators and a faster compile; at K = 6 the separators and tables are
+/// smaller but the parts hold up to 30 % more nodes; at K = 3 and 4 the nodes and
+/// entries are about even or worse (docs/design.md, *Write trees*).
+pub const WRITE_TREE_AGENTS: usize = 8;
+
+/// One node of a write tree: it stands, at every level, for "one of the writers of `var`
+/// from `first` to `last` (in the tree's order: by agent, then as declared) acts".
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WriteNode {
+    pub var: VarId,
+    /// The first and the last writer below the node.
+    pub first: OpId,
+    pub last: OpId,
+    /// How many writers are below it.
+    pub writers: u32,
 }
 
 /// A variable-logic literal `var = value`.
@@ -58,6 +111,11 @@ pub struct Encoding {
     pub domain_sizes: Vec<u16>,
     /// The clauses, each sorted and free of repeated literals.
     pub clauses: Vec<Vec<Lit>>,
+    /// The nodes of every write tree, children before parents (module docs); the same
+    /// at every level. Their variables follow the actions', level by level. Empty, and
+    /// absent from plan files written before write trees existed, for most domains.
+    #[serde(default)]
+    pub write_nodes: Vec<WriteNode>,
 }
 
 impl Encoding {
@@ -71,6 +129,12 @@ impl Encoding {
         (self.levels + 1) * self.num_state_vars + level * self.num_ops + op as u32
     }
 
+    /// The CNF variable of write-tree node `node` at action level `level`.
+    pub fn write(&self, node: u32, level: u32) -> CnfVar {
+        let actions_end = (self.levels + 1) * self.num_state_vars + self.levels * self.num_ops;
+        actions_end + level * self.write_nodes.len() as u32 + node
+    }
+
     pub fn num_vars(&self) -> usize {
         self.domain_sizes.len()
     }
@@ -78,25 +142,45 @@ impl Encoding {
     /// What CNF variable `x` stands for.
     pub fn kind(&self, x: CnfVar) -> VarKind {
         let states = (self.levels + 1) * self.num_state_vars;
+        let actions_end = states + self.levels * self.num_ops;
         if x < states {
             VarKind::State {
                 var: (x % self.num_state_vars) as VarId,
                 level: x / self.num_state_vars,
             }
-        } else {
+        } else if x < actions_end {
             let a = x - states;
             VarKind::Action {
                 op: (a % self.num_ops) as OpId,
                 level: a / self.num_ops,
             }
+        } else {
+            let w = x - actions_end;
+            let nodes = self.write_nodes.len() as u32;
+            let node = w % nodes;
+            VarKind::Write {
+                var: self.write_nodes[node as usize].var,
+                node,
+                level: w / nodes,
+            }
         }
     }
 
-    /// A readable name for CNF variable `x`, such as `at@1` or `do[a->b]@0`.
+    /// A readable name for CNF variable `x`, such as `at@1`, `do[a->b]@0`, or for a
+    /// write-tree node `written(relay:acquire[r1]..release[r2])@0`.
     pub fn var_name(&self, domain: &Domain, x: CnfVar) -> String {
         match self.kind(x) {
             VarKind::State { var, level } => format!("{}@{level}", domain.variables[var].name),
             VarKind::Action { op, level } => format!("{}@{level}", domain.operators[op].name),
+            VarKind::Write { var, node, level } => {
+                let n = &self.write_nodes[node as usize];
+                format!(
+                    "written({}:{}..{})@{level}",
+                    domain.variables[var].name,
+                    domain.operators[n.first].name,
+                    domain.operators[n.last].name
+                )
+            }
         }
     }
 
@@ -108,7 +192,7 @@ impl Encoding {
                 self.var_name(domain, l.var),
                 domain.variables[var].values[l.value as usize]
             ),
-            VarKind::Action { .. } => format!(
+            VarKind::Action { .. } | VarKind::Write { .. } => format!(
                 "{}={}",
                 self.var_name(domain, l.var),
                 if l.value == TRUE { "t" } else { "f" }
@@ -119,6 +203,42 @@ impl Encoding {
 
 /// Encode `domain` for `levels` levels under `semantics`.
 pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
+    encode_with(
+        domain,
+        levels,
+        semantics,
+        WriteTrees::of(domain, WRITE_TREE_AGENTS),
+    )
+}
+
+/// The plain encoding, without write trees, to compare with.
+#[cfg(test)]
+pub(crate) fn encode_without_write_trees(
+    domain: &Domain,
+    levels: u32,
+    semantics: Semantics,
+) -> Encoding {
+    encode_with(domain, levels, semantics, WriteTrees::none(domain))
+}
+
+/// The encoding with a write tree for every variable that `min_agents` agents write:
+/// small domains to test the trees on.
+#[cfg(test)]
+pub(crate) fn encode_with_write_trees_from(
+    domain: &Domain,
+    levels: u32,
+    semantics: Semantics,
+    min_agents: usize,
+) -> Encoding {
+    encode_with(
+        domain,
+        levels,
+        semantics,
+        WriteTrees::of(domain, min_agents),
+    )
+}
+
+fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteTrees) -> Encoding {
     let num_state_vars = domain.variables.len() as u32;
     let num_ops = domain.operators.len() as u32;
     let mut enc = Encoding {
@@ -128,6 +248,7 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
         num_ops,
         domain_sizes: Vec::new(),
         clauses: Vec::new(),
+        write_nodes: trees.nodes.clone(),
     };
     for _ in 0..=levels {
         enc.domain_sizes
@@ -135,12 +256,16 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
     }
     enc.domain_sizes
         .extend(std::iter::repeat_n(2, (levels * num_ops) as usize));
+    enc.domain_sizes
+        .extend(std::iter::repeat_n(2, levels as usize * trees.nodes.len()));
 
-    // Which pairs may not share a level does not depend on the level.
+    // Which pairs may not share a level does not depend on the level. A pair that a write
+    // tree already keeps apart needs no clause of its own.
     let mut excluded: Vec<(OpId, OpId)> = Vec::new();
     for a in 0..domain.operators.len() {
         for b in a + 1..domain.operators.len() {
-            if !semantics.compatible(&domain.operators[a], &domain.operators[b]) {
+            let (oa, ob) = (&domain.operators[a], &domain.operators[b]);
+            if !semantics.compatible(oa, ob) && !trees.keeps_apart(oa, ob) {
                 excluded.push((a, b));
             }
         }
@@ -151,6 +276,16 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
 
     let mut clauses: Vec<Vec<Lit>> = Vec::new();
     for i in 0..levels {
+        let lit = |c: TreeChild, value: u16| match c {
+            TreeChild::Writer(o) => Lit {
+                var: enc.action(o, i),
+                value,
+            },
+            TreeChild::Node(j) => Lit {
+                var: enc.write(j, i),
+                value,
+            },
+        };
         for (o, op) in domain.operators.iter().enumerate() {
             let not_o = Lit {
                 var: enc.action(o, i),
@@ -172,13 +307,16 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
             }
         }
         for (v, var) in domain.variables.iter().enumerate() {
-            let some_writer: Vec<Lit> = writers[v]
-                .iter()
-                .map(|&o| Lit {
-                    var: enc.action(o, i),
-                    value: TRUE,
-                })
-                .collect();
+            let some_writer: Vec<Lit> = match trees.root[v] {
+                Some(root) => vec![lit(root, TRUE)],
+                None => writers[v]
+                    .iter()
+                    .map(|&o| Lit {
+                        var: enc.action(o, i),
+                        value: TRUE,
+                    })
+                    .collect(),
+            };
             for c in 0..var.values.len() as u16 {
                 let mut clause = some_writer.clone();
                 clause.extend(
@@ -196,6 +334,30 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
                 clauses.push(clause);
             }
         }
+        for (j, &[c1, c2]) in trees.children.iter().enumerate() {
+            let w = |value| Lit {
+                var: enc.write(j as u32, i),
+                value,
+            };
+            clauses.push(vec![lit(c1, FALSE), w(TRUE)]);
+            clauses.push(vec![lit(c2, FALSE), w(TRUE)]);
+            clauses.push(vec![w(FALSE), lit(c1, TRUE), lit(c2, TRUE)]);
+            clauses.push(vec![lit(c1, FALSE), lit(c2, FALSE)]);
+        }
+        for (v, root) in trees.root.iter().enumerate() {
+            let Some(root) = *root else { continue };
+            for (o, op) in domain.operators.iter().enumerate() {
+                if op.mentions(v) && !op.writes(v) {
+                    clauses.push(vec![
+                        Lit {
+                            var: enc.action(o, i),
+                            value: FALSE,
+                        },
+                        lit(root, FALSE),
+                    ]);
+                }
+            }
+        }
         for &(a, b) in &excluded {
             clauses.push(vec![
                 Lit {
@@ -211,6 +373,108 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
     }
     enc.clauses = simplify(clauses, &enc.domain_sizes);
     enc
+}
+
+/// A child in a write tree: a writer, or a node below.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TreeChild {
+    Writer(OpId),
+    Node(u32),
+}
+
+/// The write trees of a domain (module docs).
+struct WriteTrees {
+    /// Children before parents.
+    nodes: Vec<WriteNode>,
+    /// The two children of every node.
+    children: Vec<[TreeChild; 2]>,
+    /// The root of every state variable's tree, if it has one.
+    root: Vec<Option<TreeChild>>,
+}
+
+impl WriteTrees {
+    fn none(domain: &Domain) -> WriteTrees {
+        WriteTrees {
+            nodes: Vec::new(),
+            children: Vec::new(),
+            root: vec![None; domain.variables.len()],
+        }
+    }
+
+    fn of(domain: &Domain, min_agents: usize) -> WriteTrees {
+        let mut trees = WriteTrees::none(domain);
+        for v in 0..domain.variables.len() {
+            // Each agent's writers in one block, the blocks by agent, unowned ones last.
+            let mut blocks: Vec<(Option<usize>, Vec<OpId>)> = Vec::new();
+            for o in domain.writers(v) {
+                let agent = domain.operators[o].agent;
+                match blocks.iter_mut().find(|(a, _)| *a == agent) {
+                    Some((_, block)) => block.push(o),
+                    None => blocks.push((agent, vec![o])),
+                }
+            }
+            if blocks.iter().filter(|(a, _)| a.is_some()).count() < min_agents {
+                continue;
+            }
+            blocks.sort_by_key(|(a, _)| (a.is_none(), *a));
+            let blocks: Vec<Vec<OpId>> = blocks.into_iter().map(|(_, b)| b).collect();
+            trees.root[v] = Some(trees.over_blocks(v, &blocks));
+        }
+        trees
+    }
+
+    /// A balanced tree over the agents' blocks, each block a balanced tree of its own:
+    /// every agent's writers hang below one node.
+    fn over_blocks(&mut self, v: VarId, blocks: &[Vec<OpId>]) -> TreeChild {
+        if let [block] = blocks {
+            return self.over_writers(v, block);
+        }
+        let (left, right) = blocks.split_at(blocks.len() / 2);
+        let l = self.over_blocks(v, left);
+        let r = self.over_blocks(v, right);
+        self.join(v, l, r)
+    }
+
+    fn over_writers(&mut self, v: VarId, writers: &[OpId]) -> TreeChild {
+        if let [o] = writers {
+            return TreeChild::Writer(*o);
+        }
+        let (left, right) = writers.split_at(writers.len() / 2);
+        let l = self.over_writers(v, left);
+        let r = self.over_writers(v, right);
+        self.join(v, l, r)
+    }
+
+    fn join(&mut self, var: VarId, l: TreeChild, r: TreeChild) -> TreeChild {
+        let span = |c: TreeChild| match c {
+            TreeChild::Writer(o) => (o, o, 1),
+            TreeChild::Node(j) => {
+                let n = &self.nodes[j as usize];
+                (n.first, n.last, n.writers)
+            }
+        };
+        let ((first, _, lw), (_, last, rw)) = (span(l), span(r));
+        self.nodes.push(WriteNode {
+            var,
+            first,
+            last,
+            writers: lw + rw,
+        });
+        self.children.push([l, r]);
+        TreeChild::Node(self.nodes.len() as u32 - 1)
+    }
+
+    /// Does a write tree keep `a` and `b` off one level? It does when one writes a
+    /// variable with a tree that the other mentions: two writers meet at a node with
+    /// `c₁=f ∨ c₂=f` above them, and a reader is excluded from the root.
+    fn keeps_apart(&self, a: &crate::domain::Operator, b: &crate::domain::Operator) -> bool {
+        let by_tree = |w: &crate::domain::Operator, m: &crate::domain::Operator| {
+            w.post
+                .iter()
+                .any(|x| self.root[x.var].is_some() && m.mentions(x.var))
+        };
+        by_tree(a, b) || by_tree(b, a)
+    }
 }
 
 /// Sort each clause, drop tautologies, then drop every clause that another one subsumes
@@ -279,85 +543,24 @@ pub(crate) fn is_subset<T: PartialEq>(a: &[T], b: &[T]) -> bool {
     a.iter().all(|x| bi.any(|y| y == x))
 }
 
+/// A hub's resource that `agents` agents acquire and release, and that an
+/// operator of the hub only reads: a domain for testing write trees.
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::parse::parse_domain;
-
-    fn paper() -> Domain {
-        parse_domain(
-            "paper.dom",
-            "(make-op :name do[a->b] :prec (at=a) :post (at=b))\n\
-             (make-op :name do[b->a] :prec (at=b) :post (at=a))",
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn papers_example_has_the_papers_clauses() {
-        let d = paper();
-        let enc = encode(&d, 2, Semantics::Forall);
-        let mut shown: Vec<String> = enc
-            .clauses
-            .iter()
-            .map(|c| {
-                c.iter()
-                    .map(|&l| enc.lit_name(&d, l))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
-            })
-            .collect();
-        shown.sort();
-        // Per level: two precondition, two effect, two frame and one exclusion clause. The
-        // paper's disjunct (or do[a->b]_i=f (and at_i=a at_{i+1}=b)) gives the first two.
-        let mut want = Vec::new();
-        for i in 0..2 {
-            let j = i + 1;
-            want.push(format!("at@{i}=a | do[a->b]@{i}=f"));
-            want.push(format!("at@{j}=b | do[a->b]@{i}=f"));
-            want.push(format!("at@{i}=b | do[b->a]@{i}=f"));
-            want.push(format!("at@{j}=a | do[b->a]@{i}=f"));
-            want.push(format!(
-                "at@{i}=b | at@{j}=a | do[a->b]@{i}=t | do[b->a]@{i}=t"
-            ));
-            want.push(format!(
-                "at@{i}=a | at@{j}=b | do[a->b]@{i}=t | do[b->a]@{i}=t"
-            ));
-            want.push(format!("do[a->b]@{i}=f | do[b->a]@{i}=f"));
-        }
-        want.sort();
-        assert_eq!(shown, want);
-    }
-
-    #[test]
-    fn simplify_drops_tautologies_and_subsumed_clauses() {
-        let l = |var, value| Lit { var, value };
-        let sizes = [2, 3];
-        let out = simplify(
-            vec![
-                vec![l(0, 0), l(1, 2)],
-                vec![l(1, 2), l(0, 0), l(0, 1)], // tautology on var 0
-                vec![l(1, 0), l(1, 1), l(1, 2)], // tautology on var 1
-                vec![l(1, 2)],
-                vec![l(0, 1), l(1, 0)],
-                vec![l(1, 0), l(0, 1)], // duplicate
-            ],
-            &sizes,
+pub(crate) fn relay_domain(agents: usize) -> Domain {
+    let mut text = String::from(
+        "(make-var :name relay :values (free busy) :agent hub)\n\
+         (make-var :name seen :values (f t) :agent hub)\n\
+         (make-op :name watch :prec (relay=busy) :post (seen=t) :agent hub)\n",
+    );
+    for a in 1..=agents {
+        text += &format!(
+            "(make-var :name has-{a} :values (f t) :agent a{a})\n\
+             (make-op :name acquire[{a}] :prec (relay=free) :post (relay=busy has-{a}=t) :agent a{a})\n\
+             (make-op :name release[{a}] :prec (has-{a}=t) :post (relay=free has-{a}=f) :agent a{a} :cost 0)\n"
         );
-        assert_eq!(out, vec![vec![l(1, 2)], vec![l(0, 1), l(1, 0)]]);
     }
-
-    #[test]
-    fn variable_numbering_round_trips() {
-        let d = paper();
-        let enc = encode(&d, 3, Semantics::Sequential);
-        for x in 0..enc.num_vars() as u32 {
-            let back = match enc.kind(x) {
-                VarKind::State { var, level } => enc.state(var, level),
-                VarKind::Action { op, level } => enc.action(op, level),
-            };
-            assert_eq!(back, x);
-        }
-        assert_eq!(enc.num_vars(), 4 + 6);
-    }
+    crate::parse::parse_domain("relay.dom", &text).unwrap()
 }
+
+#[cfg(test)]
+mod tests;

@@ -138,6 +138,8 @@ impl<'a> Evaluator<'a> {
                             e.action_of[i] = Some((level, op));
                         }
                     }
+                    // A write-tree node costs nothing and tells nothing the actions don't.
+                    VarKind::Write { .. } => {}
                     VarKind::State { var, level } => {
                         // A 1-level plan's level-0 literal is not a goal literal, and with
                         // n ≥ 1 no literal is both.

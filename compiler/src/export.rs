@@ -159,6 +159,10 @@ pub fn labels_json(domain: &Domain, enc: &Encoding) -> String {
                         0
                     }
                 ),
+                VarKind::Write { var, level, .. } => format!(
+                    "{{\"name\":\"{name}\",\"kind\":\"write\",\"var\":\"{}\",\"level\":{level},\"cost\":0}}",
+                    domain.variables[var].name.replace('"', "\\\""),
+                ),
             });
         }
     }

@@ -10,6 +10,7 @@
 //! Writing goes to a temporary file beside the target, then renames it into place: an
 //! interrupted write never leaves a half-written plan under the user's name.
 
+use crate::domain::Domain;
 use crate::encode::encode;
 use crate::error::{Error, Result};
 use crate::query::CostModel;
@@ -21,8 +22,11 @@ use std::path::Path;
 
 /// The magic tag that opens every plan file.
 pub const MAGIC: &str = "uplan universal(n) plan";
-/// The newest format version this build reads and the one it writes.
-pub const VERSION: u32 = 1;
+/// The newest format version this build reads and the one it writes. Version 2 came with
+/// write trees ([`crate::encode`]): a version-1 file of a domain that has one holds
+/// another encoding, and is refused with a request to compile again; any other
+/// version-1 file is read as before.
+pub const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct PlanFile {
@@ -134,32 +138,94 @@ pub fn from_bytes(bytes: &[u8]) -> std::result::Result<UniversalPlan, String> {
     if file.fingerprint != plan.domain_fingerprint() {
         return Err("corrupt: the domain does not match the file's fingerprint".into());
     }
-    check(&plan)?;
+    check(&plan, version)?;
     Ok(plan)
 }
 
-/// The structural checks a loaded plan must pass before it is evaluated.
-fn check(plan: &UniversalPlan) -> std::result::Result<(), String> {
-    let enc = &plan.encoding;
-    if enc.levels == 0 {
-        return Err("corrupt: 0 levels".into());
+/// What a domain read from a file must pass before it is encoded for `levels` levels:
+/// levels, costs, and operators that name real values.
+pub(crate) fn check_domain(d: &Domain, levels: u32) -> std::result::Result<(), String> {
+    if levels == 0 {
+        return Err("0 levels".into());
     }
-    CostModel::new(&plan.domain, enc.levels).map_err(|e| format!("corrupt: {e}"))?;
-    let d = &plan.domain;
+    CostModel::new(d, levels).map_err(|e| e.to_string())?;
     for o in &d.operators {
         for a in o.prec.iter().chain(&o.post) {
             if a.var >= d.variables.len() || a.value as usize >= d.variables[a.var].values.len() {
-                return Err(format!(
-                    "corrupt: operator '{}' names no real value",
-                    o.name
-                ));
+                return Err(format!("operator '{}' names no real value", o.name));
             }
         }
     }
+    Ok(())
+}
+
+/// The structural checks a loaded plan must pass before it is evaluated.
+fn check(plan: &UniversalPlan, version: u32) -> std::result::Result<(), String> {
+    let enc = &plan.encoding;
+    let d = &plan.domain;
+    check_domain(d, enc.levels).map_err(|e| format!("corrupt: {e}"))?;
     if *enc != encode(d, enc.levels, enc.semantics) {
-        return Err("corrupt: the encoding is not that of the file's domain".into());
+        return Err(if version < 2 {
+            format!(
+                "written by an older uplan (format version {version}), which encoded this \
+                 domain differently: compile it again"
+            )
+        } else {
+            "corrupt: the encoding is not that of the file's domain".into()
+        });
     }
     plan.dnnf
         .validate(&enc.domain_sizes)
         .map_err(|e| format!("corrupt: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encode::encode_without_write_trees;
+    use crate::parse::parse_domain;
+
+    fn file_bytes(plan: &UniversalPlan, version: u32) -> Vec<u8> {
+        let file = PlanFile {
+            magic: MAGIC.into(),
+            version,
+            fingerprint: plan.domain_fingerprint(),
+            plan: plan.clone(),
+        };
+        let mut out = Vec::new();
+        ciborium::into_writer(&file, &mut out).unwrap();
+        out
+    }
+
+    fn compiled(text: &str) -> UniversalPlan {
+        let d = parse_domain("t.dom", text).unwrap();
+        UniversalPlan::compile(d, 2, Default::default(), &Default::default()).unwrap()
+    }
+
+    #[test]
+    fn a_version_1_file_is_read_unless_write_trees_changed_its_encoding() {
+        // No write tree: what version 1 wrote is what version 2 writes.
+        let paper = compiled(
+            "(make-op :name do[a->b] :prec (at=a) :post (at=b))\n\
+             (make-op :name do[b->a] :prec (at=b) :post (at=a))",
+        );
+        assert!(from_bytes(&file_bytes(&paper, 1)).is_ok());
+        // Enough agents write `relay` for a tree: version 1 encoded it without.
+        let mut text = String::from("(make-var :name relay :values (free busy) :agent hub)\n");
+        for a in 1..=crate::encode::WRITE_TREE_AGENTS {
+            text += &format!(
+                "(make-op :name take[{a}] :prec (relay=free) :post (relay=busy) :agent a{a})\n"
+            );
+        }
+        let mut plan = compiled(&text);
+        assert!(!plan.encoding.write_nodes.is_empty());
+        assert!(from_bytes(&file_bytes(&plan, 2)).is_ok());
+        let e = &plan.encoding;
+        plan.encoding = encode_without_write_trees(&plan.domain, e.levels, e.semantics);
+        let old = from_bytes(&file_bytes(&plan, 1)).unwrap_err();
+        assert!(old.contains("older uplan (format version 1)"), "{old}");
+        assert!(old.contains("compile it again"), "{old}");
+        let forged = from_bytes(&file_bytes(&plan, 2)).unwrap_err();
+        assert!(forged.contains("corrupt: the encoding"), "{forged}");
+    }
 }

@@ -12,6 +12,26 @@ pub struct Query {
 }
 
 impl Query {
+    /// A random query over `d`, for tests: every variable in the state, uniformly, and
+    /// about 40 % of them in the goal.
+    pub fn random(d: &Domain, rng: &mut impl rand::Rng) -> Query {
+        Query {
+            state: d
+                .variables
+                .iter()
+                .map(|v| rng.gen_range(0..v.values.len()) as ValueId)
+                .collect(),
+            goal: d
+                .variables
+                .iter()
+                .map(|v| {
+                    rng.gen_bool(0.4)
+                        .then(|| rng.gen_range(0..v.values.len()) as ValueId)
+                })
+                .collect(),
+        }
+    }
+
     /// Build a query from `(variable, value)` names. The state must assign every variable
     /// once; the goal any variables, once each.
     pub fn from_names<'a>(

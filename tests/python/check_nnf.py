@@ -38,6 +38,8 @@ def main() -> int:
             m = meaning[leaf.name]
             if m["kind"] == "action":
                 return m["cost"]
+            if m["kind"] == "write":
+                return 0
             if m["level"] == 0:
                 return 0 if q["state"][m["var"]] == m["value"] else INF
             if m["level"] == levels and m["var"] in q["goal"]:

@@ -462,8 +462,14 @@ fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
     let (w, log) = run(&["--compare-unaligned"]);
     assert_eq!(w["parts"], v["parts"]);
     assert_eq!(w["aligned"], v["aligned"]);
-    // Every one of the default four tries is compiled to keep the smallest.
-    assert_eq!(log.matches("compiled a dtree").count(), 4, "{log}");
+    // Every one of the default four tries is compiled to keep the smallest, or abandoned
+    // once it has made 4 times the nodes of the cheapest (the race of `compile::tries`).
+    assert_eq!(
+        log.matches("compiled a dtree").count() + log.matches("abandoned a dtree").count(),
+        4,
+        "{log}"
+    );
+    assert!(log.matches("compiled a dtree").count() >= 1, "{log}");
     let u = &w["unaligned"];
     assert!(u["cut_edges"].as_u64().unwrap() > w["aligned"]["cut_edges"].as_u64().unwrap());
     assert!(

@@ -4,7 +4,7 @@
 //! joint plan. Checked on the bundled multi-agent domains and on `uplan gen` families.
 
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::{Domain, OpId, Semantics};
@@ -16,23 +16,7 @@ use uplan_tests::{domain, generated_domain, joint_plan, own_level0};
 /// Random queries over `d`, seeded.
 fn queries(d: &Domain, count: usize, seed: u64) -> Vec<Query> {
     let mut rng = StdRng::seed_from_u64(seed);
-    (0..count)
-        .map(|_| Query {
-            state: d
-                .variables
-                .iter()
-                .map(|v| rng.gen_range(0..v.values.len()) as u16)
-                .collect(),
-            goal: d
-                .variables
-                .iter()
-                .map(|v| {
-                    rng.gen_bool(0.4)
-                        .then(|| rng.gen_range(0..v.values.len()) as u16)
-                })
-                .collect(),
-        })
-        .collect()
+    (0..count).map(|_| Query::random(d, &mut rng)).collect()
 }
 
 /// Distributed answers equal the monolithic ones, and the joint plan is valid.

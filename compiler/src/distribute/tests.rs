@@ -23,21 +23,7 @@ fn check_costs_of(d: &Domain, levels: u32, opts: &CompileOptions) -> Distributio
     let mut rng = StdRng::seed_from_u64(9);
     let mut eval = mono.evaluator();
     for _ in 0..100 {
-        let q = Query {
-            state: d
-                .variables
-                .iter()
-                .map(|v| rng.gen_range(0..v.values.len()) as u16)
-                .collect(),
-            goal: d
-                .variables
-                .iter()
-                .map(|v| {
-                    rng.gen_bool(0.4)
-                        .then(|| rng.gen_range(0..v.values.len()) as u16)
-                })
-                .collect(),
-        };
+        let q = Query::random(d, &mut rng);
         let want = match eval.evaluate(&q) {
             Answer::Plan(p) => p.combined,
             Answer::Unreachable => INFINITE,
@@ -282,4 +268,18 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
         merged_somewhere,
         "no entries merged: the test shows nothing"
     );
+}
+
+/// A variable that many agents write gets a write tree (`crate::encode`), and its nodes
+/// go to the agents' parts like their writers: the split stays exact, and the agents
+/// meet at narrow separators, not at one holding every agent's writers.
+#[test]
+fn write_trees_split_exactly_and_narrowly() {
+    let agents = crate::encode::WRITE_TREE_AGENTS;
+    let dist = check_costs_of(&crate::encode::relay_domain(agents), 2, &Default::default());
+    assert!(!dist.plan.encoding.write_nodes.is_empty());
+    let widest = dist.parts.iter().map(|p| p.separator.len()).max().unwrap();
+    // The plain encoding's separators held one side's acquire and release actions at
+    // both levels: 4 per agent below the cut.
+    assert!(widest <= 8, "a separator of {widest} variables");
 }

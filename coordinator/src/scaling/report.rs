@@ -6,6 +6,7 @@ use super::{Record, Scaling};
 use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
+use uplan_compiler::dtree::GroupSplit;
 
 mod claims;
 pub(super) mod trees;
@@ -550,11 +551,61 @@ fn limits_summary(s: &Scaling) -> String {
             },
         );
     }
-    t += "Compile time and table size grow with the width of the separators between agents \
-          (*max sep*), which the coupling sets: independent agents have none, a chain passes \
-          one agent's shared state to the next, and a star's hub shares with every spoke, so \
-          its table grows with K.\n";
+    t += &separator_widths(s);
     t
+}
+
+/// The widest agent-tree edge separator of each coupling and n, over the K that compiled
+/// with the balanced tree: what the coupling makes the agents share.
+fn separator_widths(s: &Scaling) -> String {
+    let mut couplings: Vec<String> = Vec::new();
+    let mut levels: Vec<u32> = Vec::new();
+    for r in &s.runs {
+        if !couplings.contains(&r.config.coupling) {
+            couplings.push(r.config.coupling.clone());
+        }
+        if !levels.contains(&r.config.levels) {
+            levels.push(r.config.levels);
+        }
+    }
+    levels.sort_unstable();
+    let mut per_coupling = Vec::new();
+    for c in &couplings {
+        let mut per_n = Vec::new();
+        for &n in &levels {
+            let widths: Vec<usize> = s
+                .runs
+                .iter()
+                .filter(|r| {
+                    r.config.coupling == *c
+                        && r.config.levels == n
+                        && r.config.agents >= 2
+                        && r.config.agent_tree == GroupSplit::Balanced
+                })
+                .filter_map(|r| Some(r.sizes.as_ref()?.max_separator))
+                .collect();
+            let (Some(lo), Some(hi)) = (widths.iter().min(), widths.iter().max()) else {
+                continue;
+            };
+            per_n.push(match lo == hi {
+                true => format!("n = {n}: {lo}"),
+                false => format!("n = {n}: {lo} to {hi}"),
+            });
+        }
+        if !per_n.is_empty() {
+            per_coupling.push(format!("{c}, {}", per_n.join(", ")));
+        }
+    }
+    format!(
+        "Compile time and table size grow with the width of the separators between agents \
+         (*max sep*), which the coupling and n set. Over the K ≥ 2 that compiled (balanced \
+         tree), the widest edge separator, in variables: {}. Independent agents share \
+         nothing; a chain passes one agent's shared state to the next, and a middle segment \
+         of the balanced tree meets the rest at both its ends; the star's spokes meet the \
+         hub's resource through one node of its write tree per level (docs/design.md, \
+         *Write trees*).\n",
+        per_coupling.join("; ")
+    )
 }
 
 const COLUMNS: &str = "*nodes*: DNNF nodes summed over the agents' parts; *max sep*: the widest \

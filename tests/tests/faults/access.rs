@@ -191,8 +191,10 @@ fn zenoh_downsampling_to_zero_is_a_lost_link() {
             heal: vec![],
         },
     );
+    // The root, whichever agent the compiler made it, needs no choice from anyone.
+    let root = s["root"].as_str().expect("summary.json names the root");
     for x in l.jsonl("decisions.jsonl") {
-        let want = if x["agent"] == "s1" {
+        let want = if x["agent"] == root {
             "coordinated"
         } else {
             "fallback"
