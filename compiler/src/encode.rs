@@ -50,7 +50,7 @@
 //! as before: there a tree adds more variables than it saves (3blocks, n = 3, written that
 //! way for every variable: 2429 → 4245 nodes; below 8 agents, see [`WRITE_TREE_AGENTS`]).
 
-use crate::domain::{Domain, OpId, Semantics, VarId};
+use crate::domain::{Domain, OpId, Operator, Semantics, VarId};
 use serde::{Deserialize, Serialize};
 
 /// Index of a CNF variable.
@@ -467,8 +467,8 @@ impl WriteTrees {
     /// Does a write tree keep `a` and `b` off one level? It does when one writes a
     /// variable with a tree that the other mentions: two writers meet at a node with
     /// `c₁=f ∨ c₂=f` above them, and a reader is excluded from the root.
-    fn keeps_apart(&self, a: &crate::domain::Operator, b: &crate::domain::Operator) -> bool {
-        let by_tree = |w: &crate::domain::Operator, m: &crate::domain::Operator| {
+    fn keeps_apart(&self, a: &Operator, b: &Operator) -> bool {
+        let by_tree = |w: &Operator, m: &Operator| {
             w.post
                 .iter()
                 .any(|x| self.root[x.var].is_some() && m.mentions(x.var))
