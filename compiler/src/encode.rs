@@ -241,6 +241,11 @@ pub(crate) fn encode_with_write_trees_from(
 fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteTrees) -> Encoding {
     let num_state_vars = domain.variables.len() as u32;
     let num_ops = domain.operators.len() as u32;
+    let WriteTrees {
+        nodes,
+        children,
+        root: tree_root,
+    } = trees;
     let mut enc = Encoding {
         levels,
         semantics,
@@ -248,7 +253,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
         num_ops,
         domain_sizes: Vec::new(),
         clauses: Vec::new(),
-        write_nodes: trees.nodes.clone(),
+        write_nodes: nodes,
     };
     for _ in 0..=levels {
         enc.domain_sizes
@@ -256,8 +261,10 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
     }
     enc.domain_sizes
         .extend(std::iter::repeat_n(2, (levels * num_ops) as usize));
-    enc.domain_sizes
-        .extend(std::iter::repeat_n(2, levels as usize * trees.nodes.len()));
+    enc.domain_sizes.extend(std::iter::repeat_n(
+        2,
+        levels as usize * enc.write_nodes.len(),
+    ));
 
     // Which pairs may not share a level does not depend on the level. A pair that a write
     // tree already keeps apart needs no clause of its own.
@@ -265,7 +272,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
     for a in 0..domain.operators.len() {
         for b in a + 1..domain.operators.len() {
             let (oa, ob) = (&domain.operators[a], &domain.operators[b]);
-            if !semantics.compatible(oa, ob) && !trees.keeps_apart(oa, ob) {
+            if !semantics.compatible(oa, ob) && !kept_apart_by_trees(&tree_root, oa, ob) {
                 excluded.push((a, b));
             }
         }
@@ -307,7 +314,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
             }
         }
         for (v, var) in domain.variables.iter().enumerate() {
-            let some_writer: Vec<Lit> = match trees.root[v] {
+            let some_writer: Vec<Lit> = match tree_root[v] {
                 Some(root) => vec![lit(root, TRUE)],
                 None => writers[v]
                     .iter()
@@ -334,7 +341,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
                 clauses.push(clause);
             }
         }
-        for (j, &[c1, c2]) in trees.children.iter().enumerate() {
+        for (j, &[c1, c2]) in children.iter().enumerate() {
             let w = |value| Lit {
                 var: enc.write(j as u32, i),
                 value,
@@ -344,7 +351,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
             clauses.push(vec![w(FALSE), lit(c1, TRUE), lit(c2, TRUE)]);
             clauses.push(vec![lit(c1, FALSE), lit(c2, FALSE)]);
         }
-        for (v, root) in trees.root.iter().enumerate() {
+        for (v, root) in tree_root.iter().enumerate() {
             let Some(root) = *root else { continue };
             for (o, op) in domain.operators.iter().enumerate() {
                 if op.mentions(v) && !op.writes(v) {
@@ -463,18 +470,18 @@ impl WriteTrees {
         self.children.push([l, r]);
         TreeChild::Node(self.nodes.len() as u32 - 1)
     }
+}
 
-    /// Does a write tree keep `a` and `b` off one level? It does when one writes a
-    /// variable with a tree that the other mentions: two writers meet at a node with
-    /// `c₁=f ∨ c₂=f` above them, and a reader is excluded from the root.
-    fn keeps_apart(&self, a: &Operator, b: &Operator) -> bool {
-        let by_tree = |w: &Operator, m: &Operator| {
-            w.post
-                .iter()
-                .any(|x| self.root[x.var].is_some() && m.mentions(x.var))
-        };
-        by_tree(a, b) || by_tree(b, a)
-    }
+/// Does a write tree keep `a` and `b` off one level? It does when one writes a variable
+/// with a tree (`root`, by variable) that the other mentions: two writers meet at a node
+/// with `c₁=f ∨ c₂=f` above them, and a reader is excluded from the root.
+fn kept_apart_by_trees(root: &[Option<TreeChild>], a: &Operator, b: &Operator) -> bool {
+    let by_tree = |w: &Operator, m: &Operator| {
+        w.post
+            .iter()
+            .any(|x| root[x.var].is_some() && m.mentions(x.var))
+    };
+    by_tree(a, b) || by_tree(b, a)
 }
 
 /// Sort each clause, drop tautologies, then drop every clause that another one subsumes

@@ -356,7 +356,7 @@ mod tests {
     use crate::domain::Semantics;
     use crate::parse::parse_domain;
     use crate::universal::UniversalPlan;
-    use rand::{rngs::StdRng, Rng, SeedableRng};
+    use rand::{rngs::StdRng, SeedableRng};
 
     fn compiled(file: &str, levels: u32) -> UniversalPlan {
         let path = format!("{}/../domains/{file}", env!("CARGO_MANIFEST_DIR"));
@@ -410,17 +410,9 @@ mod tests {
             let plan = compiled(file, levels);
             let mut eval = plan.evaluator();
             let d = &plan.dnnf;
-            let vars = plan.domain.variables.len();
             let mut rng = StdRng::seed_from_u64(7);
             for _ in 0..100 {
-                let value = |rng: &mut StdRng, v: usize| {
-                    rng.gen_range(0..plan.domain.variables[v].values.len()) as u16
-                };
-                let state = (0..vars).map(|v| value(&mut rng, v)).collect();
-                let goal = (0..vars)
-                    .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
-                    .collect();
-                let root = eval.propagate(&Query { state, goal });
+                let root = eval.propagate(&Query::random(&plan.domain, 0.5, &mut rng));
                 let mut want = eval.costs().to_vec();
                 for (i, n) in d.nodes.iter().enumerate() {
                     let kids = d.kids(i as NodeId).iter().map(|&k| want[k as usize]);

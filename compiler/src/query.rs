@@ -12,9 +12,11 @@ pub struct Query {
 }
 
 impl Query {
-    /// A random query over `d`, for tests: every variable in the state, uniformly, and
-    /// about 40 % of them in the goal.
-    pub fn random(d: &Domain, rng: &mut impl rand::Rng) -> Query {
+    /// A random query over `d`, for tests and benchmarks: a uniform complete state, and a
+    /// goal that names each variable with probability `goal_share`, with a uniform value.
+    /// The draws come in that order: every state value, then per variable whether it is in
+    /// the goal and, if so, its value.
+    pub fn random(d: &Domain, goal_share: f64, rng: &mut impl rand::Rng) -> Query {
         Query {
             state: d
                 .variables
@@ -25,7 +27,7 @@ impl Query {
                 .variables
                 .iter()
                 .map(|v| {
-                    rng.gen_bool(0.4)
+                    rng.gen_bool(goal_share)
                         .then(|| rng.gen_range(0..v.values.len()) as ValueId)
                 })
                 .collect(),

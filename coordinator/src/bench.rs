@@ -11,7 +11,7 @@ use crate::output::peak_rss_kib;
 use crate::SourceArgs;
 use clap::Subcommand;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use serde_json::json;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -167,18 +167,8 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
 /// variable with probability ½, with a uniform value.
 pub fn random_queries(domain: &Domain, count: usize, seed: u64) -> Vec<Query> {
     let mut rng = StdRng::seed_from_u64(seed);
-    let value =
-        |rng: &mut StdRng, v: usize| rng.gen_range(0..domain.variables[v].values.len()) as u16;
     (0..count)
-        .map(|_| {
-            let state = (0..domain.variables.len())
-                .map(|v| value(&mut rng, v))
-                .collect();
-            let goal = (0..domain.variables.len())
-                .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
-                .collect();
-            Query { state, goal }
-        })
+        .map(|_| Query::random(domain, 0.5, &mut rng))
         .collect()
 }
 

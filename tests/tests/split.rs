@@ -16,7 +16,9 @@ use uplan_tests::{domain, generated_domain, joint_plan, own_level0};
 /// Random queries over `d`, seeded.
 fn queries(d: &Domain, count: usize, seed: u64) -> Vec<Query> {
     let mut rng = StdRng::seed_from_u64(seed);
-    (0..count).map(|_| Query::random(d, &mut rng)).collect()
+    (0..count)
+        .map(|_| Query::random(d, 0.4, &mut rng))
+        .collect()
 }
 
 /// Distributed answers equal the monolithic ones, and the joint plan is valid.

@@ -7,7 +7,7 @@ use crate::encode::encode;
 use crate::parse::parse_domain;
 use crate::query::{CostModel, Query};
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 /// Bundled single-agent domains and their levels, small enough to compile quickly.
 const BUNDLED: [(&str, &str, u32); 5] = [
@@ -48,17 +48,7 @@ fn unit_propagation_changes_nothing_but_the_work() {
             let mut a = crate::eval::Evaluator::new(&with, &enc, &costs, model);
             let mut b = crate::eval::Evaluator::new(&plain, &enc, &costs, model);
             for _ in 0..200 {
-                let value = |rng: &mut StdRng, v: usize| {
-                    rng.gen_range(0..domain.variables[v].values.len()) as u16
-                };
-                let q = Query {
-                    state: (0..domain.variables.len())
-                        .map(|v| value(&mut rng, v))
-                        .collect(),
-                    goal: (0..domain.variables.len())
-                        .map(|v| rng.gen_bool(0.5).then(|| value(&mut rng, v)))
-                        .collect(),
-                };
+                let q = Query::random(&domain, 0.5, &mut rng);
                 assert_eq!(a.propagate(&q), b.propagate(&q), "{name}");
             }
         }

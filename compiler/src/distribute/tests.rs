@@ -3,7 +3,6 @@
 use super::*;
 use crate::parse::parse_domain;
 use crate::query::Answer;
-use rand::Rng;
 
 fn bundled(name: &str) -> Domain {
     let path = format!("{}/../domains/{name}", env!("CARGO_MANIFEST_DIR"));
@@ -23,7 +22,7 @@ fn check_costs_of(d: &Domain, levels: u32, opts: &CompileOptions) -> Distributio
     let mut rng = StdRng::seed_from_u64(9);
     let mut eval = mono.evaluator();
     for _ in 0..100 {
-        let q = Query::random(d, &mut rng);
+        let q = Query::random(d, 0.4, &mut rng);
         let want = match eval.evaluate(&q) {
             Answer::Plan(p) => p.combined,
             Answer::Unreachable => INFINITE,
@@ -225,17 +224,7 @@ fn merged_entries_price_and_decide_like_one_entry_per_instance() {
         let mut pe: Vec<PartEvaluator> = plain.iter().map(PartEvaluator::new).collect();
         let mut rng = StdRng::seed_from_u64(11);
         for _ in 0..60 {
-            let value = |rng: &mut StdRng, v: &crate::domain::Variable| {
-                rng.gen_range(0..v.values.len()) as u16
-            };
-            let q = Query {
-                state: d.variables.iter().map(|v| value(&mut rng, v)).collect(),
-                goal: d
-                    .variables
-                    .iter()
-                    .map(|v| rng.gen_bool(0.4).then(|| value(&mut rng, v)))
-                    .collect(),
-            };
+            let q = Query::random(&d, 0.4, &mut rng);
             let mt = tables_up(&merged, root, &mut me, &q);
             let pt = tables_up(&plain, root, &mut pe, &q);
             for (p, part) in merged.iter().enumerate() {

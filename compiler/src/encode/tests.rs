@@ -239,7 +239,7 @@ fn write_trees_answer_as_the_search_baseline_does() {
             let mut reachable = 0;
             let mut rng = rand::rngs::StdRng::seed_from_u64(5);
             for _ in 0..60 {
-                let q = crate::query::Query::random(&plan.domain, &mut rng);
+                let q = crate::query::Query::random(&plan.domain, 0.4, &mut rng);
                 let want = combined(search.answer(&q));
                 reachable += usize::from(want.is_some());
                 assert_eq!(combined(eval.evaluate(&q)), want, "{semantics:?} {q:?}");
