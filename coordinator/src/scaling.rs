@@ -74,10 +74,10 @@ pub struct ScalingArgs {
     /// The `uplan gen` family.
     #[arg(long, default_value = "rovers")]
     pub family: String,
-    /// Ticks per run.
-    #[arg(long, default_value_t = 20)]
+    /// Ticks per run; a p99 of fewer than 100 ticks is their slowest.
+    #[arg(long, default_value_t = 100)]
     pub ticks: u64,
-    /// Tick period in ms (default: max(200, 25·K), generous for K processes on few cores).
+    /// Tick period in ms (default: max(50, 8·K), generous for K processes on few cores).
     #[arg(long)]
     pub tick_ms: Option<u64>,
     /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks (replaces --agents, -n, --ticks).

@@ -27,6 +27,7 @@ mod router;
 mod supervise;
 mod world;
 
+pub use output::percentile_rank;
 pub use router::declare_tick_publisher;
 
 use crate::input;

@@ -98,8 +98,13 @@ pub fn percentile(v: &[u64], p: u32) -> Option<u64> {
     }
     let mut s = v.to_vec();
     s.sort_unstable();
-    let rank = (p as usize * s.len()).div_ceil(100).max(1);
-    Some(s[rank - 1])
+    Some(s[percentile_rank(s.len(), p) - 1])
+}
+
+/// The 1-based rank, in ascending order, of the nearest-rank `p`th percentile of `len`
+/// values (`len` ≥ 1): for p = 99 it is `len` itself below 100 values, the slowest.
+pub fn percentile_rank(len: usize, p: u32) -> usize {
+    (p as usize * len).div_ceil(100).max(1)
 }
 
 impl Stats {

@@ -630,7 +630,7 @@ const METHOD: &str = "## How it is measured
   changed, so tick 0 has an n-level plan that makes the agents coordinate.
 - Compile: a child process compiles the distribution as `uplan launch` does (same seed and
   tries; the fingerprints are compared) and is killed at the time budget or the memory cap.
-- Run: the real `uplan launch` with `--tick-ms max(200, 25·K)` (K processes share the cores; the
+- Run: the real `uplan launch` with `--tick-ms max(50, 8·K)` (K processes share the cores; the
   agents' deadline is half the tick), K `uplan-agent` processes, one embedded router. Messages
   and bytes by kind are what each sender counted (summary.json): a listener to every message
   would cost the router a delivery and this process a decode of each, on the same cores, and

@@ -385,7 +385,9 @@ async fn observe(
 /// Start `uplan launch`, watch it, and read what it wrote.
 async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Measured, String> {
     let k = c.agents as u64;
-    let tick_ms = env.tick_ms.unwrap_or((25 * k).max(200));
+    // Ten times the slowest tick latency measured at any K (K = 64: ~45 ms of 512), and short
+    // enough that a run's 100 ticks, the fewest whose p99 is not their slowest, stay cheap.
+    let tick_ms = env.tick_ms.unwrap_or((8 * k).max(50));
     let join_ms = 10_000 + 500 * k;
     // The launch opens its router on this port only after compiling, seconds later:
     // outside the ephemeral range, no outgoing connection takes it in the meantime.

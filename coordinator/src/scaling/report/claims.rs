@@ -91,10 +91,11 @@ pub(super) fn claims(s: &Scaling) -> String {
             "The tick latency p99 (from the world publishing the tick to the last decision in) \
              is within the bound in **{within} of {total}** runs, the median tick (p50) in \
              **{within_p50} of {total}**; the largest p99 ÷ (depth × RTT) is {w:.2} ({tag}). \
-             {} A tick crosses the tree twice (tables up, choices down), each \
+             {} {} A tick crosses the tree twice (tables up, choices down), each \
              agent-to-agent message {}, so its floor is about (2·depth − 1) round \
              trips; the rest is evaluation and scheduling of K processes on {} cores.{}",
             yardstick(&own, total, pooled, pooled_p50),
+            tail(s.ticks),
             if direct_links(s) {
                 "on one direct link"
             } else {
@@ -297,9 +298,39 @@ fn yardstick(own: &[f64], total: usize, pooled: usize, pooled_p50: usize) -> Str
     )
 }
 
+/// What a run's p99 is of its ticks: below 100 ticks, the slowest one.
+fn tail(ticks: u64) -> String {
+    let ticks = ticks.max(1) as usize;
+    match ticks - crate::launch::percentile_rank(ticks, 99) {
+        0 => format!("With {ticks} ticks per run a run's p99 is its slowest tick."),
+        1 => format!("A run's p99 over its {ticks} ticks leaves out the slowest one."),
+        out => format!("A run's p99 over its {ticks} ticks leaves out the slowest {out}."),
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::yardstick;
+    use super::{tail, yardstick};
+
+    #[test]
+    fn the_page_says_when_a_p99_is_the_slowest_tick() {
+        assert_eq!(
+            tail(20),
+            "With 20 ticks per run a run's p99 is its slowest tick."
+        );
+        assert_eq!(
+            tail(99),
+            "With 99 ticks per run a run's p99 is its slowest tick."
+        );
+        assert_eq!(
+            tail(100),
+            "A run's p99 over its 100 ticks leaves out the slowest one."
+        );
+        assert_eq!(
+            tail(300),
+            "A run's p99 over its 300 ticks leaves out the slowest 3."
+        );
+    }
 
     #[test]
     fn the_page_says_which_round_trip_each_bound_used() {
