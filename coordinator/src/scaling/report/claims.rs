@@ -36,7 +36,8 @@ pub(super) fn claims(s: &Scaling) -> String {
     t += "\n**Decision latency against 3 × depth × RTT (chain and star, K ≤ 16).** ";
     let mut within = 0;
     let mut within_p50 = 0;
-    let mut over_p50: Vec<String> = Vec::new();
+    // Runs over the bound: at the median, and at p99 alone.
+    let (mut over_p50, mut over_p99): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
     let mut total = 0;
     let mut worst: Option<(f64, String)> = None;
     // Against the sweep's pooled round trip, and the range of the runs' own.
@@ -53,26 +54,28 @@ pub(super) fn claims(s: &Scaling) -> String {
             pooled += (m.tick_latency_us_p99 <= d.pooled_latency_bound_us) as usize;
             pooled_p50 += (m.tick_latency_us_p50 <= d.pooled_latency_bound_us) as usize;
             own.extend(m.rtt_p50_us);
-        }
-        match r.run.as_ref() {
-            Some(m) if m.tick_latency_us_p50 <= d.latency_bound_us => within_p50 += 1,
-            Some(m) => {
-                let cpu = m.agent_cpu_us_per_tick.unwrap_or(0.0)
-                    + m.launch_cpu_us_per_tick.unwrap_or(0.0);
-                let table = r
-                    .sizes
-                    .as_ref()
-                    .and_then(|z| z.edge_entries.iter().max().copied())
-                    .unwrap_or(0);
-                over_p50.push(format!(
-                    "{} K = {} n = {} ({:.1} ms of CPU per tick, tables up to {table} entries)",
-                    r.config.coupling,
-                    r.config.agents,
-                    r.config.levels,
-                    cpu / 1000.0
-                ));
+            let cpu =
+                m.agent_cpu_us_per_tick.unwrap_or(0.0) + m.launch_cpu_us_per_tick.unwrap_or(0.0);
+            let table = r
+                .sizes
+                .as_ref()
+                .and_then(|z| z.edge_entries.iter().max().copied())
+                .unwrap_or(0);
+            let over = format!(
+                "{} K = {} n = {} ({:.1} ms of CPU per tick, tables up to {table} entries)",
+                r.config.coupling,
+                r.config.agents,
+                r.config.levels,
+                cpu / 1000.0
+            );
+            if m.tick_latency_us_p50 <= d.latency_bound_us {
+                within_p50 += 1;
+                if !d.latency_within_bound {
+                    over_p99.push(over);
+                }
+            } else {
+                over_p50.push(over);
             }
-            None => {}
         }
         let tag = format!(
             "{} K = {} n = {}",
@@ -102,20 +105,7 @@ pub(super) fn claims(s: &Scaling) -> String {
                 "through the router"
             },
             s.cores,
-            if over_p50.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    " The median is over the bound in: {}. Each comes with the CPU time that \
-                     the agents and the launch used per tick together, to set against the \
-                     bound's wall time on {} cores, and with the largest table on a tree edge: \
-                     where K processes outnumber the cores, or a table has thousands of \
-                     entries to evaluate, encode and decode, the host's CPU, not the network, \
-                     sets the latency.",
-                    over_p50.join("; "),
-                    s.cores
-                )
-            }
+            over_list(&over_p50, &over_p99, s.cores)
         )
         .unwrap(),
         None => t += "No chain or star run with K ≤ 16 ran.\n",
@@ -298,6 +288,31 @@ fn yardstick(own: &[f64], total: usize, pooled: usize, pooled_p50: usize) -> Str
     )
 }
 
+/// The runs over the latency bound, each with the CPU its ticks took and its largest table.
+fn over_list(over_p50: &[String], over_p99: &[String], cores: usize) -> String {
+    if over_p50.is_empty() && over_p99.is_empty() {
+        return String::new();
+    }
+    let mut t = String::new();
+    if !over_p50.is_empty() {
+        t += &format!(" The median is over the bound in: {}.", over_p50.join("; "));
+    }
+    if !over_p99.is_empty() {
+        t += &format!(
+            " The p99{} is over the bound in: {}.",
+            if over_p50.is_empty() { "" } else { " alone" },
+            over_p99.join("; ")
+        );
+    }
+    t + &format!(
+        " Each comes with the CPU time that the agents and the launch used per tick \
+         together, to set against the bound's wall time on {cores} cores, and with the \
+         largest table on a tree edge: where K processes outnumber the cores, or a table has \
+         thousands of entries to evaluate, encode and decode, the host's CPU, not the \
+         network, sets the latency."
+    )
+}
+
 /// What a run's p99 is of its ticks: below 100 ticks, the slowest one.
 fn tail(ticks: u64) -> String {
     let ticks = ticks.max(1) as usize;
@@ -310,7 +325,29 @@ fn tail(ticks: u64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{tail, yardstick};
+    use super::{over_list, tail, yardstick};
+
+    #[test]
+    fn the_page_names_the_runs_over_the_latency_bound() {
+        assert_eq!(over_list(&[], &[], 2), "");
+        let a = || vec!["chain K = 16 n = 1 (9.0 ms of CPU per tick)".to_string()];
+        let p99 = over_list(&[], &a(), 2);
+        assert!(
+            p99.starts_with(" The p99 is over the bound in: chain K = 16 n = 1"),
+            "{p99}"
+        );
+        assert!(!p99.contains("median"), "{p99}");
+        let both = over_list(&a(), &a(), 2);
+        assert!(
+            both.starts_with(" The median is over the bound in: chain"),
+            "{both}"
+        );
+        assert!(
+            both.contains(" The p99 alone is over the bound in: chain"),
+            "{both}"
+        );
+        assert!(both.contains("wall time on 2 cores"), "{both}");
+    }
 
     #[test]
     fn the_page_says_when_a_p99_is_the_slowest_tick() {
