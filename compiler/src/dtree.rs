@@ -17,7 +17,7 @@
 //! enter a separator, only contexts, so they weigh less.
 
 use crate::encode::{CnfVar, Encoding, VarKind};
-use crate::partition::{bisect, BisectOptions, Hypergraph};
+use crate::partition::{bisect, cut_weight, refine, BisectOptions, Hypergraph};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -335,7 +335,20 @@ impl Builder<'_> {
         } else if self.opts.group_split == GroupSplit::Flat {
             peel_lightest(&h)
         } else {
-            bisect(&h, &vec![None; present.len()], &[], self.opts.bisect, rng)
+            let free = vec![None; present.len()];
+            let side = bisect(&h, &free, &[], self.opts.bisect, rng);
+            // One more start: the first half of the agents as declared. Structure that
+            // follows the agents' order, as a write tree's blocks or a chain's links do, is
+            // cut once there, where random starts among many agents can miss it (a star
+            // of 64 split its write tree's quarters crosswise). It wins only by a smaller
+            // cut, and takes nothing from `rng`: the splits it does not win stay as they were.
+            let declared: Vec<bool> = (0..present.len()).map(|v| v >= present.len() / 2).collect();
+            let declared = refine(&h, &free, &declared, self.opts.bisect.imbalance);
+            if cut_weight(&h, &declared) < cut_weight(&h, &side) {
+                declared
+            } else {
+                side
+            }
         };
         (0..clauses.len())
             .map(|i| group_side[vertex_of(i) as usize])

@@ -75,13 +75,8 @@ pub fn bisect(
 ) -> Vec<bool> {
     let n = h.num_vertices;
     assert!(n >= 2, "bisect needs two vertices");
-    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (e, pins) in h.nets.iter().enumerate() {
-        for &p in pins {
-            adj[p as usize].push(e as u32);
-        }
-    }
-    let min_size = (((1.0 - opts.imbalance) / 2.0) * n as f64).floor().max(1.0) as usize;
+    let adj = adjacency(h);
+    let min_size = min_side(n, opts.imbalance);
     let fixed_left = fixed.iter().filter(|f| **f == Some(false)).count();
     let mut best: Option<(u64, Vec<bool>)> = None;
     let free: Vec<usize> = (0..n).filter(|&v| fixed[v].is_none()).collect();
@@ -101,13 +96,13 @@ pub fn bisect(
             for &v in by_key.iter().take((n / 2).saturating_sub(fixed_left)) {
                 side[v] = false;
             }
-            fm = Fm::new(h, &adj, fixed, &side, min_size, rng);
+            fm = Fm::new(h, &adj, fixed, &side, min_size, random_ties(n, rng));
         } else if restart % 4 == 3 || free.is_empty() {
             side = initial_sides(n, fixed, fixed_left, rng);
-            fm = Fm::new(h, &adj, fixed, &side, min_size, rng);
+            fm = Fm::new(h, &adj, fixed, &side, min_size, random_ties(n, rng));
         } else {
             side = (0..n).map(|v| fixed[v].unwrap_or(true)).collect();
-            fm = Fm::new(h, &adj, fixed, &side, 0, rng);
+            fm = Fm::new(h, &adj, fixed, &side, 0, random_ties(n, rng));
             let seed = free[rng.gen_range(0..free.len())];
             fm.grow(&mut side, seed, n / 2);
             fm.min_size = min_size;
@@ -120,6 +115,38 @@ pub fn bisect(
         }
     }
     best.unwrap().1
+}
+
+/// FM passes from a given split, `side`, with ties broken by vertex order: no randomness,
+/// so a caller can try one more start of its own choosing and keep the better cut.
+pub fn refine(h: &Hypergraph, fixed: &[Option<bool>], side: &[bool], imbalance: f64) -> Vec<bool> {
+    let n = h.num_vertices;
+    let adj = adjacency(h);
+    let ties = (0..n as u32).rev().collect();
+    let mut side = side.to_vec();
+    Fm::new(h, &adj, fixed, &side, min_side(n, imbalance), ties).refine(&mut side);
+    side
+}
+
+/// The nets of each vertex.
+fn adjacency(h: &Hypergraph) -> Vec<Vec<u32>> {
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); h.num_vertices];
+    for (e, pins) in h.nets.iter().enumerate() {
+        for &p in pins {
+            adj[p as usize].push(e as u32);
+        }
+    }
+    adj
+}
+
+/// The fewest vertices a side may keep: `(1 - imbalance) / 2` of them, at least one.
+fn min_side(n: usize, imbalance: f64) -> usize {
+    (((1.0 - imbalance) / 2.0) * n as f64).floor().max(1.0) as usize
+}
+
+/// Random priorities among equal gains, one per vertex.
+fn random_ties(n: usize, rng: &mut impl Rng) -> Vec<u32> {
+    (0..n).map(|_| rng.gen()).collect()
 }
 
 /// A random balanced split that respects the fixed vertices.
@@ -168,7 +195,7 @@ impl<'a> Fm<'a> {
         fixed: &'a [Option<bool>],
         side: &[bool],
         min_size: usize,
-        rng: &mut impl Rng,
+        tiebreak: Vec<u32>,
     ) -> Self {
         let n = h.num_vertices;
         let mut fm = Fm {
@@ -180,7 +207,7 @@ impl<'a> Fm<'a> {
             locked: vec![false; n],
             size: [0, 0],
             min_size,
-            tiebreak: (0..n).map(|_| rng.gen()).collect(),
+            tiebreak,
             heaps: [BinaryHeap::new(), BinaryHeap::new()],
         };
         fm.reset(side);
@@ -416,15 +443,17 @@ mod tests {
                 nets,
                 weights,
             };
-            let mut adj = vec![Vec::new(); h.num_vertices];
-            for (e, pins) in h.nets.iter().enumerate() {
-                for &p in pins {
-                    adj[p as usize].push(e as u32);
-                }
-            }
+            let adj = adjacency(&h);
             let fixed = vec![None; h.num_vertices];
             let mut side: Vec<bool> = (0..h.num_vertices).map(|_| rng.gen()).collect();
-            let mut fm = Fm::new(&h, &adj, &fixed, &side, 0, &mut rng);
+            let mut fm = Fm::new(
+                &h,
+                &adj,
+                &fixed,
+                &side,
+                0,
+                random_ties(h.num_vertices, &mut rng),
+            );
             for _ in 0..h.num_vertices {
                 let v = rng.gen_range(0..h.num_vertices);
                 if fm.locked[v] {
@@ -435,7 +464,14 @@ mod tests {
                 fm.apply(v, &mut side);
                 assert_eq!(before - cut_weight(&h, &side) as i64, g);
                 // Unlocked gains must match a fresh computation.
-                let fresh = Fm::new(&h, &adj, &fixed, &side, 0, &mut rng);
+                let fresh = Fm::new(
+                    &h,
+                    &adj,
+                    &fixed,
+                    &side,
+                    0,
+                    random_ties(h.num_vertices, &mut rng),
+                );
                 for u in 0..h.num_vertices {
                     if !fm.locked[u] {
                         assert_eq!(fm.gain[u], fresh.gain[u]);

@@ -272,3 +272,31 @@ fn write_trees_split_exactly_and_narrowly() {
     // both levels: 4 per agent below the cut.
     assert!(widest <= 8, "a separator of {widest} variables");
 }
+
+/// Among many agents, the agents of every part's subtree are a run of the declared order:
+/// the write tree's blocks follow that order, and a subtree that took blocks from two
+/// halves would meet the rest through two of its nodes per level, not one. With this seed
+/// the random starts alone split 100 agents crosswise; the declared-order start mends it.
+#[test]
+fn a_write_tree_of_many_agents_splits_along_its_blocks() {
+    let d = crate::encode::relay_domain(100);
+    let dist = Distribution::compile(d, 1, Semantics::Forall, &Default::default()).unwrap();
+    fn agents_below(dist: &Distribution, p: usize, out: &mut Vec<usize>) {
+        out.push(dist.parts[p].agent);
+        for &c in &dist.parts[p].children {
+            agents_below(dist, c, out);
+        }
+    }
+    for p in 0..dist.parts.len() {
+        let mut agents = Vec::new();
+        agents_below(&dist, p, &mut agents);
+        agents.sort_unstable();
+        let (lo, hi) = (agents[0], *agents.last().unwrap());
+        assert_eq!(
+            hi - lo + 1,
+            agents.len(),
+            "{}: agents {agents:?}",
+            dist.parts[p].name
+        );
+    }
+}
