@@ -68,14 +68,14 @@ impl Rtt {
         Rtt {
             pings: a.paced_direct.len(),
             gap_ms: GAP.as_millis() as u64,
-            p50_us: pct(&mut all(|s| &s.paced_direct), 0.50),
-            p99_us: pct(&mut all(|s| &s.paced_direct), 0.99),
-            via_router_p50_us: pct(&mut all(|s| &s.paced_via), 0.50),
-            via_router_p99_us: pct(&mut all(|s| &s.paced_via), 0.99),
-            hot_p50_us: pct(&mut all(|s| &s.hot_direct), 0.50),
-            hot_via_router_p50_us: pct(&mut all(|s| &s.hot_via), 0.50),
-            before_p50_us: pct(&mut a.paced_direct.clone(), 0.50),
-            after_p50_us: pct(&mut b.paced_direct.clone(), 0.50),
+            p50_us: pct(&mut all(|s| &s.paced_direct), 50),
+            p99_us: pct(&mut all(|s| &s.paced_direct), 99),
+            via_router_p50_us: pct(&mut all(|s| &s.paced_via), 50),
+            via_router_p99_us: pct(&mut all(|s| &s.paced_via), 99),
+            hot_p50_us: pct(&mut all(|s| &s.hot_direct), 50),
+            hot_via_router_p50_us: pct(&mut all(|s| &s.hot_via), 50),
+            before_p50_us: pct(&mut a.paced_direct.clone(), 50),
+            after_p50_us: pct(&mut b.paced_direct.clone(), 50),
         }
     }
 }
@@ -95,14 +95,13 @@ pub struct Samples {
     pub paced_via: Vec<f64>,
 }
 
-/// The nearest-rank percentile (0 for no samples).
-pub fn pct(v: &mut [f64], p: f64) -> f64 {
+/// The nearest-rank `p`th percentile (0 for no samples), ranked as summary.json's are.
+pub fn pct(v: &mut [f64], p: u32) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
     v.sort_by(f64::total_cmp);
-    let rank = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len());
-    v[rank - 1]
+    v[crate::launch::percentile_rank(v.len(), p) - 1]
 }
 
 fn zerr(what: &str) -> impl Fn(zenoh::Error) -> Error + '_ {
@@ -325,9 +324,9 @@ mod tests {
 
     #[test]
     fn nearest_rank() {
-        assert_eq!(pct(&mut [], 0.5), 0.0);
-        assert_eq!(pct(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
+        assert_eq!(pct(&mut [], 50), 0.0);
+        assert_eq!(pct(&mut [3.0, 1.0, 2.0], 50), 2.0);
         let mut v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(pct(&mut v, 0.99), 99.0);
+        assert_eq!(pct(&mut v, 99), 99.0);
     }
 }

@@ -573,7 +573,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
             .await
             .ok()
             .filter(|v| !v.is_empty())
-            .map(|mut v| super::rtt::pct(&mut v, 0.5)),
+            .map(|mut v| super::rtt::pct(&mut v, 50)),
     })
 }
 

@@ -133,7 +133,7 @@ pub(super) fn claims(s: &Scaling) -> String {
         for (depth, mut ks, mut lat) in by_depth {
             ks.sort_unstable();
             ks.dedup();
-            let p50 = crate::scaling::rtt::pct(&mut lat, 0.5);
+            let p50 = crate::scaling::rtt::pct(&mut lat, 50);
             let ks: Vec<String> = ks.iter().map(|k| k.to_string()).collect();
             writeln!(
                 t,

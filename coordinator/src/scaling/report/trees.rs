@@ -113,9 +113,8 @@ pub(super) fn comparison(s: &Scaling) -> String {
         return String::new();
     }
     let shallower: Vec<&Pair> = pairs.iter().filter(|p| p.shallower()).collect();
-    let median = |f: &dyn Fn(&Pair) -> f64| {
-        pct(&mut shallower.iter().map(|p| f(p)).collect::<Vec<_>>(), 0.5)
-    };
+    let median =
+        |f: &dyn Fn(&Pair) -> f64| pct(&mut shallower.iter().map(|p| f(p)).collect::<Vec<_>>(), 50);
     let lower = shallower
         .iter()
         .filter(|p| p.flat.p50() < p.balanced.p50())
