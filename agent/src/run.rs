@@ -10,9 +10,14 @@
 //! share two cores that wake-up waited for a core: in a trace of rovers star K = 16,
 //! n = 2 it was 352 µs at the median between the callback and the task, on every hop of
 //! a tick's way up and down the tree (docs/design.md, *Handled where it arrives*).
-//! The machine sits behind a mutex that the callbacks and the main task share; the main
-//! task keeps what is not a message — the deadline timer, liveliness, the end of
-//! standard input, signals — and a callback that sets a new deadline tells it.
+//! The machine sits behind a mutex that the callbacks, the deadline thread and the main
+//! task share. The deadline timer is a plain thread parked until the current tick's
+//! deadline (`watch_deadlines`), and a callback that sets a new deadline unparks it;
+//! the main task keeps the rest of what is not a message — liveliness, the end of
+//! standard input, signals. The timer was a branch of the main task's `select!`, and the
+//! tokio runtime's two wake-ups per tick (a new deadline, then the deadline itself, which
+//! fires even for a tick decided long before) cost about a quarter of an idle agent's
+//! CPU per tick (docs/design.md, *A thread for the deadline*).
 //!
 //! Every kind of dropped message (malformed, foreign, stale) is logged the first time it
 //! happens and counted always; the counts reach the world with every decision.
@@ -49,9 +54,9 @@ use crate::machine::{Agent, Channel, Out};
 use crate::outbox::{self, Outbox};
 use crate::wire::{self, Body, Envelope, LogOnce, Peer, Reject, Sent, Tag, PROTOCOL};
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, OnceLock, Weak};
 use std::time::{Duration, Instant};
-use tokio::sync::{mpsc, Notify};
+use tokio::sync::mpsc;
 use tracing::{debug, info, trace, warn};
 use uplan_compiler::distribute::Part;
 use zenoh::pubsub::Publisher;
@@ -256,9 +261,9 @@ struct Core {
     state: Mutex<State>,
     run: String,
     tag: Tag,
-    /// Told when a message gave the current tick a deadline, which the main task sleeps
-    /// towards.
-    deadline_moved: Notify,
+    /// The deadline thread ([`watch_deadlines`]), unparked when a message gives the
+    /// current tick a deadline.
+    watcher: OnceLock<std::thread::Thread>,
     events: mpsc::UnboundedSender<Event>,
 }
 
@@ -312,11 +317,13 @@ impl Core {
             }
         });
         self.send(&mut state, outs);
-        // Only a new deadline needs the main task; one that went (the tick was decided)
-        // just makes its timer find nothing to do.
+        // Only a new deadline needs the deadline thread; one that went (the tick was
+        // decided) just makes it find nothing to do when it wakes.
         let after = state.agent.deadline();
         if after.is_some() && after != before {
-            self.deadline_moved.notify_one();
+            if let Some(t) = self.watcher.get() {
+                t.unpark();
+            }
         }
     }
 
@@ -484,9 +491,18 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         }),
         run: run.clone(),
         tag,
-        deadline_moved: Notify::new(),
+        watcher: OnceLock::new(),
         events: tx.clone(),
     });
+    // Before any subscription: the first tick's deadline must find the thread there.
+    let watcher = {
+        let weak = Arc::downgrade(&core);
+        std::thread::Builder::new()
+            .name("uplan-deadline".into())
+            .spawn(move || watch_deadlines(weak))
+            .map_err(|e| format!("{name}: cannot start the deadline thread: {e}"))?
+    };
+    let _ = core.watcher.set(watcher.thread().clone());
 
     // Subscriptions next, the liveliness token last: once the coordinator sees the
     // token, nothing addressed to this agent can be missed.
@@ -580,11 +596,6 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     let mut world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
     let mut world_seen = false;
     let exit = loop {
-        let deadline = core
-            .lock()
-            .agent
-            .deadline()
-            .map(tokio::time::Instant::from_std);
         tokio::select! {
             ev = rx.recv() => match ev {
                 Some(Event::Alive(a, alive)) => {
@@ -603,9 +614,6 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                 Some(Event::StdinClosed) => break Exit::StdinClosed,
                 None => break Exit::WorldGone,
             },
-            _ = sleep_until(deadline) => core.act(|agent| agent.on_deadline(Instant::now())),
-            // A message moved the deadline: look again.
-            _ = core.deadline_moved.notified() => {}
             _ = sigterm.recv() => break Exit::Signal,
             _ = sigint.recv() => break Exit::Signal,
             _ = sleep_until(world_wait) => {
@@ -624,11 +632,51 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
     );
     drop(token);
     drop((alive_sub, world_sub, core));
+    // The last strong reference is gone, or goes with the deadline thread's own.
+    watcher.thread().unpark();
+    let _ = watcher.join();
     // A graceful close tells the router at once. The wait is bounded, and short when the
     // coordinator is gone, since then the router is most likely gone with it.
     let grace = if exit == Exit::Stopped { 1000 } else { 200 };
     let _ = tokio::time::timeout(Duration::from_millis(grace), session.close()).await;
     Ok(exit)
+}
+
+/// The deadline timer: park until the current tick's deadline, then let the machine act
+/// on it ([`Agent::on_deadline`], which decides alone with what has arrived). A message
+/// that gives a tick its deadline unparks the thread ([`Core::on_message`]); a tick
+/// decided in time leaves the thread to wake at the old deadline, find nothing, and park
+/// again. A parked thread costs nothing, and either wake-up is one futex return, where
+/// a task of the runtime took its I/O driver, its timer wheel and a poll of the whole
+/// `select!` (docs/design.md, *A thread for the deadline*).
+///
+/// The thread holds only a weak reference between wake-ups, and ends once the agent has
+/// let go of its core and unparked it. If the machine panics here, the main task is told,
+/// as it is for a panic in a callback.
+fn watch_deadlines(core: Weak<Core>) {
+    let watch = || loop {
+        let Some(c) = core.upgrade() else { return };
+        let now = Instant::now();
+        let deadline = c.lock().agent.deadline();
+        let wait = match deadline {
+            Some(d) if d <= now => {
+                c.act(|agent| agent.on_deadline(now));
+                continue;
+            }
+            Some(d) => Some(d - now),
+            None => None,
+        };
+        drop(c);
+        match wait {
+            Some(w) => std::thread::park_timeout(w),
+            None => std::thread::park(),
+        }
+    };
+    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(watch)).is_err() {
+        if let Some(c) = core.upgrade() {
+            let _ = c.events.send(Event::Panicked);
+        }
+    }
 }
 
 fn signal(kind: tokio::signal::unix::SignalKind) -> Result<tokio::signal::unix::Signal, String> {
