@@ -256,7 +256,7 @@ async fn direct_links_ready(
 }
 
 /// The state machine and its send path, shared by the message callbacks (on Zenoh's
-/// threads) and the agent's main task (timers, liveliness, signals).
+/// threads), the deadline thread and the agent's main task (liveliness, signals).
 struct Core {
     state: Mutex<State>,
     run: String,
@@ -327,7 +327,8 @@ impl Core {
         }
     }
 
-    /// Let the state machine act on something the main task saw, and send what it says.
+    /// Let the state machine act on something the main task or the deadline thread saw,
+    /// and send what it says.
     fn act(&self, f: impl FnOnce(&mut Agent<'static>) -> Vec<Out>) {
         let mut state = self.lock();
         let outs = f(&mut state.agent);
