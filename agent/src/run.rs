@@ -320,6 +320,8 @@ impl Core {
         // Only a new deadline needs the deadline thread; one that went (the tick was
         // decided) just makes it find nothing to do when it wakes.
         let after = state.agent.deadline();
+        // Unlocked first, so that the thread does not wake into a lock still held.
+        drop(state);
         if after.is_some() && after != before {
             if let Some(t) = self.watcher.get() {
                 t.unpark();
