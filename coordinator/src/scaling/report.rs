@@ -9,6 +9,7 @@ use std::fmt::Write as _;
 use uplan_compiler::dtree::GroupSplit;
 
 mod claims;
+pub(super) mod regression;
 pub(super) mod trees;
 use claims::claims;
 

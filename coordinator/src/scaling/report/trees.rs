@@ -4,6 +4,7 @@
 //! K, the domain and the host are the same, only depth differs; if each level of the tree
 //! cost its round trip, the flat tree would save about one RTT per level it removes.
 
+use super::regression::{regression, Regression};
 use super::Scaling;
 use crate::scaling::probe::Sizes;
 use crate::scaling::rtt::pct;
@@ -151,6 +152,7 @@ pub(super) fn comparison(s: &Scaling) -> String {
         )
         .unwrap();
     }
+    t += &level_cost(s);
     writeln!(
         t,
         "\nThe shape also changes what is compiled. Of {} pairs, the flat tree's parts hold \
@@ -204,6 +206,95 @@ pub(super) fn comparison(s: &Scaling) -> String {
     t
 }
 
+/// Every run of both trees, per coupling, fitted at once: what one more level costs at
+/// equal K and n, against what one more agent costs at equal depth and n (module
+/// [`super::regression`]). Nothing when no coupling has runs enough to fit.
+fn level_cost(s: &Scaling) -> String {
+    let rtt = s.rtt.p50_us;
+    let mut rows = String::new();
+    let mut said = Vec::new();
+    for coupling in ["none", "chain", "star"] {
+        let points: Vec<([f64; 3], f64)> = s
+            .runs
+            .iter()
+            .filter(|r| r.config.coupling == coupling)
+            .filter_map(Side::of)
+            .map(|side| {
+                let c = &side.record.config;
+                (
+                    [
+                        c.agents as f64,
+                        side.sizes.depth as f64,
+                        f64::from(c.levels),
+                    ],
+                    side.p50(),
+                )
+            })
+            .collect();
+        let Some(f) = regression(&points) else {
+            continue;
+        };
+        let [(k, ke), (d, de), (n, ne)] = [0, 1, 2].map(|j| (f.slopes[j], 2.0 * f.slope_errors[j]));
+        writeln!(
+            rows,
+            "| {coupling} | {} | {k:.0} ± {ke:.0} | {d:.0} ± {de:.0} | {:.2} ± {:.2} | \
+             {n:.0} ± {ne:.0} | {:.3} |",
+            f.points,
+            d / rtt,
+            de / rtt,
+            f.r2
+        )
+        .unwrap();
+        said.push((coupling, f));
+    }
+    if said.is_empty() {
+        return String::new();
+    }
+    let mut t = format!(
+        "\nThe balanced runs alone cannot part depth from K, which rise together; with the flat \
+         runs beside them they can. Least squares of the tick latency p50 of every run of a \
+         coupling, both trees and every n, on K, depth and n at once, each coefficient ± two \
+         standard errors (*a level ÷ RTT* divides by the sweep's RTT, {rtt:.0} µs):\n\n\
+         | coupling | runs | µs per agent | µs per level | a level ÷ RTT | µs per step of n | R² |\n\
+         |---|---|---|---|---|---|---|\n{rows}\n"
+    );
+    t += &level_words(&said, rtt);
+    t
+}
+
+/// The fits of [`level_cost`] in words: for each coupling, whether one more level at equal
+/// K costs less than, about, or more than one round trip (two standard errors either
+/// side), whether it can be told from nothing, and what one more agent costs.
+fn level_words(fits: &[(&str, Regression<3>)], rtt: f64) -> String {
+    let mut t = String::new();
+    for (coupling, f) in fits {
+        let (d, de) = (f.slopes[1], 2.0 * f.slope_errors[1]);
+        let level = if d + de < rtt {
+            "less than one round trip"
+        } else if d - de > rtt {
+            "more than one round trip"
+        } else {
+            "about one round trip"
+        };
+        let nothing = if d - de <= 0.0 && 0.0 <= d + de {
+            ", and the runs cannot tell it from nothing"
+        } else {
+            ""
+        };
+        writeln!(
+            t,
+            "- {coupling}: a level at equal K and n costs {d:.0} ± {de:.0} µs, {level}{nothing}; \
+             an agent at equal depth and n costs {:.0} ± {:.0} µs.",
+            f.slopes[0],
+            2.0 * f.slope_errors[0]
+        )
+        .unwrap();
+    }
+    t += "\nA flat root receives the tables of K − 1 children, so in the flat runs part of what \
+          K costs is that one agent's fan-in; it is not a level, and the fit counts it in K.\n";
+    t
+}
+
 /// What the medians say, in words: whether the levels removed bought their round trips.
 fn verdict(ratio: f64, saved: f64, predicted: f64) -> &'static str {
     if (0.9..=1.1).contains(&ratio) && saved < predicted / 2.0 {
@@ -253,6 +344,43 @@ mod tests {
             flat_only(&runs),
             ["chain n = 4 K = 16 (balanced: compile-timeout)"]
         );
+    }
+
+    fn fit(per_agent: f64, per_level: f64, error: f64) -> Regression<3> {
+        Regression {
+            intercept: 0.0,
+            slopes: [per_agent, per_level, 0.0],
+            slope_errors: [1.0, error, 1.0],
+            r2: 0.99,
+            points: 50,
+        }
+    }
+
+    /// The words follow the interval, two standard errors either side, against the RTT
+    /// and against zero; the numbers here are picked so each case is on one side.
+    #[test]
+    fn a_level_is_put_against_a_round_trip_and_against_nothing() {
+        let words = level_words(
+            &[
+                ("none", fit(190.0, -64.0, 33.0)),
+                ("chain", fit(220.0, 150.0, 20.0)),
+                ("star", fit(230.0, 330.0, 30.0)),
+                ("extra", fit(230.0, 500.0, 30.0)),
+            ],
+            350.0,
+        );
+        let lines: Vec<&str> = words.lines().collect();
+        assert_eq!(
+            lines[0],
+            "- none: a level at equal K and n costs -64 ± 66 µs, less than one round trip, and \
+             the runs cannot tell it from nothing; an agent at equal depth and n costs 190 ± 2 µs."
+        );
+        assert!(
+            lines[1].contains("150 ± 40 µs, less than one round trip;"),
+            "{words}"
+        );
+        assert!(lines[2].contains("about one round trip;"), "{words}");
+        assert!(lines[3].contains("more than one round trip;"), "{words}");
     }
 
     #[test]
