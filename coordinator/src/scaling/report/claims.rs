@@ -3,6 +3,7 @@
 //! depth of the agent tree, and message volume against the DPOP bound.
 
 use super::{direct_links, least_squares, ran, Scaling};
+use crate::scaling::rtt::pct;
 use std::fmt::Write as _;
 
 /// The section "What the runs show".
@@ -232,6 +233,7 @@ fn latency_fits(s: &Scaling) -> String {
         )
         .unwrap();
     }
+    t += &cpu_bound(s);
     let biggest = s
         .runs
         .iter()
@@ -262,6 +264,83 @@ fn latency_fits(s: &Scaling) -> String {
     }
     t
 }
+
+/// Is a tick waiting for the network or for CPU? Per K, the tick latency p50 against the
+/// CPU time that every process of the run (agents, world and router) spent per tick,
+/// spread over the cores: near 1, the cores were busy for the whole of a tick, and a
+/// round trip's wait was other processes' work. Nothing when no run measured its CPU.
+fn cpu_bound(s: &Scaling) -> String {
+    let points: Vec<(usize, f64, f64, u64)> = s
+        .runs
+        .iter()
+        .filter(|r| r.status == "ran")
+        .filter_map(|r| {
+            let m = r.run.as_ref()?;
+            let cpu = m.agent_cpu_us_per_tick? + m.launch_cpu_us_per_tick?;
+            Some((r.config.agents, m.tick_latency_us_p50, cpu, m.ticks))
+        })
+        .collect();
+    cpu_table(&points, s.cores)
+}
+
+/// [`cpu_bound`]'s table from (K, tick latency p50 µs, CPU µs per tick of all processes,
+/// ticks) per run.
+fn cpu_table(points: &[(usize, f64, f64, u64)], cores: usize) -> String {
+    // Per K: the ratio, and the rounding's share of the CPU (see the page's words).
+    let mut by_k: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::new();
+    for &(k, latency, cpu, ticks) in points {
+        if cpu <= 0.0 || ticks == 0 {
+            continue;
+        }
+        let ratio = latency / (cpu / cores.max(1) as f64);
+        let rounding = CLOCK_TICK_US / 6f64.sqrt() * ((k + 1) as f64).sqrt() / ticks as f64;
+        let rounding = rounding / cpu;
+        match by_k.iter_mut().find(|(x, ..)| *x == k) {
+            Some((_, v, w)) => {
+                v.push(ratio);
+                w.push(rounding);
+            }
+            None => by_k.push((k, vec![ratio], vec![rounding])),
+        }
+    }
+    if by_k.is_empty() {
+        return String::new();
+    }
+    by_k.sort_by_key(|(k, ..)| *k);
+    let mut t = format!(
+        "\nWhere a tick's time goes: the tick latency p50 ÷ the CPU time per tick of every \
+         process of the run (agents, world and router; *CPU ms/tick* below) spread over the \
+         {} cores. Near 1, the cores were busy for nearly all of the tick, and what a round \
+         trip would have waited for was other processes' work; near the number of cores or \
+         above, the tick waited with cores idle, for the network or for wake-ups. The CPU \
+         per tick also holds some work after the tick's last decision (the world's log, the \
+         deadline thread's wake-up at the deadline), so the ratio reads a little low. /proc \
+         counts CPU in 10 ms clock ticks, so each process's reading is off by up to one at \
+         either end; *rounding* is the standard deviation that leaves in the CPU per tick \
+         (10 ms ÷ √6 per process, K + 1 processes, over the run's ticks), as a share of it.\n\n\
+         | K | runs | latency ÷ (CPU ÷ cores): median | min | max | rounding, median |\n\
+         |---|---|---|---|---|---|\n",
+        cores
+    );
+    for (k, mut v, mut w) in by_k {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(0.0, f64::max);
+        writeln!(
+            t,
+            "| {k} | {} | {:.2} | {lo:.2} | {hi:.2} | {:.1} % |",
+            v.len(),
+            pct(&mut v, 50),
+            100.0 * pct(&mut w, 50)
+        )
+        .unwrap();
+    }
+    t
+}
+
+/// /proc's clock tick, µs. A process's CPU time over a window is read at both ends, each
+/// cut down to a tick, uniformly: the difference is off by the difference of two uniform
+/// errors, of variance 2 × tick² ÷ 12, a standard deviation of tick ÷ √6.
+const CLOCK_TICK_US: f64 = 10_000.0;
 
 /// Which round trip the latency bounds used: `own` holds the runs' own RTTs (of `total`
 /// runs counted), `pooled` and `pooled_p50` how many were within with the sweep's instead.
@@ -325,7 +404,38 @@ fn tail(ticks: u64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{over_list, tail, yardstick};
+    use super::{cpu_table, over_list, tail, yardstick};
+
+    /// Worked by hand: at K = 2, 1000 µs of latency against 2000 µs of CPU on 2 cores is
+    /// 1.00; the rounding is 10 ms ÷ √6 × √3 ÷ 100 ticks = 70.7 µs of 2000, 3.5 %, and at
+    /// K = 8 it is × √9 ÷ 100 = 122.5 µs of 1000, 12.2 %. The median of three is the middle
+    /// one; a run without CPU or ticks is left out.
+    #[test]
+    fn a_tick_is_put_against_its_cpu_over_the_cores() {
+        assert_eq!(cpu_table(&[], 2), "");
+        assert_eq!(cpu_table(&[(2, 1.0, 0.0, 100), (2, 1.0, 5.0, 0)], 2), "");
+        let t = cpu_table(
+            &[
+                (8, 900.0, 1000.0, 100),
+                (2, 1000.0, 2000.0, 100),
+                (8, 1000.0, 1000.0, 100),
+                (8, 1200.0, 1000.0, 100),
+            ],
+            2,
+        );
+        let rows: Vec<&str> = t
+            .lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| K"))
+            .collect();
+        assert_eq!(
+            rows,
+            [
+                "| 2 | 1 | 1.00 | 1.00 | 1.00 | 3.5 % |",
+                "| 8 | 3 | 2.00 | 1.80 | 2.40 | 12.2 % |"
+            ],
+            "{t}"
+        );
+    }
 
     #[test]
     fn the_page_names_the_runs_over_the_latency_bound() {
