@@ -125,7 +125,8 @@ pub fn omitted(enc: &Encoding, l: Lit) -> bool {
         VarKind::Action { .. } => l.value == FALSE,
         VarKind::State { level, .. } => level > 0 && level < enc.levels,
         // A write-tree node is priced at zero either way (`crate::encode`, *Write trees*).
-        VarKind::Write { .. } => true,
+        // So is an acting-tree node (`crate::encode::acting`).
+        VarKind::Write { .. } | VarKind::Acting { .. } => true,
     }
 }
 

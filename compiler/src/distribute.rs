@@ -93,8 +93,9 @@ pub struct PartDecision {
 
 const MAGIC: &str = "uplan agent part";
 /// 3: one instance per entry (`entry_instances`), not every instance. 4: write trees
-/// ([`crate::encode`]), and the encoding is checked against the part's domain.
-const VERSION: u32 = 4;
+/// ([`crate::encode`]), and the encoding is checked against the part's domain. 5: the
+/// acting tree ([`crate::encode::acting`]).
+const VERSION: u32 = 5;
 
 #[derive(Serialize, Deserialize)]
 struct PartFile {
@@ -237,10 +238,15 @@ pub fn clause_groups(domain: &Domain, enc: &Encoding) -> Vec<u32> {
             let mut prec_effect_op = None;
             let mut first_op = None;
             let mut state_var = None;
-            let mut write_node = None;
+            let mut tree_op = None;
             for l in clause {
                 match enc.kind(l.var) {
-                    VarKind::Write { node, .. } => write_node = write_node.or(Some(node)),
+                    VarKind::Write { node, .. } => {
+                        tree_op = tree_op.or(Some(enc.write_nodes[node as usize].first))
+                    }
+                    VarKind::Acting { node, .. } => {
+                        tree_op = tree_op.or(Some(enc.acting_nodes[node as usize].first))
+                    }
                     VarKind::Action { op, .. } => {
                         first_op = first_op.or(Some(op));
                         if l.value != TRUE {
@@ -256,13 +262,10 @@ pub fn clause_groups(domain: &Domain, enc: &Encoding) -> Vec<u32> {
                 // A frame clause: some writer acts, or V persists.
                 (None, Some(v), _) => owner_of_var(v),
                 (None, None, Some(o)) => domain.operators[o].agent.unwrap_or(0),
-                // Between write-tree nodes: the agent of the first writer below the first
-                // node, which is also its parent's (the nodes come children first).
-                (None, None, None) => write_node.map_or(0, |j| {
-                    domain.operators[enc.write_nodes[j as usize].first]
-                        .agent
-                        .unwrap_or(0)
-                }),
+                // Between tree nodes (write or acting): the agent of the first operator
+                // below the first node, which is also its parent's (the nodes come
+                // children first).
+                (None, None, None) => tree_op.map_or(0, |o| domain.operators[o].agent.unwrap_or(0)),
             };
             agent as u32
         })

@@ -363,7 +363,9 @@ impl Builder<'_> {
             .iter()
             .map(|l| match self.enc.kind(l.var) {
                 VarKind::State { level, .. } => 2 * level,
-                VarKind::Action { level, .. } | VarKind::Write { level, .. } => 2 * level + 1,
+                VarKind::Action { level, .. }
+                | VarKind::Write { level, .. }
+                | VarKind::Acting { level, .. } => 2 * level + 1,
             })
             .sum();
         // Scaled so that means of different clauses stay distinct enough to order.
@@ -381,6 +383,11 @@ impl Builder<'_> {
                 // A write-tree node sits with the variable it tells about.
                 VarKind::State { var, .. } | VarKind::Write { var, .. } => var as f64,
                 VarKind::Action { op, .. } => self.op_place.get(op).copied().unwrap_or(0.0),
+                // An acting-tree node sits with the first operator below it.
+                VarKind::Acting { node, .. } => {
+                    let op = self.enc.acting_nodes[node as usize].first;
+                    self.op_place.get(op).copied().unwrap_or(0.0)
+                }
             })
             .sum();
         (sum * 16.0 / lits.len() as f64) as u32

@@ -49,9 +49,17 @@
 //! like one. Domains without agents, and variables that fewer agents write, are encoded
 //! as before: there a tree adds more variables than it saves (3blocks, n = 3, written that
 //! way for every variable: 2429 → 4245 nodes; below 8 agents, see [`WRITE_TREE_AGENTS`]).
+//!
+//! **The acting tree** does the same for the exclusion clauses of `sequential` semantics,
+//! which join every pair of operators: across agents they are said through one tree of
+//! "one of these operators acts" nodes ([`acting`]).
 
 use crate::domain::{Domain, OpId, Operator, Semantics, VarId};
+use acting::{ActingChild, ActingTree, Below};
 use serde::{Deserialize, Serialize};
+
+pub mod acting;
+pub use acting::{ActingNode, ACTING_TREE_AGENTS};
 
 /// Index of a CNF variable.
 pub type CnfVar = u32;
@@ -71,6 +79,9 @@ pub enum VarKind {
     /// Node `node` of `var`'s write tree ([`Encoding::write_nodes`]) at action level
     /// `level`: [`TRUE`] when one of the writers below it acts (module docs).
     Write { var: VarId, node: u32, level: u32 },
+    /// Node `node` of the acting tree ([`Encoding::acting_nodes`]) at action level
+    /// `level`: [`TRUE`] when one of the operators below it acts ([`acting`]).
+    Acting { node: u32, level: u32 },
 }
 
 /// Variables written by operators of at least this many agents get a write tree (module
@@ -116,6 +127,11 @@ pub struct Encoding {
     /// absent from plan files written before write trees existed, for most domains.
     #[serde(default)]
     pub write_nodes: Vec<WriteNode>,
+    /// The nodes of the acting tree, children before parents ([`acting`]); the same at
+    /// every level, their variables after the write nodes', level by level. Empty but
+    /// for `sequential` encodings across agents, and absent from older plan files.
+    #[serde(default)]
+    pub acting_nodes: Vec<ActingNode>,
 }
 
 impl Encoding {
@@ -131,8 +147,20 @@ impl Encoding {
 
     /// The CNF variable of write-tree node `node` at action level `level`.
     pub fn write(&self, node: u32, level: u32) -> CnfVar {
-        let actions_end = (self.levels + 1) * self.num_state_vars + self.levels * self.num_ops;
-        actions_end + level * self.write_nodes.len() as u32 + node
+        self.actions_end() + level * self.write_nodes.len() as u32 + node
+    }
+
+    /// The CNF variable of acting-tree node `node` at action level `level`.
+    pub fn acting(&self, node: u32, level: u32) -> CnfVar {
+        self.writes_end() + level * self.acting_nodes.len() as u32 + node
+    }
+
+    fn actions_end(&self) -> CnfVar {
+        (self.levels + 1) * self.num_state_vars + self.levels * self.num_ops
+    }
+
+    fn writes_end(&self) -> CnfVar {
+        self.actions_end() + self.levels * self.write_nodes.len() as u32
     }
 
     pub fn num_vars(&self) -> usize {
@@ -142,7 +170,7 @@ impl Encoding {
     /// What CNF variable `x` stands for.
     pub fn kind(&self, x: CnfVar) -> VarKind {
         let states = (self.levels + 1) * self.num_state_vars;
-        let actions_end = states + self.levels * self.num_ops;
+        let actions_end = self.actions_end();
         if x < states {
             VarKind::State {
                 var: (x % self.num_state_vars) as VarId,
@@ -154,7 +182,7 @@ impl Encoding {
                 op: (a % self.num_ops) as OpId,
                 level: a / self.num_ops,
             }
-        } else {
+        } else if x < self.writes_end() {
             let w = x - actions_end;
             let nodes = self.write_nodes.len() as u32;
             let node = w % nodes;
@@ -163,11 +191,19 @@ impl Encoding {
                 node,
                 level: w / nodes,
             }
+        } else {
+            let a = x - self.writes_end();
+            let nodes = self.acting_nodes.len() as u32;
+            VarKind::Acting {
+                node: a % nodes,
+                level: a / nodes,
+            }
         }
     }
 
-    /// A readable name for CNF variable `x`, such as `at@1`, `do[a->b]@0`, or for a
-    /// write-tree node `written(relay:acquire[r1]..release[r2])@0`.
+    /// A readable name for CNF variable `x`, such as `at@1`, `do[a->b]@0`, for a
+    /// write-tree node `written(relay:acquire[r1]..release[r2])@0`, and for an
+    /// acting-tree node `acting(drive[r1]..send[r2])@0`.
     pub fn var_name(&self, domain: &Domain, x: CnfVar) -> String {
         match self.kind(x) {
             VarKind::State { var, level } => format!("{}@{level}", domain.variables[var].name),
@@ -181,6 +217,13 @@ impl Encoding {
                     domain.operators[n.last].name
                 )
             }
+            VarKind::Acting { node, level } => {
+                let n = &self.acting_nodes[node as usize];
+                format!(
+                    "acting({}..{})@{level}",
+                    domain.operators[n.first].name, domain.operators[n.last].name
+                )
+            }
         }
     }
 
@@ -192,7 +235,7 @@ impl Encoding {
                 self.var_name(domain, l.var),
                 domain.variables[var].values[l.value as usize]
             ),
-            VarKind::Action { .. } | VarKind::Write { .. } => format!(
+            VarKind::Action { .. } | VarKind::Write { .. } | VarKind::Acting { .. } => format!(
                 "{}={}",
                 self.var_name(domain, l.var),
                 if l.value == TRUE { "t" } else { "f" }
@@ -208,21 +251,22 @@ pub fn encode(domain: &Domain, levels: u32, semantics: Semantics) -> Encoding {
         levels,
         semantics,
         WriteTrees::of(domain, WRITE_TREE_AGENTS),
+        ActingTree::of(domain, semantics, ACTING_TREE_AGENTS),
     )
 }
 
-/// The plain encoding, without write trees, to compare with.
+/// The plain encoding, without write trees or an acting tree, to compare with.
 #[cfg(test)]
 pub(crate) fn encode_without_write_trees(
     domain: &Domain,
     levels: u32,
     semantics: Semantics,
 ) -> Encoding {
-    encode_with(domain, levels, semantics, WriteTrees::none(domain))
+    encode_with_trees(domain, levels, semantics, None, None)
 }
 
-/// The encoding with a write tree for every variable that `min_agents` agents write:
-/// small domains to test the trees on.
+/// The encoding with a write tree for every variable that `min_agents` agents write, and
+/// no acting tree: small domains to test the write trees on.
 #[cfg(test)]
 pub(crate) fn encode_with_write_trees_from(
     domain: &Domain,
@@ -230,15 +274,37 @@ pub(crate) fn encode_with_write_trees_from(
     semantics: Semantics,
     min_agents: usize,
 ) -> Encoding {
+    encode_with_trees(domain, levels, semantics, Some(min_agents), None)
+}
+
+/// The encoding with write trees from `write_min` agents on and an acting tree from
+/// `acting_min` on; `None`: no tree of that kind.
+#[cfg(test)]
+pub(crate) fn encode_with_trees(
+    domain: &Domain,
+    levels: u32,
+    semantics: Semantics,
+    write_min: Option<usize>,
+    acting_min: Option<usize>,
+) -> Encoding {
     encode_with(
         domain,
         levels,
         semantics,
-        WriteTrees::of(domain, min_agents),
+        write_min.map_or_else(|| WriteTrees::none(domain), |m| WriteTrees::of(domain, m)),
+        acting_min.map_or_else(ActingTree::default, |m| {
+            ActingTree::of(domain, semantics, m)
+        }),
     )
 }
 
-fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteTrees) -> Encoding {
+fn encode_with(
+    domain: &Domain,
+    levels: u32,
+    semantics: Semantics,
+    trees: WriteTrees,
+    acting: ActingTree,
+) -> Encoding {
     let num_state_vars = domain.variables.len() as u32;
     let num_ops = domain.operators.len() as u32;
     let WriteTrees {
@@ -254,6 +320,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
         domain_sizes: Vec::new(),
         clauses: Vec::new(),
         write_nodes: nodes,
+        acting_nodes: acting.nodes.clone(),
     };
     for _ in 0..=levels {
         enc.domain_sizes
@@ -263,16 +330,19 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
         .extend(std::iter::repeat_n(2, (levels * num_ops) as usize));
     enc.domain_sizes.extend(std::iter::repeat_n(
         2,
-        levels as usize * enc.write_nodes.len(),
+        levels as usize * (enc.write_nodes.len() + enc.acting_nodes.len()),
     ));
 
     // Which pairs may not share a level does not depend on the level. A pair that a write
-    // tree already keeps apart needs no clause of its own.
+    // tree or the acting tree already keeps apart needs no clause of its own.
     let mut excluded: Vec<(OpId, OpId)> = Vec::new();
     for a in 0..domain.operators.len() {
         for b in a + 1..domain.operators.len() {
             let (oa, ob) = (&domain.operators[a], &domain.operators[b]);
-            if !semantics.compatible(oa, ob) && !kept_apart_by_trees(&tree_root, oa, ob) {
+            if !semantics.compatible(oa, ob)
+                && !kept_apart_by_trees(&tree_root, oa, ob)
+                && !acting.keeps_apart(a, b)
+            {
                 excluded.push((a, b));
             }
         }
@@ -351,6 +421,7 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
             clauses.push(vec![w(FALSE), lit(c1, TRUE), lit(c2, TRUE)]);
             clauses.push(vec![lit(c1, FALSE), lit(c2, FALSE)]);
         }
+        acting_clauses(&enc, &acting, i, &mut clauses);
         for (v, root) in tree_root.iter().enumerate() {
             let Some(root) = *root else { continue };
             for (o, op) in domain.operators.iter().enumerate() {
@@ -380,6 +451,40 @@ fn encode_with(domain: &Domain, levels: u32, semantics: Semantics, trees: WriteT
     }
     enc.clauses = simplify(clauses, &enc.domain_sizes);
     enc
+}
+
+/// The clauses of the acting tree at level `i` ([`acting`]): every node the disjunction of
+/// what is below it, and at most one child of every join, the top's included.
+fn acting_clauses(enc: &Encoding, tree: &ActingTree, i: u32, clauses: &mut Vec<Vec<Lit>>) {
+    let lit = |c: ActingChild, value: u16| match c {
+        ActingChild::Op(o) => Lit {
+            var: enc.action(o, i),
+            value,
+        },
+        ActingChild::Node(j) => Lit {
+            var: enc.acting(j, i),
+            value,
+        },
+    };
+    for (j, below) in tree.below.iter().enumerate() {
+        let node = |value| lit(ActingChild::Node(j as u32), value);
+        let children: Vec<ActingChild> = match below {
+            Below::Block(ops) => ops.iter().map(|&o| ActingChild::Op(o)).collect(),
+            Below::Join(pair) => pair.to_vec(),
+        };
+        for &c in &children {
+            clauses.push(vec![lit(c, FALSE), node(TRUE)]);
+        }
+        let mut some = vec![node(FALSE)];
+        some.extend(children.iter().map(|&c| lit(c, TRUE)));
+        clauses.push(some);
+        if let Below::Join([c1, c2]) = below {
+            clauses.push(vec![lit(*c1, FALSE), lit(*c2, FALSE)]);
+        }
+    }
+    if let Some([c1, c2]) = tree.top {
+        clauses.push(vec![lit(c1, FALSE), lit(c2, FALSE)]);
+    }
 }
 
 /// A child in a write tree: a writer, or a node below.

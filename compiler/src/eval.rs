@@ -139,7 +139,7 @@ impl<'a> Evaluator<'a> {
                         }
                     }
                     // A write-tree node costs nothing and tells nothing the actions don't.
-                    VarKind::Write { .. } => {}
+                    VarKind::Write { .. } | VarKind::Acting { .. } => {}
                     VarKind::State { var, level } => {
                         // A 1-level plan's level-0 literal is not a goal literal, and with
                         // n ≥ 1 no literal is both.

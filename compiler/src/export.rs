@@ -159,6 +159,9 @@ pub fn labels_json(domain: &Domain, enc: &Encoding) -> String {
                         0
                     }
                 ),
+                VarKind::Acting { level, .. } => format!(
+                    "{{\"name\":\"{name}\",\"kind\":\"acting\",\"level\":{level},\"cost\":0}}"
+                ),
                 VarKind::Write { var, level, .. } => format!(
                     "{{\"name\":\"{name}\",\"kind\":\"write\",\"var\":\"{}\",\"level\":{level},\"cost\":0}}",
                     domain.variables[var].name.replace('"', "\\\""),

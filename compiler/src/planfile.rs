@@ -23,10 +23,11 @@ use std::path::Path;
 /// The magic tag that opens every plan file.
 pub const MAGIC: &str = "uplan universal(n) plan";
 /// The newest format version this build reads and the one it writes. Version 2 came with
-/// write trees ([`crate::encode`]): a version-1 file of a domain that has one holds
-/// another encoding, and is refused with a request to compile again; any other
-/// version-1 file is read as before.
-pub const VERSION: u32 = 2;
+/// write trees ([`crate::encode`]), version 3 with the acting tree
+/// ([`crate::encode::acting`]): an older file whose domain the newer encoding encodes
+/// differently is refused with a request to compile again; any other older file is read
+/// as before.
+pub const VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct PlanFile {
@@ -165,7 +166,7 @@ fn check(plan: &UniversalPlan, version: u32) -> std::result::Result<(), String> 
     let d = &plan.domain;
     check_domain(d, enc.levels).map_err(|e| format!("corrupt: {e}"))?;
     if *enc != encode(d, enc.levels, enc.semantics) {
-        return Err(if version < 2 {
+        return Err(if version < VERSION {
             format!(
                 "written by an older uplan (format version {version}), which encoded this \
                  domain differently: compile it again"
@@ -182,6 +183,7 @@ fn check(plan: &UniversalPlan, version: u32) -> std::result::Result<(), String> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::domain::Semantics;
     use crate::encode::encode_without_write_trees;
     use crate::parse::parse_domain;
 
@@ -225,7 +227,43 @@ mod tests {
         let old = from_bytes(&file_bytes(&plan, 1)).unwrap_err();
         assert!(old.contains("older uplan (format version 1)"), "{old}");
         assert!(old.contains("compile it again"), "{old}");
-        let forged = from_bytes(&file_bytes(&plan, 2)).unwrap_err();
+        let forged = from_bytes(&file_bytes(&plan, VERSION)).unwrap_err();
         assert!(forged.contains("corrupt: the encoding"), "{forged}");
+    }
+
+    /// Version 2 encoded `sequential` domains of several agents without the acting tree:
+    /// such a file is refused with a request to compile again, and a `forall` file of the
+    /// same domain, or a `sequential` one without agents, is read as before.
+    #[test]
+    fn a_version_2_file_is_read_unless_the_acting_tree_changed_its_encoding() {
+        let text = "(make-var :name p :values (f t) :agent a)\n\
+                    (make-var :name q :values (f t) :agent b)\n\
+                    (make-op :name set-p :prec (p=f) :post (p=t) :agent a)\n\
+                    (make-op :name clear-p :prec (p=t) :post (p=f) :agent a)\n\
+                    (make-op :name set-q :prec (q=f) :post (q=t) :agent b)\n\
+                    (make-op :name clear-q :prec (q=t) :post (q=f) :agent b)\n";
+        let d = parse_domain("t.dom", text).unwrap();
+        let forall = UniversalPlan::compile(d.clone(), 2, Semantics::Forall, &Default::default());
+        assert!(from_bytes(&file_bytes(&forall.unwrap(), 2)).is_ok());
+        let mut plan =
+            UniversalPlan::compile(d, 2, Semantics::Sequential, &Default::default()).unwrap();
+        assert_eq!(
+            plan.encoding.acting_nodes.len(),
+            2,
+            "a block node per agent"
+        );
+        let e = &plan.encoding;
+        plan.encoding = encode_without_write_trees(&plan.domain, e.levels, e.semantics);
+        let old = from_bytes(&file_bytes(&plan, 2)).unwrap_err();
+        assert!(old.contains("older uplan (format version 2)"), "{old}");
+        assert!(old.contains("compile it again"), "{old}");
+        let paper = parse_domain(
+            "paper.dom",
+            "(make-op :name do[a->b] :prec (at=a) :post (at=b))\n\
+             (make-op :name do[b->a] :prec (at=b) :post (at=a))",
+        )
+        .unwrap();
+        let paper = UniversalPlan::compile(paper, 2, Semantics::Sequential, &Default::default());
+        assert!(from_bytes(&file_bytes(&paper.unwrap(), 1)).is_ok());
     }
 }

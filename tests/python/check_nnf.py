@@ -38,7 +38,7 @@ def main() -> int:
             m = meaning[leaf.name]
             if m["kind"] == "action":
                 return m["cost"]
-            if m["kind"] == "write":
+            if m["kind"] in ("write", "acting"):
                 return 0
             if m["level"] == 0:
                 return 0 if q["state"][m["var"]] == m["value"] else INF

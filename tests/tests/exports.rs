@@ -34,11 +34,14 @@ fn queries(dom: &std::path::Path, count: usize, seed: u64) -> String {
 fn nnf_export_passes_the_nnf_package() {
     let Some(python) = python_env() else { return };
     let s = Scratch::new("export-nnf");
-    for (name, n, keep) in [
-        ("paper.dom", 2, false),
-        ("robot.dom", 3, false),
-        ("coffee.dom", 2, true),
-        ("3blocks.dom", 2, false),
+    // Rovers under `sequential`: two agents, so an acting tree, whose nodes stay leaves
+    // with --keep-zero-leaves and which the labels mark as priced at zero.
+    for (name, n, keep, semantics) in [
+        ("paper.dom", 2, false, "forall"),
+        ("robot.dom", 3, false, "forall"),
+        ("coffee.dom", 2, true, "forall"),
+        ("3blocks.dom", 2, false, "forall"),
+        ("rovers.dom", 2, true, "sequential"),
     ] {
         let dom = domain(name);
         let d = dom.to_str().unwrap();
@@ -55,6 +58,8 @@ fn nnf_export_passes_the_nnf_package() {
             nnf.to_str().unwrap(),
             "--labels",
             labels.to_str().unwrap(),
+            "--semantics",
+            semantics,
         ];
         if keep {
             args.push("--keep-zero-leaves");
@@ -63,7 +68,16 @@ fn nnf_export_passes_the_nnf_package() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let qs = queries(&dom, 40, 7);
         let qfile = s.file("q.jsonl", &qs);
-        let mut args = vec!["plan", d, "-n", &n, "--queries", &qfile];
+        let mut args = vec![
+            "plan",
+            d,
+            "-n",
+            &n,
+            "--queries",
+            &qfile,
+            "--semantics",
+            semantics,
+        ];
         if keep {
             args.push("--keep-zero-leaves");
         }

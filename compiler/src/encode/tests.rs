@@ -75,7 +75,9 @@ fn variable_numbering_round_trips() {
         let back = match enc.kind(x) {
             VarKind::State { var, level } => enc.state(var, level),
             VarKind::Action { op, level } => enc.action(op, level),
-            VarKind::Write { .. } => unreachable!("the paper's domain has no agents"),
+            VarKind::Write { .. } | VarKind::Acting { .. } => {
+                unreachable!("the paper's domain has no agents")
+            }
         };
         assert_eq!(back, x);
     }
@@ -157,44 +159,49 @@ fn write_trees_go_to_variables_that_enough_agents_write() {
     assert!(plain.clauses.iter().any(|c| c.len() >= 6));
 }
 
-/// Every model of the plain encoding extends to exactly one model of the encoding
-/// with write trees, and every model of that one restricts to a plain model: the
-/// same plans, one for one. Checked by enumerating every assignment (17 variables of
-/// the plain encoding at one level, times 5 nodes), for both semantics.
+/// Every model of `plain` extends to exactly one model of `with` (which has the same
+/// variables first, then tree nodes), and every model of `with` restricts to a model of
+/// `plain`: the same plans, one for one. Checked by enumerating every assignment, of
+/// binary variables only. Returns how many models `plain` has.
+fn same_models(with: &Encoding, plain: &Encoding, what: &str) -> usize {
+    let base = plain.num_vars();
+    assert!(with.num_vars() > base, "{what}: no tree");
+    assert_eq!(with.domain_sizes[..base], plain.domain_sizes[..]);
+    assert!(with.domain_sizes.iter().all(|&s| s == 2));
+    let extra = with.num_vars() - base;
+    let mut plain_models = 0;
+    for bits in 0u64..1 << base {
+        let mut alpha: Vec<u16> = (0..base).map(|x| (bits >> x & 1) as u16).collect();
+        let is_plain_model = satisfies(plain, &alpha);
+        plain_models += usize::from(is_plain_model);
+        alpha.resize(with.num_vars(), 0);
+        let extensions = (0u64..1 << extra)
+            .filter(|aux| {
+                for j in 0..extra {
+                    alpha[base + j] = (aux >> j & 1) as u16;
+                }
+                satisfies(with, &alpha)
+            })
+            .count();
+        assert_eq!(
+            extensions,
+            usize::from(is_plain_model),
+            "{what}: assignment {bits:#b}"
+        );
+    }
+    plain_models
+}
+
+/// Write trees keep the models one for one ([`same_models`]): 17 variables of the plain
+/// encoding at one level, times 5 nodes, for both semantics.
 #[test]
 fn write_trees_keep_the_models_one_for_one() {
     let d = relay(3);
     for semantics in [Semantics::Forall, Semantics::Sequential] {
-        for levels in [1] {
-            let with = encode_with_write_trees_from(&d, levels, semantics, 3);
-            let plain = encode_without_write_trees(&d, levels, semantics);
-            let base = plain.num_vars();
-            assert!(with.num_vars() > base);
-            assert_eq!(with.domain_sizes[..base], plain.domain_sizes[..]);
-            assert!(plain.domain_sizes.iter().all(|&s| s == 2));
-            let extra = with.num_vars() - base;
-            let mut plain_models = 0;
-            for bits in 0u64..1 << base {
-                let mut alpha: Vec<u16> = (0..base).map(|x| (bits >> x & 1) as u16).collect();
-                let is_plain_model = satisfies(&plain, &alpha);
-                plain_models += usize::from(is_plain_model);
-                alpha.resize(with.num_vars(), 0);
-                let extensions = (0u64..1 << extra)
-                    .filter(|aux| {
-                        for j in 0..extra {
-                            alpha[base + j] = (aux >> j & 1) as u16;
-                        }
-                        satisfies(&with, &alpha)
-                    })
-                    .count();
-                assert_eq!(
-                    extensions,
-                    usize::from(is_plain_model),
-                    "{semantics:?}, n = {levels}, assignment {bits:#b}"
-                );
-            }
-            assert!(plain_models > 1, "a test with models to compare");
-        }
+        let with = encode_with_write_trees_from(&d, 1, semantics, 3);
+        let plain = encode_without_write_trees(&d, 1, semantics);
+        let models = same_models(&with, &plain, &format!("{semantics:?}"));
+        assert!(models > 1, "a test with models to compare");
     }
 }
 
@@ -250,4 +257,152 @@ fn write_trees_answer_as_the_search_baseline_does() {
             );
         }
     }
+}
+
+/// Three agents with a switch each (two operators), and a fourth with one operator.
+fn switches() -> Domain {
+    let mut text = String::new();
+    for a in ["a", "b", "c"] {
+        text += &format!(
+            "(make-var :name x-{a} :values (f t) :agent {a})\n\
+             (make-op :name on-{a} :prec (x-{a}=f) :post (x-{a}=t) :agent {a})\n\
+             (make-op :name off-{a} :prec (x-{a}=t) :post (x-{a}=f) :agent {a})\n"
+        );
+    }
+    text += "(make-var :name lamp :values (off on) :agent d)\n\
+             (make-op :name light :prec (lamp=off) :post (lamp=on) :agent d)\n";
+    parse_domain("switches.dom", &text).unwrap()
+}
+
+/// Under `sequential`, the operators of different agents are kept apart by the acting
+/// tree and not pairwise; within an agent the pairs stay; `forall`, and domains of one
+/// agent, are encoded as before.
+#[test]
+fn the_acting_tree_replaces_exclusions_across_agents() {
+    let d = switches();
+    let enc = encode(&d, 2, Semantics::Sequential);
+    // Blocks a, b, c (two operators each; `light` alone is its own child), joins over
+    // [a, b] and [c, reset], and the top without a variable.
+    assert_eq!(enc.acting_nodes.len(), 5, "{:?}", enc.acting_nodes);
+    assert_eq!(enc.num_vars(), 3 * 4 + 2 * 7 + 2 * 5);
+    let names: Vec<String> = (0..5).map(|j| enc.var_name(&d, enc.acting(j, 1))).collect();
+    assert_eq!(
+        names,
+        [
+            "acting(on-a..off-a)@1",
+            "acting(on-b..off-b)@1",
+            "acting(on-c..off-c)@1",
+            "acting(on-a..off-b)@1",
+            "acting(on-c..light)@1"
+        ]
+    );
+    let agent_of = |x: CnfVar| match enc.kind(x) {
+        VarKind::Action { op, .. } => Some(d.operators[op].agent),
+        _ => None,
+    };
+    let shown = |c: &Vec<Lit>| {
+        c.iter()
+            .map(|&l| enc.lit_name(&d, l))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    };
+    let pairs: Vec<&Vec<Lit>> = enc
+        .clauses
+        .iter()
+        .filter(|c| {
+            c.len() == 2
+                && c.iter()
+                    .all(|l| agent_of(l.var).is_some() && l.value == FALSE)
+        })
+        .collect();
+    assert!(
+        pairs
+            .iter()
+            .all(|c| agent_of(c[0].var) == agent_of(c[1].var)),
+        "{:?}",
+        pairs.iter().map(|c| shown(c)).collect::<Vec<_>>()
+    );
+    assert_eq!(pairs.len(), 2 * 3, "on-X with off-X, per agent and level");
+    // Clauses are sorted by variable: actions before tree nodes.
+    let all: Vec<String> = enc.clauses.iter().map(shown).collect();
+    for want in [
+        "acting(on-a..off-a)@0=f | acting(on-b..off-b)@0=f",
+        "acting(on-a..off-b)@0=f | acting(on-c..light)@0=f",
+        "light@0=f | acting(on-c..off-c)@0=f",
+        "on-a@0=t | off-a@0=t | acting(on-a..off-a)@0=f",
+    ] {
+        assert!(all.iter().any(|c| c == want), "no clause {want}: {all:#?}");
+    }
+    // The plain encoding had a pair for every two operators: 7 · 6 ÷ 2 per level.
+    let plain = encode_without_write_trees(&d, 2, Semantics::Sequential);
+    assert!(plain.acting_nodes.is_empty());
+    assert_eq!(encode(&d, 2, Semantics::Forall), plain_forall(&d));
+    let one_agent = parse_domain(
+        "one.dom",
+        "(make-var :name x :values (f t) :agent a)\n\
+         (make-op :name on :prec (x=f) :post (x=t) :agent a)\n\
+         (make-op :name off :prec (x=t) :post (x=f) :agent a)\n",
+    )
+    .unwrap();
+    assert!(encode(&one_agent, 2, Semantics::Sequential)
+        .acting_nodes
+        .is_empty());
+}
+
+fn plain_forall(d: &Domain) -> Encoding {
+    encode_without_write_trees(d, 2, Semantics::Forall)
+}
+
+/// The acting tree keeps the models one for one ([`same_models`]): 15 variables of the
+/// plain encoding at one level, times 5 nodes.
+#[test]
+fn the_acting_tree_keeps_the_models_one_for_one() {
+    let d = switches();
+    let with = encode_with_trees(&d, 1, Semantics::Sequential, None, Some(2));
+    let plain = encode_without_write_trees(&d, 1, Semantics::Sequential);
+    assert_eq!(with.acting_nodes.len(), 5);
+    let models = same_models(&with, &plain, "sequential");
+    assert!(models > 1, "a test with models to compare");
+}
+
+/// Compiled with the acting tree, whole and split per agent, the plan answers as the
+/// search baseline does (the generated families are checked against the oracle in the
+/// end-to-end tests, `tests/generated.rs`).
+#[test]
+fn the_acting_tree_answers_as_the_search_baseline_does() {
+    use crate::distribute::Distribution;
+    use crate::query::{Answer, Query, INFINITE};
+    use crate::universal::UniversalPlan;
+    use rand::SeedableRng;
+    let d = switches();
+    let opts = Default::default();
+    let plan = UniversalPlan::compile(d.clone(), 3, Semantics::Sequential, &opts).unwrap();
+    assert!(!plan.encoding.acting_nodes.is_empty());
+    let dist = Distribution::compile(d, 3, Semantics::Sequential, &opts).unwrap();
+    let (search, mut eval) = (plan.search(), plan.evaluator());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+    let mut reachable = 0;
+    for _ in 0..80 {
+        let q = Query::random(&plan.domain, 0.5, &mut rng);
+        let want = match search.answer(&q) {
+            Answer::Plan(p) => Some(p.combined),
+            Answer::Unreachable => None,
+        };
+        reachable += usize::from(want.is_some());
+        let got = match eval.evaluate(&q) {
+            Answer::Plan(p) => Some(p.combined),
+            Answer::Unreachable => None,
+        };
+        assert_eq!(got, want, "{q:?}");
+        let root = dist.evaluate(&q)[dist.root].cost;
+        assert_eq!(
+            (root != INFINITE).then_some(root),
+            want,
+            "distributed {q:?}"
+        );
+    }
+    assert!(
+        reachable > 5 && reachable < 80,
+        "{reachable} of 80 reachable"
+    );
 }
