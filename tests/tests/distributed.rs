@@ -105,6 +105,23 @@ fn rovers_without_faults() {
         .contains(&Value::from("acquire-channel[r1]")));
 }
 
+/// One operator per level for the whole team (`--semantics sequential`, compiled with the
+/// acting tree across the two agents): the agents still agree with the centralized plan
+/// every tick, and the world never executes two operators in one tick.
+#[test]
+fn rovers_one_operator_per_tick_without_faults() {
+    let mut args = ROVERS.to_vec();
+    args.extend_from_slice(&["--semantics", "sequential"]);
+    let l = fault_free("rovers-sequential", "rovers.dom", &args, 4, 2);
+    reaches_goal(&l, 3);
+    let world = l.jsonl("world.jsonl");
+    let executed: Vec<usize> = world
+        .iter()
+        .map(|w| w["executed"].as_array().unwrap().len())
+        .collect();
+    assert_eq!(executed[..3], [1, 1, 1], "{world:?}");
+}
+
 #[test]
 fn workshop2_without_faults() {
     let l = fault_free(
