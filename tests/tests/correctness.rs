@@ -523,6 +523,8 @@ struct GenOp {
     prec: Vec<(usize, u16)>,
     post: Vec<(usize, u16)>,
     cost: Option<u64>,
+    /// The operator's agent, when the domain has agents.
+    agent: u8,
 }
 
 #[derive(Clone, Debug)]
@@ -530,6 +532,9 @@ struct GenDomain {
     radix: Vec<u16>,
     /// Write `make-var` forms (otherwise variables come from operator mentions).
     declare: bool,
+    /// Give every operator an `:agent` (one of three), so that the monolithic compile
+    /// takes agent-aligned tries and, under `sequential`, an acting tree.
+    agents: bool,
     ops: Vec<GenOp>,
 }
 
@@ -552,19 +557,31 @@ fn lits(radix: Vec<u16>, nonempty: bool) -> impl Strategy<Value = Vec<(usize, u1
 }
 
 fn gen_domain() -> impl Strategy<Value = GenDomain> {
-    (prop::collection::vec(1u16..=3, 1..=4), any::<bool>()).prop_flat_map(|(radix, declare)| {
-        let op = (
-            lits(radix.clone(), false),
-            lits(radix.clone(), true),
-            prop_oneof![Just(None), (0u64..=3).prop_map(Some)],
-        )
-            .prop_map(|(prec, post, cost)| GenOp { prec, post, cost });
-        prop::collection::vec(op, 1..=6).prop_map(move |ops| GenDomain {
-            radix: radix.clone(),
-            declare,
-            ops,
+    (
+        prop::collection::vec(1u16..=3, 1..=4),
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_flat_map(|(radix, declare, agents)| {
+            let op = (
+                lits(radix.clone(), false),
+                lits(radix.clone(), true),
+                prop_oneof![Just(None), (0u64..=3).prop_map(Some)],
+                0u8..3,
+            )
+                .prop_map(|(prec, post, cost, agent)| GenOp {
+                    prec,
+                    post,
+                    cost,
+                    agent,
+                });
+            prop::collection::vec(op, 1..=6).prop_map(move |ops| GenDomain {
+                radix: radix.clone(),
+                declare,
+                agents,
+                ops,
+            })
         })
-    })
 }
 
 impl GenDomain {
@@ -587,6 +604,9 @@ impl GenDomain {
             let _ = write!(s, " :post ({})", p.join(" "));
             if let Some(c) = o.cost {
                 let _ = write!(s, " :cost {c}");
+            }
+            if self.agents {
+                let _ = write!(s, " :agent a{}", o.agent);
             }
             s.push_str(")\n");
         }
@@ -629,6 +649,13 @@ fn check_parsed(g: &GenDomain, d: &Domain) -> Result<(), String> {
             return Err(format!(
                 "op{i}: cost parsed as {}, written {:?}",
                 o.cost, go.cost
+            ));
+        }
+        let agent = o.agent.map(|a| d.agents[a].clone());
+        let written = g.agents.then(|| format!("a{}", go.agent));
+        if agent != written {
+            return Err(format!(
+                "op{i}: agent parsed as {agent:?}, written {written:?}"
             ));
         }
     }
@@ -704,4 +731,26 @@ proptest! {
             return Err(TestCaseError::fail(format!("{head} (pruned)\n{e}\ndomain text:\n{text}")));
         }
     }
+}
+
+/// The random domains reach the acting tree often enough for the property above to test
+/// it: of 200 drawn (seeded), encoded under `sequential`, some have one and some do not.
+#[test]
+fn random_domains_include_acting_trees() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+    use uplan_compiler::encode::encode;
+    let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]);
+    let mut runner = TestRunner::new_with_rng(Config::default(), rng);
+    let strategy = gen_domain();
+    let mut with_tree = 0;
+    for _ in 0..200 {
+        let g = strategy.new_tree(&mut runner).unwrap().current();
+        let d = parse_domain("random.dom", &g.text()).unwrap();
+        with_tree += usize::from(!encode(&d, 2, Semantics::Sequential).acting_nodes.is_empty());
+    }
+    assert!(
+        (20..180).contains(&with_tree),
+        "{with_tree} of 200 with an acting tree"
+    );
 }
