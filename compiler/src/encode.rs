@@ -89,7 +89,9 @@ pub enum VarKind {
 /// compiled per agent): from K = 8 on, the trees make fewer nodes, fewer table entries,
 /// narrower separators and a faster compile; at K = 6 the separators and tables are
 /// smaller but the parts hold up to 30 % more nodes; at K = 3 and 4 the nodes and
-/// entries are about even or worse (docs/design.md, *Write trees*).
+/// entries are about even or worse. The workshop stars agree; of the three families at
+/// K = 8 to 16, only satellites K = 12, n = 2 grows in nodes (+11 %) while its tables
+/// halve (docs/design.md, *Write trees*).
 pub const WRITE_TREE_AGENTS: usize = 8;
 
 /// One node of a write tree: it stands, at every level, for "one of the writers of `var`
