@@ -84,6 +84,35 @@ fn variable_numbering_round_trips() {
     assert_eq!(enc.num_vars(), 4 + 6);
 }
 
+/// With both kinds of tree, every variable still maps to its kind and back: write nodes
+/// after the actions, acting nodes after the write nodes, each level by level.
+#[test]
+fn variable_numbering_round_trips_with_both_trees() {
+    let d = relay(WRITE_TREE_AGENTS);
+    let enc = encode(&d, 3, Semantics::Sequential);
+    assert!(!enc.write_nodes.is_empty() && !enc.acting_nodes.is_empty());
+    let (mut writes, mut actings) = (0, 0);
+    for x in 0..enc.num_vars() as u32 {
+        let back = match enc.kind(x) {
+            VarKind::State { var, level } => enc.state(var, level),
+            VarKind::Action { op, level } => enc.action(op, level),
+            VarKind::Write { node, level, var } => {
+                writes += 1;
+                assert_eq!(var, enc.write_nodes[node as usize].var);
+                enc.write(node, level)
+            }
+            VarKind::Acting { node, level } => {
+                actings += 1;
+                assert!(level < 3);
+                enc.acting(node, level)
+            }
+        };
+        assert_eq!(back, x);
+    }
+    assert_eq!(writes, 3 * enc.write_nodes.len());
+    assert_eq!(actings, 3 * enc.acting_nodes.len());
+}
+
 fn relay(agents: usize) -> Domain {
     relay_domain(agents)
 }
