@@ -54,8 +54,8 @@
 //! which join every pair of operators: across agents they are said through one tree of
 //! "one of these operators acts" nodes ([`acting`]).
 
-use crate::domain::{Domain, OpId, Operator, Semantics, VarId};
-use acting::{ActingChild, ActingTree, Below};
+use crate::domain::{AgentId, Domain, OpId, Operator, Semantics, VarId};
+use acting::{ActingTree, Below};
 use serde::{Deserialize, Serialize};
 
 pub mod acting;
@@ -355,16 +355,7 @@ fn encode_with(
 
     let mut clauses: Vec<Vec<Lit>> = Vec::new();
     for i in 0..levels {
-        let lit = |c: TreeChild, value: u16| match c {
-            TreeChild::Writer(o) => Lit {
-                var: enc.action(o, i),
-                value,
-            },
-            TreeChild::Node(j) => Lit {
-                var: enc.write(j, i),
-                value,
-            },
-        };
+        let lit = |c: TreeChild, value: u16| child_lit(&enc, Encoding::write, c, i, value);
         for (o, op) in domain.operators.iter().enumerate() {
             let not_o = Lit {
                 var: enc.action(o, i),
@@ -458,20 +449,11 @@ fn encode_with(
 /// The clauses of the acting tree at level `i` ([`acting`]): every node the disjunction of
 /// what is below it, and at most one child of every join, the top's included.
 fn acting_clauses(enc: &Encoding, tree: &ActingTree, i: u32, clauses: &mut Vec<Vec<Lit>>) {
-    let lit = |c: ActingChild, value: u16| match c {
-        ActingChild::Op(o) => Lit {
-            var: enc.action(o, i),
-            value,
-        },
-        ActingChild::Node(j) => Lit {
-            var: enc.acting(j, i),
-            value,
-        },
-    };
+    let lit = |c: TreeChild, value: u16| child_lit(enc, Encoding::acting, c, i, value);
     for (j, below) in tree.below.iter().enumerate() {
-        let node = |value| lit(ActingChild::Node(j as u32), value);
-        let children: Vec<ActingChild> = match below {
-            Below::Block(ops) => ops.iter().map(|&o| ActingChild::Op(o)).collect(),
+        let node = |value| lit(TreeChild::Node(j as u32), value);
+        let children: Vec<TreeChild> = match below {
+            Below::Block(ops) => ops.iter().map(|&o| TreeChild::Op(o)).collect(),
             Below::Join(pair) => pair.to_vec(),
         };
         for &c in &children {
@@ -489,11 +471,45 @@ fn acting_clauses(enc: &Encoding, tree: &ActingTree, i: u32, clauses: &mut Vec<V
     }
 }
 
-/// A child in a write tree: a writer, or a node below.
+/// A child in a write tree or in the acting tree: an operator, or a node below.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum TreeChild {
-    Writer(OpId),
+    Op(OpId),
     Node(u32),
+}
+
+/// The literal `c = value` at action level `i`, where `node(enc, j, i)` numbers node `j`
+/// of `c`'s tree ([`Encoding::write`] or [`Encoding::acting`]).
+fn child_lit(
+    enc: &Encoding,
+    node: fn(&Encoding, u32, u32) -> CnfVar,
+    c: TreeChild,
+    i: u32,
+    value: u16,
+) -> Lit {
+    let var = match c {
+        TreeChild::Op(o) => enc.action(o, i),
+        TreeChild::Node(j) => node(enc, j, i),
+    };
+    Lit { var, value }
+}
+
+/// `ops` in blocks of one agent each, the blocks by agent and unowned operators last,
+/// each block in the order given: how both kinds of tree group their operators.
+fn blocks_by_agent(
+    domain: &Domain,
+    ops: impl IntoIterator<Item = OpId>,
+) -> Vec<(Option<AgentId>, Vec<OpId>)> {
+    let mut blocks: Vec<(Option<AgentId>, Vec<OpId>)> = Vec::new();
+    for o in ops {
+        let agent = domain.operators[o].agent;
+        match blocks.iter_mut().find(|(a, _)| *a == agent) {
+            Some((_, block)) => block.push(o),
+            None => blocks.push((agent, vec![o])),
+        }
+    }
+    blocks.sort_by_key(|(a, _)| (a.is_none(), *a));
+    blocks
 }
 
 /// The write trees of a domain (module docs).
@@ -518,19 +534,10 @@ impl WriteTrees {
     fn of(domain: &Domain, min_agents: usize) -> WriteTrees {
         let mut trees = WriteTrees::none(domain);
         for v in 0..domain.variables.len() {
-            // Each agent's writers in one block, the blocks by agent, unowned ones last.
-            let mut blocks: Vec<(Option<usize>, Vec<OpId>)> = Vec::new();
-            for o in domain.writers(v) {
-                let agent = domain.operators[o].agent;
-                match blocks.iter_mut().find(|(a, _)| *a == agent) {
-                    Some((_, block)) => block.push(o),
-                    None => blocks.push((agent, vec![o])),
-                }
-            }
+            let blocks = blocks_by_agent(domain, domain.writers(v));
             if blocks.iter().filter(|(a, _)| a.is_some()).count() < min_agents {
                 continue;
             }
-            blocks.sort_by_key(|(a, _)| (a.is_none(), *a));
             let blocks: Vec<Vec<OpId>> = blocks.into_iter().map(|(_, b)| b).collect();
             trees.root[v] = Some(trees.over_blocks(v, &blocks));
         }
@@ -551,7 +558,7 @@ impl WriteTrees {
 
     fn over_writers(&mut self, v: VarId, writers: &[OpId]) -> TreeChild {
         if let [o] = writers {
-            return TreeChild::Writer(*o);
+            return TreeChild::Op(*o);
         }
         let (left, right) = writers.split_at(writers.len() / 2);
         let l = self.over_writers(v, left);
@@ -561,7 +568,7 @@ impl WriteTrees {
 
     fn join(&mut self, var: VarId, l: TreeChild, r: TreeChild) -> TreeChild {
         let span = |c: TreeChild| match c {
-            TreeChild::Writer(o) => (o, o, 1),
+            TreeChild::Op(o) => (o, o, 1),
             TreeChild::Node(j) => {
                 let n = &self.nodes[j as usize];
                 (n.first, n.last, n.writers)

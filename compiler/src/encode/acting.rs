@@ -31,7 +31,8 @@
 //! (`crate::encode`, *Write trees*). Under `forall` semantics, with fewer agents, or with
 //! none, nothing changes: the paper's Table 1 is encoded as before.
 
-use crate::domain::{AgentId, Domain, OpId, Semantics};
+use super::{blocks_by_agent, TreeChild};
+use crate::domain::{Domain, OpId, Semantics};
 use serde::{Deserialize, Serialize};
 
 /// Sequential encodings of domains whose operators belong to at least this many agents
@@ -54,16 +55,6 @@ pub struct ActingNode {
     pub last: OpId,
     /// How many operators are below it.
     pub ops: u32,
-    /// The agent whose operators the node joins, for a block node; `None` for a join
-    /// across agents, and for the block of unowned operators.
-    pub agent: Option<AgentId>,
-}
-
-/// A child in the acting tree: an operator, or a node below.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum ActingChild {
-    Op(OpId),
-    Node(u32),
 }
 
 /// What a node is the disjunction of.
@@ -72,7 +63,7 @@ pub(super) enum Below {
     /// A block: the operators of one agent, whose pairs keep their own exclusions.
     Block(Vec<OpId>),
     /// A join of two children, at most one of which acts.
-    Join([ActingChild; 2]),
+    Join([TreeChild; 2]),
 }
 
 /// The acting tree of a domain, or an empty one (module docs).
@@ -83,7 +74,7 @@ pub(super) struct ActingTree {
     /// What every node joins.
     pub below: Vec<Below>,
     /// The children of the top join, which has no variable of its own.
-    pub top: Option<[ActingChild; 2]>,
+    pub top: Option<[TreeChild; 2]>,
     /// The block of every operator, while there is a tree.
     block: Vec<usize>,
 }
@@ -96,34 +87,25 @@ impl ActingTree {
         if semantics != Semantics::Sequential {
             return tree;
         }
-        // Each agent's operators one block, the blocks by agent, unowned ones last.
-        let mut blocks: Vec<(Option<AgentId>, Vec<OpId>)> = Vec::new();
-        for (o, op) in domain.operators.iter().enumerate() {
-            match blocks.iter_mut().find(|(a, _)| *a == op.agent) {
-                Some((_, block)) => block.push(o),
-                None => blocks.push((op.agent, vec![o])),
-            }
-        }
+        let blocks = blocks_by_agent(domain, 0..domain.operators.len());
         if blocks.iter().filter(|(a, _)| a.is_some()).count() < min_agents.max(2) {
             return tree;
         }
-        blocks.sort_by_key(|(a, _)| (a.is_none(), *a));
         tree.block = vec![0; domain.operators.len()];
-        let children: Vec<ActingChild> = blocks
+        let children: Vec<TreeChild> = blocks
             .iter()
             .enumerate()
-            .map(|(b, (agent, ops))| {
+            .map(|(b, (_, ops))| {
                 for &o in ops {
                     tree.block[o] = b;
                 }
                 match ops.as_slice() {
-                    [o] => ActingChild::Op(*o),
+                    [o] => TreeChild::Op(*o),
                     _ => tree.push(
                         ActingNode {
                             first: ops[0],
                             last: ops[ops.len() - 1],
                             ops: ops.len() as u32,
-                            agent: *agent,
                         },
                         Below::Block(ops.clone()),
                     ),
@@ -142,16 +124,16 @@ impl ActingTree {
     }
 
     /// A balanced tree of joins over `children`, its root returned.
-    fn over(&mut self, children: &[ActingChild]) -> ActingChild {
+    fn over(&mut self, children: &[TreeChild]) -> TreeChild {
         if let [c] = children {
             return *c;
         }
         let (left, right) = children.split_at(children.len() / 2);
         let l = self.over(left);
         let r = self.over(right);
-        let span = |c: ActingChild, nodes: &[ActingNode]| match c {
-            ActingChild::Op(o) => (o, o, 1),
-            ActingChild::Node(j) => {
+        let span = |c: TreeChild, nodes: &[ActingNode]| match c {
+            TreeChild::Op(o) => (o, o, 1),
+            TreeChild::Node(j) => {
                 let n = &nodes[j as usize];
                 (n.first, n.last, n.ops)
             }
@@ -162,15 +144,14 @@ impl ActingTree {
                 first,
                 last,
                 ops: lo + ro,
-                agent: None,
             },
             Below::Join([l, r]),
         )
     }
 
-    fn push(&mut self, node: ActingNode, below: Below) -> ActingChild {
+    fn push(&mut self, node: ActingNode, below: Below) -> TreeChild {
         self.nodes.push(node);
         self.below.push(below);
-        ActingChild::Node(self.nodes.len() as u32 - 1)
+        TreeChild::Node(self.nodes.len() as u32 - 1)
     }
 }
