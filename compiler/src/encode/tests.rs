@@ -335,21 +335,26 @@ fn the_acting_tree_replaces_exclusions_across_agents() {
             .collect::<Vec<_>>()
             .join(" | ")
     };
-    let pairs: Vec<&Vec<Lit>> = enc
-        .clauses
-        .iter()
-        .filter(|c| {
-            c.len() == 2
-                && c.iter()
-                    .all(|l| agent_of(l.var).is_some() && l.value == FALSE)
-        })
-        .collect();
+    // Exclusion clauses `o=f ∨ p=f` between two operators.
+    let op_pairs = |enc: &Encoding| -> Vec<Vec<Lit>> {
+        enc.clauses
+            .iter()
+            .filter(|c| {
+                c.len() == 2
+                    && c.iter().all(|l| {
+                        matches!(enc.kind(l.var), VarKind::Action { .. }) && l.value == FALSE
+                    })
+            })
+            .cloned()
+            .collect()
+    };
+    let pairs = op_pairs(&enc);
     assert!(
         pairs
             .iter()
             .all(|c| agent_of(c[0].var) == agent_of(c[1].var)),
         "{:?}",
-        pairs.iter().map(|c| shown(c)).collect::<Vec<_>>()
+        pairs.iter().map(&shown).collect::<Vec<_>>()
     );
     assert_eq!(pairs.len(), 2 * 3, "on-X with off-X, per agent and level");
     // Clauses are sorted by variable: actions before tree nodes.
@@ -364,8 +369,13 @@ fn the_acting_tree_replaces_exclusions_across_agents() {
     }
     // The plain encoding had a pair for every two operators: 7 · 6 ÷ 2 per level.
     let plain = encode_without_write_trees(&d, 2, Semantics::Sequential);
-    assert!(plain.acting_nodes.is_empty());
-    assert_eq!(encode(&d, 2, Semantics::Forall), plain_forall(&d));
+    assert_eq!(op_pairs(&plain).len(), 2 * 21);
+    // Under `forall` only interfering pairs exclude each other: on-X with off-X, the
+    // very pairs the tree left.
+    let forall = encode(&d, 2, Semantics::Forall);
+    assert!(forall.acting_nodes.is_empty());
+    assert_eq!(op_pairs(&forall), pairs);
+    assert_eq!(forall, encode_without_write_trees(&d, 2, Semantics::Forall));
     let one_agent = parse_domain(
         "one.dom",
         "(make-var :name x :values (f t) :agent a)\n\
@@ -376,10 +386,6 @@ fn the_acting_tree_replaces_exclusions_across_agents() {
     assert!(encode(&one_agent, 2, Semantics::Sequential)
         .acting_nodes
         .is_empty());
-}
-
-fn plain_forall(d: &Domain) -> Encoding {
-    encode_without_write_trees(d, 2, Semantics::Forall)
 }
 
 /// The acting tree keeps the models one for one ([`same_models`]): 15 variables of the
