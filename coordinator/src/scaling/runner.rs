@@ -264,14 +264,16 @@ fn wire_of(summary: &Value, observed_ticks: u64) -> Wire {
     }
 }
 
-/// CPU time (user + system) of a process so far, µs; /proc counts in clock ticks of
-/// 10 ms (USER_HZ = 100 on Linux).
+/// /proc's clock tick, µs: it counts CPU time in ticks of 10 ms (USER_HZ = 100 on Linux).
+pub(crate) const CLOCK_TICK_US: u64 = 10_000;
+
+/// CPU time (user + system) of a process so far, µs, in whole [`CLOCK_TICK_US`].
 fn cpu_us(pid: u32) -> Option<u64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     let (_, rest) = stat.rsplit_once(')')?;
     let f: Vec<&str> = rest.split_whitespace().collect();
     let (u, s): (u64, u64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
-    Some((u + s) * 10_000)
+    Some((u + s) * CLOCK_TICK_US)
 }
 
 /// One sample of the CPU time used so far.
@@ -343,7 +345,7 @@ impl CpuWindow {
         let rate = |c: f64| if idle_t > 0.0 { c / idle_t } else { 0.0 };
         let work = |d: u64, idle: f64| {
             let w = d as f64 - rate(idle) * wall;
-            (n > 0.0 && d >= 30_000 && w > 0.0).then(|| w / n)
+            (n > 0.0 && d >= 3 * CLOCK_TICK_US && w > 0.0).then(|| w / n)
         };
         (
             work(l.agents.saturating_sub(f.agents), idle_a),

@@ -4,6 +4,8 @@
 
 use super::{direct_links, least_squares, ran, Scaling};
 use crate::scaling::rtt::pct;
+use crate::scaling::runner::CLOCK_TICK_US;
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 /// The section "What the runs show".
@@ -286,27 +288,22 @@ fn cpu_bound(s: &Scaling) -> String {
 /// [`cpu_bound`]'s table from (K, tick latency p50 µs, CPU µs per tick of all processes,
 /// ticks) per run.
 fn cpu_table(points: &[(usize, f64, f64, u64)], cores: usize) -> String {
-    // Per K: the ratio, and the rounding's share of the CPU (see the page's words).
-    let mut by_k: Vec<(usize, Vec<f64>, Vec<f64>)> = Vec::new();
+    // Per K: the ratios, and the rounding's shares of the CPU (see the page's words). A
+    // process's reading is cut down to a clock tick at both ends of the window, uniformly:
+    // off by the difference of two uniform errors, a standard deviation of tick ÷ √6.
+    let mut by_k: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for &(k, latency, cpu, ticks) in points {
         if cpu <= 0.0 || ticks == 0 {
             continue;
         }
-        let ratio = latency / (cpu / cores.max(1) as f64);
-        let rounding = CLOCK_TICK_US / 6f64.sqrt() * ((k + 1) as f64).sqrt() / ticks as f64;
-        let rounding = rounding / cpu;
-        match by_k.iter_mut().find(|(x, ..)| *x == k) {
-            Some((_, v, w)) => {
-                v.push(ratio);
-                w.push(rounding);
-            }
-            None => by_k.push((k, vec![ratio], vec![rounding])),
-        }
+        let sd = CLOCK_TICK_US as f64 / 6f64.sqrt() * ((k + 1) as f64).sqrt() / ticks as f64;
+        let (ratios, roundings) = by_k.entry(k).or_default();
+        ratios.push(latency / (cpu / cores.max(1) as f64));
+        roundings.push(sd / cpu);
     }
     if by_k.is_empty() {
         return String::new();
     }
-    by_k.sort_by_key(|(k, ..)| *k);
     let mut t = format!(
         "\nWhere a tick's time goes: the tick latency p50 ÷ the CPU time per tick of every \
          process of the run (agents, world and router; *CPU ms/tick* below) spread over the \
@@ -322,7 +319,7 @@ fn cpu_table(points: &[(usize, f64, f64, u64)], cores: usize) -> String {
          |---|---|---|---|---|---|\n",
         cores
     );
-    for (k, mut v, mut w) in by_k {
+    for (k, (mut v, mut w)) in by_k {
         let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = v.iter().copied().fold(0.0, f64::max);
         writeln!(
@@ -336,11 +333,6 @@ fn cpu_table(points: &[(usize, f64, f64, u64)], cores: usize) -> String {
     }
     t
 }
-
-/// /proc's clock tick, µs. A process's CPU time over a window is read at both ends, each
-/// cut down to a tick, uniformly: the difference is off by the difference of two uniform
-/// errors, of variance 2 × tick² ÷ 12, a standard deviation of tick ÷ √6.
-const CLOCK_TICK_US: f64 = 10_000.0;
 
 /// Which round trip the latency bounds used: `own` holds the runs' own RTTs (of `total`
 /// runs counted), `pooled` and `pooled_p50` how many were within with the sweep's instead.
