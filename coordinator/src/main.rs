@@ -257,7 +257,16 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let plan = load(&source)?;
             let mut answer = answerer(&plan, &engine);
             let single = match (state, goal) {
-                (Some(s), Some(g)) => Some(Query::parse(&plan.domain, &s, &g)?),
+                // With --json a bad query is an answer line too (SPEC §3), and still exit 2.
+                (Some(s), Some(g)) => match Query::parse(&plan.domain, &s, &g) {
+                    Ok(q) => Some(q),
+                    Err(e) => {
+                        if json {
+                            println!("{}", output::error_json(&e));
+                        }
+                        return Err(e);
+                    }
+                },
                 // A SAS+ task poses its own query (initial state to goal) when none is given.
                 _ if queries.is_none() => input::task_query(&source.input)?,
                 _ => None,

@@ -1,7 +1,11 @@
 //! What `uplan` prints: answers and statistics, as text for people and JSON for scripts
 //! (SPEC §3, §4).
 
-use serde_json::{json, Map, Value};
+use serde::de::{Deserialize, Deserializer, Error as _, MapAccess, Visitor};
+use serde_json::value::RawValue;
+use serde_json::{json, Value};
+use std::collections::HashSet;
+use std::marker::PhantomData;
 use uplan_compiler::domain::Domain;
 use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::universal::UniversalPlan;
@@ -59,29 +63,38 @@ pub fn answer_text(plan: &UniversalPlan, a: &Answer) -> String {
     }
 }
 
-/// One line of `--queries`: `{"state": {"V": "C", ...}, "goal": {"V": "C", ...}}`.
+/// One line of `--queries`: `{"state": {"V": "C", ...}, "goal": {"V": "C", ...}}`, both
+/// fields required (`{}` is the empty goal). A field or a variable given twice is refused,
+/// as `--state V=C,V=D` is: JSON would keep the last one without a word.
 pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
-    let v: Value =
-        serde_json::from_str(line).map_err(|e| Error::Query(format!("not a JSON query: {e}")))?;
-    let Value::Object(obj) = v else {
-        return Err(Error::Query("a query must be a JSON object".into()));
-    };
-    if let Some(k) = obj.keys().find(|k| *k != "state" && *k != "goal") {
+    let bad = |e: serde_json::Error| Error::Query(format!("not a JSON query: {e}"));
+    let fields = serde_json::from_str::<Members<&RawValue>>(line).map_err(bad)?;
+    if let Some((k, _)) = fields.0.iter().find(|(k, _)| k != "state" && k != "goal") {
         return Err(Error::Query(format!(
             "unknown field '{k}' (expected state and goal)"
         )));
     }
     let pairs = |field: &str| -> Result<Vec<(String, String)>, Error> {
-        let empty = Map::new();
-        let m = match obj.get(field) {
-            None if field == "goal" => &empty,
-            None => return Err(Error::Query(format!("missing '{field}'"))),
-            Some(Value::Object(m)) => m,
-            Some(_) => return Err(Error::Query(format!("'{field}' must be an object"))),
+        let Some((_, raw)) = fields.0.iter().find(|(k, _)| k == field) else {
+            return Err(Error::Query(format!(
+                "missing '{field}'{}",
+                if field == "goal" {
+                    " ({} is the empty goal)"
+                } else {
+                    ""
+                }
+            )));
         };
-        m.iter()
+        if !raw.get().starts_with('{') {
+            return Err(Error::Query(format!("'{field}' must be an object")));
+        }
+        let members = serde_json::from_str::<Members<Value>>(raw.get())
+            .map_err(|e| Error::Query(format!("{field}: {e}")))?;
+        members
+            .0
+            .into_iter()
             .map(|(k, v)| match v {
-                Value::String(s) => Ok((k.clone(), s.clone())),
+                Value::String(s) => Ok((k, s)),
                 _ => Err(Error::Query(format!(
                     "{field}: the value of '{k}' must be a string"
                 ))),
@@ -95,6 +108,32 @@ pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
         s.iter().map(|(a, b)| (a.as_str(), b.as_str())),
         g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
     )
+}
+
+/// A JSON object's members in the order given, each key at most once.
+struct Members<V>(Vec<(String, V)>);
+
+impl<'de, V: Deserialize<'de>> Deserialize<'de> for Members<V> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit<V>(PhantomData<V>);
+        impl<'de, V: Deserialize<'de>> Visitor<'de> for Visit<V> {
+            type Value = Members<V>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Members<V>, A::Error> {
+                let (mut seen, mut out) = (HashSet::new(), Vec::new());
+                while let Some(k) = map.next_key::<String>()? {
+                    if !seen.insert(k.clone()) {
+                        return Err(A::Error::custom(format!("'{k}' given twice")));
+                    }
+                    out.push((k, map.next_value()?));
+                }
+                Ok(Members(out))
+            }
+        }
+        d.deserialize_map(Visit(PhantomData))
+    }
 }
 
 /// Peak resident memory of this process in KiB, where the OS tells it.
@@ -180,4 +219,78 @@ pub fn stats_text(plan: &UniversalPlan) -> String {
         },
         peak_rss_kib().map_or("-".into(), |k| format!("{:.1} MiB", k as f64 / 1024.0)),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_query_line;
+    use uplan_compiler::parse::parse_domain;
+
+    fn error(line: &str) -> String {
+        let d = parse_domain(
+            "two.dom",
+            "(make-op :name go :prec (x=a) :post (x=b y=b))\n(make-op :name back :post (y=a))",
+        )
+        .unwrap();
+        match parse_query_line(&d, line) {
+            Ok(q) => panic!("{line} was accepted: {q:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_well_formed_line_is_a_query() {
+        let d = parse_domain("one.dom", "(make-op :name go :prec (x=a) :post (x=b))").unwrap();
+        let q = parse_query_line(&d, r#"{"goal": {}, "state": {"x": "b"}}"#).unwrap();
+        assert!(q.goal.iter().all(Option::is_none), "{q:?}");
+        assert!(parse_query_line(&d, r#"{"state": {"x": "a"}, "goal": {"x": "b"}}"#).is_ok());
+    }
+
+    /// JSON keeps the last of two equal keys without a word; a query must not.
+    #[test]
+    fn a_key_given_twice_is_refused() {
+        let e = error(r#"{"state": {"x": "a", "y": "a", "x": "b"}, "goal": {}}"#);
+        assert!(e.contains("state: 'x' given twice"), "{e}");
+        let e = error(r#"{"state": {"x": "a", "y": "a"}, "goal": {"y": "a", "y": "b"}}"#);
+        assert!(e.contains("goal: 'y' given twice"), "{e}");
+        let e =
+            error(r#"{"state": {"x": "a", "y": "a"}, "state": {"x": "b", "y": "a"}, "goal": {}}"#);
+        assert!(e.contains("'state' given twice"), "{e}");
+    }
+
+    #[test]
+    fn both_fields_are_required() {
+        let e = error(r#"{"state": {"x": "a", "y": "a"}}"#);
+        assert!(e.contains("missing 'goal' ({} is the empty goal)"), "{e}");
+        let e = error(r#"{"goal": {}}"#);
+        assert!(e.contains("missing 'state'"), "{e}");
+    }
+
+    #[test]
+    fn shapes_that_are_not_queries() {
+        let cases = [
+            (
+                "[1, 2]",
+                "not a JSON query: invalid type: sequence, expected a JSON object",
+            ),
+            ("not json", "not a JSON query"),
+            (r#"{"state": [], "goal": {}}"#, "'state' must be an object"),
+            (
+                r#"{"state": {"x": 1, "y": "a"}, "goal": {}}"#,
+                "the value of 'x' must be a string",
+            ),
+            (
+                r#"{"state": {"x": "a", "y": "a"}, "goal": {}, "why": 1}"#,
+                "unknown field 'why'",
+            ),
+            (
+                r#"{"state": {"x": "a", "y": "q"}, "goal": {}}"#,
+                "unknown value 'q'",
+            ),
+        ];
+        for (line, want) in cases {
+            let e = error(line);
+            assert!(e.contains(want), "{line}: {e}");
+        }
+    }
 }

@@ -512,3 +512,43 @@ fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
         ],
     );
 }
+
+/// SPEC §3: with --json a single query prints its answer line, an error one included; and
+/// a batch refuses what JSON alone would let through (a missing goal, a key given twice).
+#[test]
+fn bad_queries_get_error_lines() {
+    let d = domain("paper.dom");
+    let d = d.to_str().unwrap();
+    let o = uplan(
+        &[
+            "plan", d, "-n", "2", "--state", "at=z", "--goal", "at=b", "--json",
+        ],
+        "",
+    );
+    assert_eq!(o.status.code(), Some(2), "{:?}", text(&o));
+    let line: Value = serde_json::from_slice(&o.stdout).expect("one JSON line");
+    assert_eq!(line["status"], "error");
+    assert!(
+        line["error"]
+            .as_str()
+            .unwrap()
+            .contains("unknown value 'z'"),
+        "{line}"
+    );
+    invalid(o, &["unknown value 'z'"]);
+
+    let queries = "{\"state\": {\"at\": \"a\"}}\n\
+                   {\"state\": {\"at\": \"a\", \"at\": \"b\"}, \"goal\": {\"at\": \"b\"}}\n\
+                   {\"state\": {\"at\": \"a\"}, \"goal\": {\"at\": \"b\"}}\n";
+    let o = uplan(&["plan", d, "-n", "2", "--queries", "-"], queries);
+    assert_eq!(o.status.code(), Some(2), "{:?}", text(&o));
+    let lines: Vec<Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "{lines:?}");
+    let error = |i: usize| lines[i]["error"].as_str().unwrap_or("").to_string();
+    assert!(error(0).contains("missing 'goal'"), "{}", lines[0]);
+    assert!(error(1).contains("'at' given twice"), "{}", lines[1]);
+    assert_eq!(lines[2]["status"], "plan");
+}
