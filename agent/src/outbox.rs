@@ -3,8 +3,11 @@
 //!
 //! Publishers use blocking congestion control, so Zenoh never drops a protocol message to
 //! relieve congestion (ZENOH-NOTES: the default `Drop` policy lost most of a burst), and
-//! the highest interactive priority. A delayed message waits in a task of its own, so
-//! that a slow link never holds up the agent's decisions.
+//! the highest interactive priority. A delayed message waits in the sender thread (below)
+//! until it is due, so that a slow link never holds up the agent's decisions: the thread
+//! sleeps until the earliest message due, which keeps a delay to within a thread's
+//! wake-up of what was asked, where a timer of the tokio runtime rounded it up to its
+//! next millisecond and then woke a worker for it.
 //!
 //! **Sending from Zenoh's own thread.** The agent answers a message from the Zenoh
 //! callback that received it ([`crate::run`]); a `put` is synchronous (it queues the
@@ -30,9 +33,12 @@
 
 use crate::faults::inject::{Injector, Send};
 use crate::wire::{Counters, Sent};
-use std::collections::HashMap;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::Instant;
 use tracing::warn;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority};
@@ -46,23 +52,79 @@ pub struct Outbox {
     name: String,
     pubs: HashMap<String, Arc<Publisher<'static>>>,
     inject: Option<Injector>,
-    /// Where delayed messages wait: the agent's runtime, whichever thread sends.
-    runtime: tokio::runtime::Handle,
     /// The sender thread's queue (see the module doc).
     queue: mpsc::Sender<Queued>,
     /// Messages handed to the sender thread, or waiting for their delay, and not yet put.
     in_flight: Arc<AtomicUsize>,
 }
 
-/// A message for the sender thread.
-struct Queued {
-    publisher: Arc<Publisher<'static>>,
-    bytes: Vec<u8>,
+/// A message for the sender thread (its publisher and bytes), to be put when it is due.
+struct Queued<T = (Arc<Publisher<'static>>, Vec<u8>)> {
+    item: T,
+    due: Instant,
+}
+
+/// A delayed message in the sender thread's heap: the earliest due first, and of two due
+/// at once the one queued first.
+struct Held<T>(Queued<T>, u64);
+
+impl<T> Held<T> {
+    fn key(&self) -> (Instant, u64) {
+        (self.0.due, self.1)
+    }
+}
+
+impl<T> PartialEq for Held<T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.key() == other.key()
+    }
+}
+
+impl<T> Eq for Held<T> {}
+
+impl<T> PartialOrd for Held<T> {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl<T> Ord for Held<T> {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.key().cmp(&other.key())
+    }
+}
+
+/// The sender thread's loop: `put` each message of `queued` when it is due, in order of
+/// due time and, at equal times, of queueing; until the outbox is gone (the channel
+/// closes) and nothing is held.
+fn sender<T>(queued: mpsc::Receiver<Queued<T>>, mut put: impl FnMut(T)) {
+    let mut held: BinaryHeap<Reverse<Held<T>>> = BinaryHeap::new();
+    let mut open = true;
+    for seq in 0.. {
+        let now = Instant::now();
+        while held.peek().is_some_and(|Reverse(h)| h.0.due <= now) {
+            put(held.pop().expect("peeked").0 .0.item);
+        }
+        let next = match (held.peek(), open) {
+            (None, false) => return,
+            (None, true) => queued.recv().map_err(|_| RecvTimeoutError::Disconnected),
+            (Some(Reverse(h)), true) => queued.recv_timeout(h.0.due - now),
+            // The outbox is gone: what is held still goes, when it is due.
+            (Some(Reverse(h)), false) => {
+                std::thread::sleep(h.0.due - now);
+                continue;
+            }
+        };
+        match next {
+            Ok(q) => held.push(Reverse(Held(q, seq))),
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => open = false,
+        }
+    }
 }
 
 impl Outbox {
-    /// Declare a publisher for every key in `keys`. Call it from the runtime that is to
-    /// hold delayed messages.
+    /// Declare a publisher for every key in `keys`, and start the sender thread.
     pub async fn declare(
         session: &zenoh::Session,
         name: &str,
@@ -83,14 +145,13 @@ impl Outbox {
             std::thread::Builder::new()
                 .name("uplan-sender".into())
                 .spawn(move || {
-                    // Ends when the outbox (and every delayed message's task) is gone.
-                    for Queued { publisher, bytes } in queued {
+                    sender(queued, |(publisher, bytes)| {
                         if let Err(e) = publisher.put(bytes).wait() {
                             let key = publisher.key_expr();
                             warn!("{who}: send on {key} failed: {e}");
                         }
                         in_flight.fetch_sub(1, Ordering::SeqCst);
-                    }
+                    })
                 })
                 .map_err(|e| format!("{name}: cannot start the sender thread: {e}"))?;
         }
@@ -98,7 +159,6 @@ impl Outbox {
             name: name.to_string(),
             pubs,
             inject,
-            runtime: tokio::runtime::Handle::current(),
             queue,
             in_flight,
         })
@@ -142,21 +202,20 @@ impl Outbox {
             c.sent(what, s.bytes.len() as u64);
         }
         // In flight from now: until they are put, every other message queues behind
-        // them (module doc), which also keeps them in order.
-        self.in_flight.fetch_add(sends.len(), Ordering::SeqCst);
-        let (queue, in_flight) = (self.queue.clone(), self.in_flight.clone());
-        let start = tokio::time::Instant::now();
-        self.runtime.spawn(async move {
-            // In order: a reordered message released by this one must still come after it.
-            for Send { after, bytes } in sends {
-                tokio::time::sleep_until(start + after).await;
-                let publisher = p.clone();
-                if queue.send(Queued { publisher, bytes }).is_err() {
-                    // The sender thread is gone, and with it the agent's sends.
-                    in_flight.fetch_sub(1, Ordering::SeqCst);
-                }
+        // them (module doc). In order: a reordered message released by this one is due
+        // with it, and queued after it.
+        let start = Instant::now();
+        for Send { after, bytes } in sends {
+            self.in_flight.fetch_add(1, Ordering::SeqCst);
+            let queued = Queued {
+                item: (p.clone(), bytes),
+                due: start + after,
+            };
+            if self.queue.send(queued).is_err() {
+                // The sender thread is gone, and with it the agent's sends.
+                self.in_flight.fetch_sub(1, Ordering::SeqCst);
             }
-        });
+        }
     }
 
     /// Put `bytes` now, or hand them to the sender thread (module doc).
@@ -167,8 +226,8 @@ impl Outbox {
             // at once.
             self.in_flight.fetch_add(1, Ordering::SeqCst);
             let queued = Queued {
-                publisher: p,
-                bytes,
+                item: (p, bytes),
+                due: Instant::now(),
             };
             match self.queue.send(queued) {
                 Ok(()) => c.sent(what, len),
@@ -211,4 +270,73 @@ pub async fn all_matched(pubs: &[Arc<Publisher<'static>>]) -> bool {
         }
     }
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    /// Messages go out by due time, then in the order queued; the thread ends only once
+    /// the channel is closed and what it held has gone, and no message goes early.
+    #[test]
+    fn the_sender_puts_each_message_when_it_is_due() {
+        let (queue, queued) = mpsc::channel();
+        let start = Instant::now();
+        let ms = |m: u64| start + Duration::from_millis(m);
+        for (item, due) in [
+            (1, ms(30)),
+            (2, ms(10)),
+            (3, ms(10)),
+            (4, ms(0)),
+            (5, ms(20)),
+        ] {
+            queue.send(Queued { item, due }).unwrap();
+        }
+        drop(queue);
+        let mut out = Vec::new();
+        sender(queued, |i| out.push((i, Instant::now())));
+        let order: Vec<u32> = out.iter().map(|&(i, _)| i).collect();
+        assert_eq!(order, [4, 2, 3, 5, 1]);
+        let due = [(1, 30), (2, 10), (3, 10), (4, 0), (5, 20)];
+        for &(i, at) in &out {
+            let want = due.iter().find(|d| d.0 == i).unwrap().1;
+            assert!(at >= ms(want), "message {i} went before its {want} ms");
+        }
+    }
+
+    /// A message queued after the thread has begun to wait for a later one still goes at
+    /// its own time, before it.
+    #[test]
+    fn a_message_due_sooner_overtakes_one_held() {
+        let (queue, queued) = mpsc::channel();
+        let later = Instant::now() + Duration::from_millis(500);
+        queue
+            .send(Queued {
+                item: "held",
+                due: later,
+            })
+            .unwrap();
+        let t = std::thread::spawn(move || {
+            let mut out = Vec::new();
+            sender(queued, |i| out.push(i));
+            out
+        });
+        std::thread::sleep(Duration::from_millis(20));
+        let now = Instant::now();
+        queue
+            .send(Queued {
+                item: "now",
+                due: now,
+            })
+            .unwrap();
+        drop(queue);
+        let out = t.join().unwrap();
+        // Only a host that stalled this thread past `later` could see them the other way.
+        if now < later {
+            assert_eq!(out, ["now", "held"]);
+        } else {
+            assert_eq!(out.len(), 2);
+        }
+    }
 }

@@ -1,0 +1,131 @@
+//! *Slow links*: the runs of `--link-delay D`, where every message between two agents
+//! (tables up, choices down) waits D before it is sent, as on a network slower than this
+//! host's loopback.
+//!
+//! On two cores the undelayed runs are paced by the host: each agent costs about as much
+//! CPU per tick as a loopback round trip takes, so K processes, not the levels of the
+//! agent tree, set a tick's latency. A tick's messages between agents, though, follow
+//! the tree: tables go up one level per hop and choices come down one level per hop, so
+//! the protocol's critical path is (depth − 1) agent-to-agent round trips, plus the
+//! world's tick out and the decisions in. With a delay that makes those round trips
+//! longer than the CPU a tick needs, the same fit as the comparison of agent trees (K,
+//! depth and n at once, [`super::trees::joint_fits`]) tells what a level costs when the
+//! network, not the host, is the bottleneck: about one delayed round trip, RTT + 2D.
+
+use super::trees::{self, Pair};
+use super::Scaling;
+use crate::scaling::delay_name;
+use crate::scaling::rtt::pct;
+use crate::scaling::Record;
+use std::fmt::Write as _;
+
+/// The section, or nothing when no run was delayed.
+pub(super) fn section(all: &Scaling) -> String {
+    let mut delays: Vec<u64> = all
+        .runs
+        .iter()
+        .map(|r| r.config.link_delay_us)
+        .filter(|&d| d > 0)
+        .collect();
+    delays.sort_unstable();
+    delays.dedup();
+    let mut t = String::new();
+    for d in delays {
+        let mut s = all.clone();
+        s.runs.retain(|r| r.config.link_delay_us == d);
+        t += &one_delay(&s, d);
+    }
+    t
+}
+
+/// The delayed runs of one delay `d` (µs).
+fn one_delay(s: &Scaling, d: u64) -> String {
+    let ran: Vec<&Record> = s.runs.iter().filter(|r| r.derived.is_some()).collect();
+    let name = delay_name(d);
+    let mut t = format!(
+        "\n**Slow links: the same protocol when the network sets the pace.** Above, a round \
+         trip between two processes takes {:.0} µs and an agent about as much CPU per tick, so \
+         on {} cores the host, not the network, paces a tick. These runs hold every message \
+         between two agents — tables up, choices down — for {name} before it is sent \
+         (`--link-delay {name}`, the agents' fault `uplan launch --faults delay={name}`), as a \
+         slower network would; the world's ticks and the agents' decisions are not held. A \
+         round trip between agents is then RTT + 2 · {name}, and a tick's floor is (depth − 1) \
+         of those plus one RTT, for the tick out and the decisions in. ",
+        s.rtt.p50_us, s.cores
+    );
+    if ran.is_empty() {
+        t += "None of them ran.\n";
+        return t;
+    }
+    let mut yardsticks: Vec<f64> = ran.iter().filter_map(|r| Some(r.derived.as_ref()?.rtt_us)).collect();
+    let rtt = pct(&mut yardsticks, 50);
+    let within = |p99: bool| {
+        ran.iter()
+            .filter(|r| {
+                let (m, x) = (r.run.as_ref().unwrap(), r.derived.as_ref().unwrap());
+                let latency = if p99 { m.tick_latency_us_p99 } else { m.tick_latency_us_p50 };
+                latency <= x.latency_bound_us
+            })
+            .count()
+    };
+    writeln!(
+        t,
+        "That round trip is {rtt:.0} µs at the median of these runs (each run's bound uses the \
+         RTT measured right after it, plus 2 · {name}). Of {} runs, the tick latency p99 is \
+         within 3 × depth × (RTT + 2 · {name}) in **{}**, and p50 in **{}**.",
+        ran.len(),
+        within(true),
+        within(false)
+    )
+    .unwrap();
+    let fits = trees::joint_fits(&s.runs);
+    if !fits.is_empty() {
+        writeln!(
+            t,
+            "\nLeast squares of the tick latency p50 on K, depth and n at once, as for the \
+             undelayed runs above, both trees and every n, each coefficient ± two standard \
+             errors (*a level ÷ RTT* divides by RTT + 2 · {name}, {rtt:.0} µs):\n\n\
+             | coupling | runs | µs per agent | µs per level | a level ÷ RTT | µs per step of n | R² |\n\
+             |---|---|---|---|---|---|---|\n{}",
+            trees::fit_rows(&fits, rtt)
+        )
+        .unwrap();
+        t += &trees::level_words(&fits, rtt);
+    }
+    t += &pair_rows(&trees::pairs(s), rtt);
+    t
+}
+
+/// The balanced and the flat run of each delayed configuration side by side.
+fn pair_rows(pairs: &[Pair], rtt: f64) -> String {
+    if pairs.is_empty() {
+        return String::new();
+    }
+    let mut t = String::from(
+        "\n| coupling | n | K | depth balanced, flat | tick latency p50 µs balanced, flat | \
+         flat ÷ balanced | p99 µs balanced, flat | saved µs, measured | saved µs, one delayed \
+         round trip per level |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for p in pairs {
+        let (b, f) = (&p.balanced, &p.flat);
+        let c = &b.record.config;
+        let (pb, pf) = (b.p50(), f.p50());
+        let removed = b.sizes.depth.saturating_sub(f.sizes.depth) as f64;
+        writeln!(
+            t,
+            "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | {:.0} |",
+            c.coupling,
+            c.levels,
+            c.agents,
+            b.sizes.depth,
+            f.sizes.depth,
+            pf / pb,
+            b.run.tick_latency_us_p99,
+            f.run.tick_latency_us_p99,
+            pb - pf,
+            removed * rtt
+        )
+        .unwrap();
+    }
+    t
+}
