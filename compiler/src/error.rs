@@ -33,7 +33,8 @@ pub struct DomainError {
 pub enum Error {
     #[error("{0}")]
     Domain(#[from] DomainError),
-    /// A `.unp` file that is truncated, foreign, newer or inconsistent.
+    /// A plan (`.unp`) or part file that is foreign, truncated, damaged, newer or
+    /// inconsistent.
     #[error("{path}: {message}")]
     PlanFile { path: String, message: String },
     /// A state, goal or query that names an unknown variable or value, or leaves one out.

@@ -1,11 +1,15 @@
 //! Plan files (`.unp`, SPEC §3): a universal(n) plan as CBOR.
 //!
 //! The file is one CBOR map: `magic` (the string [`MAGIC`]), `version` ([`VERSION`]),
-//! `fingerprint` (the domain's, hex) and `plan` (the [`UniversalPlan`]). Reading checks them
-//! in that order, so a file from elsewhere, from a newer uplan, cut short or altered is
-//! refused with a message that says which — before anything in it is trusted. A loaded
-//! plan is then checked as a structure: it must be the encoding of its own domain, and its
-//! DNNF must be a well-formed DAG, so evaluation cannot be led out of bounds.
+//! `fingerprint` (the domain's, hex), `plan` (the [`UniversalPlan`]) and `checksum`, a
+//! CRC-32 of every byte before it (the frame, `planfile/frame.rs`, shared with part files).
+//! Reading checks the frame first — the magic tag, then the checksum, then the CBOR,
+//! trailing bytes and the version — so a file from elsewhere, cut short, damaged or from a
+//! newer uplan is refused with a message that says which, before anything in it is decoded
+//! as a plan. Files of versions 1 to 3 have no checksum and are read as before, unchecked.
+//! A loaded plan is then checked as a structure: its fingerprint must be its domain's, it
+//! must be the encoding of its own domain, and its DNNF must be a well-formed DAG, so
+//! evaluation cannot be led out of bounds.
 //!
 //! Writing goes to a temporary file beside the target, then renames it into place: an
 //! interrupted write never leaves a half-written plan under the user's name.
@@ -15,10 +19,12 @@ use crate::encode::encode;
 use crate::error::{Error, Result};
 use crate::query::CostModel;
 use crate::universal::UniversalPlan;
-use ciborium::Value;
+use frame::{Checksum, Format};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
+
+pub(crate) mod frame;
 
 /// The magic tag that opens every plan file.
 pub const MAGIC: &str = "uplan universal(n) plan";
@@ -26,28 +32,47 @@ pub const MAGIC: &str = "uplan universal(n) plan";
 /// write trees ([`crate::encode`]), version 3 with the acting tree
 /// ([`crate::encode::acting`]): an older file whose domain the newer encoding encodes
 /// differently is refused with a request to compile again; any other older file is read
-/// as before.
-pub const VERSION: u32 = 3;
+/// as before. Version 4 added the checksum (`planfile/frame.rs`); older files have none
+/// and are read unchecked.
+pub const VERSION: u32 = 4;
 
-#[derive(Serialize, Deserialize)]
+/// The version since which files hold the encoding this build makes: an older file whose
+/// encoding is not its domain's was written by an older encoder, a newer one is corrupt.
+const ENCODING_SINCE: u32 = 3;
+
+const FORMAT: Format = Format {
+    magic: MAGIC,
+    what: "plan",
+    newest: VERSION,
+    checked_since: 4,
+};
+
+/// What a plan file holds, as read (the checksum was checked in the frame).
+#[derive(Deserialize)]
 struct PlanFile {
-    magic: String,
-    version: u32,
     fingerprint: String,
     plan: UniversalPlan,
 }
 
+/// What a plan file holds, as written: the magic tag first, the checksum last.
+#[derive(Serialize)]
+struct PlanFileOut<'a> {
+    magic: &'a str,
+    version: u32,
+    fingerprint: String,
+    plan: &'a UniversalPlan,
+    checksum: Checksum,
+}
+
 /// Serialize `plan` to bytes.
 pub fn to_bytes(plan: &UniversalPlan) -> Vec<u8> {
-    let file = PlanFile {
-        magic: MAGIC.into(),
+    frame::seal(&PlanFileOut {
+        magic: MAGIC,
         version: VERSION,
         fingerprint: plan.domain_fingerprint(),
-        plan: plan.clone(),
-    };
-    let mut out = Vec::new();
-    ciborium::into_writer(&file, &mut out).expect("in-memory CBOR cannot fail");
-    out
+        plan,
+        checksum: Checksum,
+    })
 }
 
 /// Write `plan` to `path` atomically.
@@ -96,50 +121,16 @@ pub fn read(path: &Path) -> Result<UniversalPlan> {
 
 /// Decode and check a plan file's bytes; the error says what is wrong.
 pub fn from_bytes(bytes: &[u8]) -> std::result::Result<UniversalPlan, String> {
-    if bytes.is_empty() {
-        return Err("empty file, not a uplan plan".into());
-    }
-    let mut reader = bytes;
-    let value: Value = ciborium::from_reader(&mut reader).map_err(|e| match e {
-        ciborium::de::Error::Io(_) => "truncated: the file ends inside its data".to_string(),
-        other => format!("not a uplan plan file (not valid CBOR: {other})"),
-    })?;
-    let Value::Map(fields) = &value else {
-        return Err("not a uplan plan file (no magic tag)".into());
-    };
-    let field = |k: &str| {
-        fields
-            .iter()
-            .find(|(key, _)| key.as_text() == Some(k))
-            .map(|(_, v)| v)
-    };
-    if field("magic").and_then(Value::as_text) != Some(MAGIC) {
-        return Err("not a uplan plan file (no magic tag)".into());
-    }
-    if !reader.is_empty() {
-        return Err(format!(
-            "corrupt: {} unexpected bytes after the plan",
-            reader.len()
-        ));
-    }
-    let version = field("version")
-        .and_then(Value::as_integer)
-        .and_then(|i| u32::try_from(i).ok())
-        .ok_or("corrupt: no format version")?;
-    if version > VERSION {
-        return Err(format!(
-            "written by a newer uplan (format version {version}; this build reads up to {VERSION})"
-        ));
-    }
-    if version == 0 {
-        return Err("corrupt: format version 0".into());
-    }
-    let file: PlanFile = value.deserialized().map_err(|e| format!("corrupt: {e}"))?;
+    let opened = frame::open(bytes, &FORMAT)?;
+    let file: PlanFile = opened
+        .value
+        .deserialized()
+        .map_err(|e| format!("corrupt: {e}"))?;
     let plan = file.plan;
     if file.fingerprint != plan.domain_fingerprint() {
         return Err("corrupt: the domain does not match the file's fingerprint".into());
     }
-    check(&plan, version)?;
+    check(&plan, opened.version)?;
     Ok(plan)
 }
 
@@ -166,7 +157,7 @@ fn check(plan: &UniversalPlan, version: u32) -> std::result::Result<(), String> 
     let d = &plan.domain;
     check_domain(d, enc.levels).map_err(|e| format!("corrupt: {e}"))?;
     if *enc != encode(d, enc.levels, enc.semantics) {
-        return Err(if version < VERSION {
+        return Err(if version < ENCODING_SINCE {
             format!(
                 "written by an older uplan (format version {version}), which encoded this \
                  domain differently: compile it again"
@@ -186,17 +177,46 @@ mod tests {
     use crate::domain::Semantics;
     use crate::encode::encode_without_write_trees;
     use crate::parse::parse_domain;
+    use ciborium::Value;
 
+    /// A file as versions 1 to 3 wrote it: no checksum.
     fn file_bytes(plan: &UniversalPlan, version: u32) -> Vec<u8> {
-        let file = PlanFile {
-            magic: MAGIC.into(),
+        assert!(version < 4, "version {version} has a checksum");
+        #[derive(Serialize)]
+        struct Legacy<'a> {
+            magic: &'a str,
+            version: u32,
+            fingerprint: String,
+            plan: &'a UniversalPlan,
+        }
+        let file = Legacy {
+            magic: MAGIC,
             version,
             fingerprint: plan.domain_fingerprint(),
-            plan: plan.clone(),
+            plan,
         };
         let mut out = Vec::new();
         ciborium::into_writer(&file, &mut out).unwrap();
         out
+    }
+
+    /// A file as this version writes it, with any version number and a valid checksum.
+    fn sealed_bytes(plan: &UniversalPlan, version: u64) -> Vec<u8> {
+        #[derive(Serialize)]
+        struct Any<'a> {
+            magic: &'a str,
+            version: u64,
+            fingerprint: String,
+            plan: &'a UniversalPlan,
+            checksum: Checksum,
+        }
+        frame::seal(&Any {
+            magic: MAGIC,
+            version,
+            fingerprint: plan.domain_fingerprint(),
+            plan,
+            checksum: Checksum,
+        })
     }
 
     fn compiled(text: &str) -> UniversalPlan {
@@ -227,7 +247,7 @@ mod tests {
         let old = from_bytes(&file_bytes(&plan, 1)).unwrap_err();
         assert!(old.contains("older uplan (format version 1)"), "{old}");
         assert!(old.contains("compile it again"), "{old}");
-        let forged = from_bytes(&file_bytes(&plan, VERSION)).unwrap_err();
+        let forged = from_bytes(&sealed_bytes(&plan, VERSION.into())).unwrap_err();
         assert!(forged.contains("corrupt: the encoding"), "{forged}");
     }
 
@@ -265,5 +285,156 @@ mod tests {
         .unwrap();
         let paper = UniversalPlan::compile(paper, 2, Semantics::Sequential, &Default::default());
         assert!(from_bytes(&file_bytes(&paper.unwrap(), 1)).is_ok());
+    }
+
+    const PAPER: &str = "(make-op :name do[a->b] :prec (at=a) :post (at=b))\n\
+                         (make-op :name do[b->a] :prec (at=b) :post (at=a))";
+
+    /// `from_bytes`, with a panic turned into a failure that says which input caused it.
+    fn refused(bytes: &[u8], what: &str) -> String {
+        match std::panic::catch_unwind(|| from_bytes(bytes)) {
+            Ok(Ok(_)) => panic!("{what}: accepted"),
+            Ok(Err(e)) => e,
+            Err(_) => panic!("{what}: the reader panicked"),
+        }
+    }
+
+    /// Every single-bit flip of a plan file is refused, and all but those in the magic tag
+    /// or the checksum's own key are refused by the checksum. (Before it, 57 of 500 random
+    /// flips of a 3blocks file were accepted, some answering wrongly.)
+    #[test]
+    fn every_single_bit_flip_is_refused() {
+        let bytes = to_bytes(&compiled(PAPER));
+        assert!(from_bytes(&bytes).is_ok());
+        let (mut by_checksum, mut flips) = (0, 0);
+        for at in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut b = bytes.clone();
+                b[at] ^= 1 << bit;
+                let e = refused(&b, &format!("byte {at} bit {bit}"));
+                flips += 1;
+                if e.contains("checksum mismatch") {
+                    by_checksum += 1;
+                } else {
+                    let in_tag = at < 1 + 6 + 1 + MAGIC.len();
+                    let in_trailer = at >= bytes.len() - 14 && at < bytes.len() - 4;
+                    assert!(in_tag || in_trailer, "byte {at} bit {bit}: {e}");
+                }
+            }
+        }
+        assert_eq!(flips, 8 * bytes.len());
+        assert!(
+            by_checksum >= flips - 8 * (31 + 10),
+            "{by_checksum} of {flips}"
+        );
+    }
+
+    #[test]
+    fn truncation_at_every_length_is_refused() {
+        let bytes = to_bytes(&compiled(PAPER));
+        assert!(refused(&[], "empty").contains("empty file"));
+        for len in 1..bytes.len() {
+            let e = refused(&bytes[..len], &format!("{len} bytes"));
+            assert!(e.starts_with("truncated:"), "{len} bytes: {e}");
+        }
+        let mut longer = bytes.clone();
+        longer.extend_from_slice(b"\0\0");
+        let e = refused(&longer, "trailing bytes");
+        assert!(e.contains("2 unexpected bytes after the plan"), "{e}");
+    }
+
+    /// A file that does not open with the magic tag is not a plan file — JSON and PNG
+    /// used to be "truncated", since their first bytes read as long CBOR items.
+    #[test]
+    fn foreign_files_are_not_plan_files() {
+        let mut cbor_map = Vec::new();
+        ciborium::into_writer(
+            &Value::Map(vec![("magic".into(), "x".into())]),
+            &mut cbor_map,
+        )
+        .unwrap();
+        let mut part = Vec::new();
+        ciborium::into_writer(
+            &Value::Map(vec![("magic".into(), "uplan agent part".into())]),
+            &mut part,
+        )
+        .unwrap();
+        let foreign: [(&str, &[u8]); 7] = [
+            ("JSON", b"{\"magic\":\"x\"}\n"),
+            ("PNG", b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR"),
+            ("zip", b"PK\x03\x04 this is a zip file"),
+            ("one byte", b"x"),
+            ("a CBOR map of another magic", &cbor_map),
+            ("a part file's tag", &part),
+            ("CBOR, not a map", b"\x82\x01\x02"),
+        ];
+        for (what, bytes) in foreign {
+            let e = refused(bytes, what);
+            assert!(e.starts_with("not a uplan plan file"), "{what}: {e}");
+        }
+    }
+
+    #[test]
+    fn versions_newer_than_this_build_are_refused_by_name() {
+        let plan = compiled(PAPER);
+        for v in [
+            u64::from(VERSION) + 1,
+            99,
+            u64::from(u32::MAX) + 1,
+            u64::MAX,
+        ] {
+            let e = refused(&sealed_bytes(&plan, v), &format!("version {v}"));
+            assert!(
+                e.contains("written by a newer uplan") && e.contains(&format!("version {v};")),
+                "{v}: {e}"
+            );
+        }
+        assert!(refused(&sealed_bytes(&plan, 0), "0").contains("corrupt: format version 0"));
+        assert!(from_bytes(&sealed_bytes(&plan, VERSION.into())).is_ok());
+    }
+
+    /// Versions 1 to 3 have no checksum: they are read as before, unchecked. A file that
+    /// says version 4 (or later) but has no checksum is refused.
+    #[test]
+    fn files_before_version_4_are_read_unchecked() {
+        let plan = compiled(PAPER);
+        let v3 = file_bytes(&plan, 3);
+        assert_eq!(from_bytes(&v3).unwrap().dnnf, plan.dnnf);
+        // Unchecked indeed: some flip in the DNNF is accepted, as it was in version 3.
+        let at = v3.windows(4).position(|w| w == b"dnnf").unwrap();
+        let accepted = (at..v3.len())
+            .flat_map(|i| (0..8).map(move |bit| (i, bit)))
+            .filter(|&(i, bit)| {
+                let mut b = v3.clone();
+                b[i] ^= 1 << bit;
+                from_bytes(&b).is_ok_and(|p| p.dnnf != plan.dnnf)
+            })
+            .count();
+        assert!(accepted > 0, "no flip of a version-3 DNNF is accepted");
+        // The same map labelled version 4: a checksum is due and missing.
+        let mut v4: Value = ciborium::from_reader(v3.as_slice()).unwrap();
+        if let Value::Map(fields) = &mut v4 {
+            fields[1].1 = Value::Integer(4.into());
+        }
+        let mut unsealed = Vec::new();
+        ciborium::into_writer(&v4, &mut unsealed).unwrap();
+        let e = refused(&unsealed, "version 4 without a checksum");
+        assert!(e.contains("corrupt: checksum missing"), "{e}");
+    }
+
+    /// Under a valid checksum, the contents are still checked: a file written with a
+    /// fingerprint that is not its domain's is corrupt.
+    #[test]
+    fn a_sealed_file_is_still_checked_against_its_fingerprint() {
+        let plan = compiled(PAPER);
+        let wrong = frame::seal(&PlanFileOut {
+            magic: MAGIC,
+            version: VERSION,
+            fingerprint: "0".repeat(64),
+            plan: &plan,
+            checksum: Checksum,
+        });
+        let e = refused(&wrong, "wrong fingerprint");
+        assert!(e.contains("corrupt: the domain does not match"), "{e}");
     }
 }

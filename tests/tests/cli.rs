@@ -308,16 +308,23 @@ fn corrupt_truncated_and_foreign_plan_files() {
         &["truncated.unp", "truncated"],
     );
 
-    let foreign = s.file("foreign.unp", b"PK\x03\x04 this is a zip file, not a plan");
-    invalid(
-        uplan(&["stats", &foreign], ""),
-        &["foreign.unp", "not a uplan plan file"],
-    );
+    // Foreign files, whatever their first bytes read as in CBOR.
+    for (name, content) in [
+        ("zip.unp", &b"PK\x03\x04 this is a zip file, not a plan"[..]),
+        ("json.unp", b"{\"magic\":\"x\"}\n"),
+        ("png.unp", b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR"),
+    ] {
+        let foreign = s.file(name, content);
+        invalid(
+            uplan(&["stats", &foreign], ""),
+            &[name, "not a uplan plan file"],
+        );
+    }
 
     let empty = s.file("empty.unp", b"");
     invalid(uplan(&["stats", &empty], ""), &["empty file"]);
 
-    // Flip the domain inside: the fingerprint no longer matches.
+    // Alter the domain inside: the checksum no longer matches.
     let needle = b"do[a->b]";
     let at = bytes
         .windows(needle.len())
@@ -326,18 +333,24 @@ fn corrupt_truncated_and_foreign_plan_files() {
     let mut altered = bytes.clone();
     altered[at + 3] = b'x';
     let altered = s.file("altered.unp", &altered);
-    invalid(uplan(&["stats", &altered], ""), &["corrupt", "fingerprint"]);
-
-    // A newer format version is refused by name.
-    let value: ciborium::Value = ciborium::from_reader(bytes.as_slice()).unwrap();
-    let newer = s.file("newer.unp", encode_with_version(value, 99));
     invalid(
-        uplan(&["stats", &newer], ""),
-        &["newer uplan", "version 99"],
+        uplan(&["stats", &altered], ""),
+        &["corrupt", "checksum mismatch"],
     );
+
+    // A newer format version is refused by name, however large.
+    let value: ciborium::Value = ciborium::from_reader(bytes.as_slice()).unwrap();
+    for v in [99, u64::MAX] {
+        let newer = s.file("newer.unp", encode_with_version(value.clone(), v));
+        invalid(
+            uplan(&["stats", &newer], ""),
+            &["newer uplan", &format!("version {v};")],
+        );
+    }
 }
 
-/// Re-encode a plan file with another format version.
+/// Re-encode a plan file with another format version, and seal it again as design.md
+/// describes: the last four bytes are the CRC-32 of all before them, big-endian.
 fn encode_with_version(mut v: ciborium::Value, version: u64) -> Vec<u8> {
     if let ciborium::Value::Map(fields) = &mut v {
         for (k, val) in fields.iter_mut() {
@@ -348,6 +361,13 @@ fn encode_with_version(mut v: ciborium::Value, version: u64) -> Vec<u8> {
     }
     let mut out = Vec::new();
     ciborium::into_writer(&v, &mut out).unwrap();
+    let body = out.len() - 4;
+    assert!(
+        out[..body].ends_with(b"\x68checksum\x44"),
+        "the checksum comes last"
+    );
+    let crc = crc32fast::hash(&out[..body]);
+    out[body..].copy_from_slice(&crc.to_be_bytes());
     out
 }
 
