@@ -36,6 +36,7 @@ use crate::domain::{AgentId, Domain, OpId, Semantics};
 use crate::dtree::{Dtree, DtreeKind, DtreeOptions};
 use crate::encode::{encode, CnfVar, Encoding, VarKind, TRUE};
 use crate::error::{Error, Result};
+use crate::planfile::frame::{self, Checksum, Format};
 use crate::query::{CostModel, Query, INFINITE};
 use crate::universal::UniversalPlan;
 use rand::rngs::StdRng;
@@ -94,14 +95,31 @@ pub struct PartDecision {
 const MAGIC: &str = "uplan agent part";
 /// 3: one instance per entry (`entry_instances`), not every instance. 4: write trees
 /// ([`crate::encode`]), and the encoding is checked against the part's domain. 5: the
-/// acting tree ([`crate::encode::acting`]).
-const VERSION: u32 = 5;
+/// acting tree ([`crate::encode::acting`]). 6: a checksum of the whole file
+/// ([`crate::planfile::frame`]). Only this version is read: parts are compiled anew for
+/// every run, so an older one is refused with a request to compile it again.
+const VERSION: u32 = 6;
 
-#[derive(Serialize, Deserialize)]
+const FORMAT: Format = Format {
+    magic: MAGIC,
+    what: "part",
+    newest: VERSION,
+    checked_since: VERSION,
+};
+
+/// What a part file holds, as read (the frame checked the rest).
+#[derive(Deserialize)]
 struct PartFile {
-    magic: String,
-    version: u32,
     part: Part,
+}
+
+/// What a part file holds, as written: the magic tag first, the checksum last.
+#[derive(Serialize)]
+struct PartFileOut<'a> {
+    magic: &'a str,
+    version: u32,
+    part: &'a Part,
+    checksum: Checksum,
 }
 
 impl Part {
@@ -129,14 +147,12 @@ impl Part {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        let file = PartFile {
-            magic: MAGIC.into(),
+        frame::seal(&PartFileOut {
+            magic: MAGIC,
             version: VERSION,
-            part: self.clone(),
-        };
-        ciborium::into_writer(&file, &mut out).expect("in-memory CBOR");
-        out
+            part: self,
+            checksum: Checksum,
+        })
     }
 
     pub fn write(&self, path: &Path) -> Result<()> {
@@ -154,19 +170,18 @@ impl Part {
 
     /// Decode and check a part file; the error says what is wrong.
     pub fn from_bytes(bytes: &[u8]) -> std::result::Result<Part, String> {
-        let file: PartFile = ciborium::from_reader(bytes).map_err(|e| match e {
-            ciborium::de::Error::Io(_) => "truncated part file".to_string(),
-            other => format!("not a uplan part file ({other})"),
-        })?;
-        if file.magic != MAGIC {
-            return Err("not a uplan part file (no magic tag)".into());
-        }
-        if file.version != VERSION {
+        let opened = frame::open(bytes, &FORMAT)?;
+        if opened.version != VERSION {
             return Err(format!(
-                "part file version {} (this build reads {VERSION})",
-                file.version
+                "written by an older uplan (part file version {}; this build reads only \
+                 {VERSION}): compile the parts again",
+                opened.version
             ));
         }
+        let file: PartFile = opened
+            .value
+            .deserialized()
+            .map_err(|e| format!("corrupt part: {e}"))?;
         let p = file.part;
         // What the DNNF's literals mean comes from the encoding: it must be the one of
         // the part's own domain, or nothing in it can be trusted.

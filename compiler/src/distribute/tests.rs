@@ -120,6 +120,141 @@ fn part_files_round_trip_and_refuse_garbage() {
     .is_err());
 }
 
+/// A small part of two coupled agents: `q` acts only once `p` has.
+fn small_part() -> (Part, Vec<u8>) {
+    let d = parse_domain(
+        "t",
+        "(make-var :name x :values (a b) :agent p)(make-var :name y :values (a b) :agent q)\n\
+         (make-op :name fx :prec (x=a) :post (x=b))\n\
+         (make-op :name fy :prec (x=b y=a) :post (y=b))",
+    )
+    .unwrap();
+    let dist = Distribution::compile(d, 2, Semantics::Forall, &Default::default()).unwrap();
+    let part = dist.parts[1 - dist.root].clone();
+    assert!(
+        !part.separator.is_empty(),
+        "the child part meets its parent"
+    );
+    let bytes = part.to_bytes();
+    (part, bytes)
+}
+
+/// `Part::from_bytes`, with a panic turned into a failure that says which input caused it.
+fn refused(bytes: &[u8], what: &str) -> String {
+    match std::panic::catch_unwind(|| Part::from_bytes(bytes)) {
+        Ok(Ok(_)) => panic!("{what}: accepted"),
+        Ok(Err(e)) => e,
+        Err(_) => panic!("{what}: the reader panicked"),
+    }
+}
+
+/// Every single-bit flip of a part file is refused: all by the checksum, but for those in
+/// the magic tag or the checksum's own key. (Before it, 15 of 150 random flips of a part
+/// loaded.)
+#[test]
+fn every_single_bit_flip_of_a_part_is_refused() {
+    let (part, bytes) = small_part();
+    assert_eq!(Part::from_bytes(&bytes).unwrap().dnnf, part.dnnf);
+    let mut by_checksum = 0;
+    for at in 0..bytes.len() {
+        for bit in 0..8 {
+            let mut b = bytes.clone();
+            b[at] ^= 1 << bit;
+            let e = refused(&b, &format!("byte {at} bit {bit}"));
+            if e.contains("checksum mismatch") {
+                by_checksum += 1;
+            } else {
+                let in_tag = at < 1 + 6 + 1 + MAGIC.len();
+                let in_trailer = at >= bytes.len() - 14 && at < bytes.len() - 4;
+                assert!(in_tag || in_trailer, "byte {at} bit {bit}: {e}");
+            }
+        }
+    }
+    let flips = 8 * bytes.len();
+    assert!(
+        by_checksum >= flips - 8 * (24 + 10),
+        "{by_checksum} of {flips}"
+    );
+}
+
+#[test]
+fn a_part_cut_short_or_with_bytes_after_it_is_refused() {
+    let (_, bytes) = small_part();
+    assert!(refused(&[], "empty").contains("empty file"));
+    for len in 1..bytes.len() {
+        let e = refused(&bytes[..len], &format!("{len} bytes"));
+        assert!(e.starts_with("truncated:"), "{len} bytes: {e}");
+    }
+    for extra in [&b"\0"[..], b"\xa0", b"garbage after the part"] {
+        let mut longer = bytes.clone();
+        longer.extend_from_slice(extra);
+        let e = refused(&longer, "trailing bytes");
+        let want = format!("corrupt: {} unexpected bytes after the part", extra.len());
+        assert!(e.contains(&want), "{e}");
+    }
+}
+
+/// A plan file, JSON or a PNG is not a part file; a part of another version is refused
+/// by name, an older one (5, before the checksum) with a request to compile it again.
+#[test]
+fn foreign_and_other_version_parts_are_refused_by_name() {
+    let (part, _) = small_part();
+    let plan = crate::planfile::to_bytes(
+        &UniversalPlan::compile(
+            part.domain.clone(),
+            2,
+            Semantics::Forall,
+            &Default::default(),
+        )
+        .unwrap(),
+    );
+    let foreign: [(&str, &[u8]); 3] = [
+        ("a plan file", &plan),
+        ("JSON", b"{\"magic\":\"x\"}\n"),
+        ("PNG", b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR"),
+    ];
+    for (what, bytes) in foreign {
+        let e = refused(bytes, what);
+        assert!(e.starts_with("not a uplan part file"), "{what}: {e}");
+    }
+    #[derive(Serialize)]
+    struct Sealed<'a> {
+        magic: &'a str,
+        version: u64,
+        part: &'a Part,
+        checksum: Checksum,
+    }
+    for v in [u64::from(VERSION) + 1, u64::MAX] {
+        let bytes = frame::seal(&Sealed {
+            magic: MAGIC,
+            version: v,
+            part: &part,
+            checksum: Checksum,
+        });
+        let e = refused(&bytes, &format!("version {v}"));
+        assert!(e.contains("written by a newer uplan"), "{v}: {e}");
+    }
+    // Version 5 wrote no checksum.
+    #[derive(Serialize)]
+    struct Version5<'a> {
+        magic: &'a str,
+        version: u32,
+        part: &'a Part,
+    }
+    let mut v5 = Vec::new();
+    let file = Version5 {
+        magic: MAGIC,
+        version: 5,
+        part: &part,
+    };
+    ciborium::into_writer(&file, &mut v5).unwrap();
+    let e = refused(&v5, "version 5");
+    assert!(
+        e.contains("older uplan (part file version 5") && e.contains("compile the parts again"),
+        "{e}"
+    );
+}
+
 #[test]
 fn bundled_multi_agent_domain_splits_exactly() {
     check_costs(bundled("rovers.dom"), 2);
