@@ -6,10 +6,18 @@
 //! token began, then the forms are checked and resolved into a [`Domain`]. Declarations
 //! (`make-var`) may come after the operators that use them, so variables are resolved only
 //! once every form has been read.
+//!
+//! Lists nest at most [`MAX_DEPTH`] deep. A real domain nests two deep (a form and its
+//! literal or value lists); the limit keeps input from driving any recursion over the tree
+//! (dropping, cloning or printing it) without bound.
 
 use crate::domain::{AgentId, Assignment, Domain, Operator, ValueId, Variable};
 use crate::error::{DomainError, Pos};
 use std::collections::HashMap;
+
+/// How deep lists may nest: `(a (b (c)))` nests three deep. A real domain needs two; a
+/// deeper list is refused at its opening parenthesis.
+pub const MAX_DEPTH: usize = 256;
 
 /// A token tree with the position of its first character.
 #[derive(Clone, Debug)]
@@ -83,6 +91,15 @@ impl<'a> Reader<'a> {
             };
             let item = match c {
                 '(' => {
+                    if stack.len() == MAX_DEPTH {
+                        return Err(self.err(
+                            start,
+                            format!(
+                                "this '(' nests lists more than {MAX_DEPTH} deep (the limit; \
+                                 a domain needs two)"
+                            ),
+                        ));
+                    }
                     self.bump();
                     stack.push((Vec::new(), start));
                     continue;
@@ -575,6 +592,38 @@ mod tests {
         let e = err("(make-op :name o :post (xa))");
         assert!(e.message.contains("no '='"), "{e}");
         assert_eq!(e.pos.col, 25);
+    }
+
+    #[test]
+    fn deep_nesting_is_refused_at_its_opening_parenthesis() {
+        // A million levels: without the limit the tree's recursive drop overflows the
+        // stack of this (ordinary) test thread.
+        let deep = format!("{}{}", "(".repeat(1_000_000), ")".repeat(1_000_000));
+        let e = err(&deep);
+        assert_eq!(
+            e.pos,
+            Pos {
+                line: 1,
+                col: MAX_DEPTH as u32 + 1
+            }
+        );
+        assert!(e.message.contains("more than 256 deep"), "{e}");
+        // The same inside a form, on a later line.
+        let e = err(&format!(
+            "(make-op :name o :post (x=a)\n  :cost {}1{})",
+            "(".repeat(1_000_000),
+            ")".repeat(1_000_000)
+        ));
+        assert_eq!(
+            e.pos,
+            Pos {
+                line: 2,
+                col: 9 + MAX_DEPTH as u32 - 1
+            }
+        );
+        // The limit itself is fine for the reader (the form is then wrong, not too deep).
+        let at_limit = format!("{}{}", "(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH));
+        assert!(!err(&at_limit).message.contains("deep"));
     }
 
     #[test]
