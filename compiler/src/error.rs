@@ -4,6 +4,7 @@
 //! query that is wrong) and everything else (exit status 1: an unreadable path, a full
 //! disk). [`Error::is_invalid_input`] makes that split for the command line.
 
+use std::borrow::Cow;
 use std::fmt;
 
 /// A position in an input file, 1-based.
@@ -26,6 +27,44 @@ pub struct DomainError {
     pub file: String,
     pub pos: Pos,
     pub message: String,
+}
+
+impl DomainError {
+    /// An error at `file:pos`. Control characters that `message` quotes from the input are
+    /// escaped (see [`escape_controls`]), so a NUL shows and an ESC cannot reach a terminal.
+    pub fn new(file: &str, pos: Pos, message: &str) -> Self {
+        DomainError {
+            file: file.to_string(),
+            pos,
+            message: escape_controls(message).into_owned(),
+        }
+    }
+}
+
+/// `text` with its control characters written as escapes, for quoting input in a message:
+/// tab, line feed and carriage return as `\t`, `\n`, `\r`, every other control character
+/// (NUL, ESC, DEL, C1 controls) as `\u{HEX}` (`\u{0}`, `\u{1b}`), and so are the Unicode
+/// bidirectional controls, which reorder what a terminal shows. Other characters, backslash
+/// included, are kept.
+pub fn escape_controls(text: &str) -> Cow<'_, str> {
+    fn needs(c: char) -> bool {
+        c.is_control()
+            || matches!(c, '\u{61c}' | '\u{200e}' | '\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
+    }
+    if !text.chars().any(needs) {
+        return Cow::Borrowed(text);
+    }
+    let mut out = String::with_capacity(text.len() + 8);
+    for c in text.chars() {
+        match c {
+            '\t' => out.push_str("\\t"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            c if needs(c) => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    Cow::Owned(out)
 }
 
 /// Every error the library reports.
@@ -66,3 +105,19 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn control_characters_are_escaped_and_the_rest_kept() {
+        assert_eq!(escape_controls("found 'a\0b'"), "found 'a\\u{0}b'");
+        assert_eq!(escape_controls("\x1b[31mred\x7f"), "\\u{1b}[31mred\\u{7f}");
+        assert_eq!(escape_controls("\t\r\n\u{202e}"), "\\t\\r\\n\\u{202e}");
+        assert!(matches!(
+            escape_controls("do[a->b] é \\ ok"),
+            Cow::Borrowed("do[a->b] é \\ ok")
+        ));
+    }
+}

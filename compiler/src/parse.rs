@@ -42,11 +42,7 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn err(&self, pos: Pos, message: impl Into<String>) -> DomainError {
-        DomainError {
-            file: self.file.to_string(),
-            pos,
-            message: message.into(),
-        }
+        DomainError::new(self.file, pos, &message.into())
     }
 
     fn bump(&mut self) -> Option<char> {
@@ -165,11 +161,7 @@ struct Parser<'a> {
 
 impl Parser<'_> {
     fn err(&self, pos: Pos, message: impl Into<String>) -> DomainError {
-        DomainError {
-            file: self.file.to_string(),
-            pos,
-            message: message.into(),
-        }
+        DomainError::new(self.file, pos, &message.into())
     }
 
     fn symbol<'s>(&self, s: &'s Sexp, what: &str) -> Result<&'s str, DomainError> {
@@ -624,6 +616,20 @@ mod tests {
         // The limit itself is fine for the reader (the form is then wrong, not too deep).
         let at_limit = format!("{}{}", "(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH));
         assert!(!err(&at_limit).message.contains("deep"));
+    }
+
+    #[test]
+    fn messages_escape_the_control_characters_they_quote() {
+        let e = err("(make-op :name a :post (x=1)\0)\n");
+        assert_eq!(
+            e.to_string(),
+            "t.dom:1:29: expected a keyword in make-op, found '\\u{0}'"
+        );
+        let e = err("(make-op :name o :post (x=a) :cost \u{1b}[2J\u{7f})");
+        assert_eq!(e.message, "cost '\\u{1b}[2J\\u{7f}' is not an integer >= 0");
+        let e = err("(make-var :name x\u{202e} :values (a))(make-op :name o :post (x\u{202e}=b))");
+        assert!(e.message.contains("variable 'x\\u{202e}'"), "{e}");
+        assert!(!e.to_string().chars().any(char::is_control), "{e}");
     }
 
     #[test]

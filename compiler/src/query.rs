@@ -2,7 +2,12 @@
 //! (SPEC §2), and the lexicographic cost that makes "optimal" precise.
 
 use crate::domain::{Domain, OpId, ValueId, VarId};
-use crate::error::{Error, Result};
+use crate::error::{escape_controls, Error, Result};
+
+/// A query error; control characters it quotes from the input are escaped.
+fn bad(message: String) -> Error {
+    Error::Query(escape_controls(&message).into_owned())
+}
 
 /// A current state (every variable) and a goal (any subset), by value index.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -47,17 +52,15 @@ impl Query {
             for (var, value) in pairs {
                 let v = domain
                     .var_by_name(var)
-                    .ok_or_else(|| Error::Query(format!("{what}: unknown variable '{var}'")))?;
+                    .ok_or_else(|| bad(format!("{what}: unknown variable '{var}'")))?;
                 let c = domain.value_by_name(v, value).ok_or_else(|| {
-                    Error::Query(format!(
+                    bad(format!(
                         "{what}: unknown value '{value}' for variable '{var}' (values: {})",
                         domain.variables[v].values.join(" ")
                     ))
                 })?;
                 if out[v].is_some() {
-                    return Err(Error::Query(format!(
-                        "{what}: variable '{var}' given twice"
-                    )));
+                    return Err(bad(format!("{what}: variable '{var}' given twice")));
                 }
                 out[v] = Some(c);
             }
@@ -70,7 +73,7 @@ impl Query {
             .map(|v| domain.variables[v].name.as_str())
             .collect();
         if !missing.is_empty() {
-            return Err(Error::Query(format!(
+            return Err(bad(format!(
                 "state: every variable needs a value; missing {}",
                 missing.join(", ")
             )));
@@ -90,7 +93,7 @@ impl Query {
                 .map(|t| {
                     t.split_once('=')
                         .map(|(a, b)| (a.to_string(), b.to_string()))
-                        .ok_or_else(|| Error::Query(format!("{what}: '{t}' is not V=C")))
+                        .ok_or_else(|| bad(format!("{what}: '{t}' is not V=C")))
                 })
                 .collect()
         };
@@ -222,6 +225,7 @@ mod tests {
         assert!(e("x=a,y=c,w=a", "").contains("unknown variable 'w'"));
         assert!(e("x=a,y=c,x=b", "").contains("twice"));
         assert!(e("x=a,yc", "").contains("not V=C"));
+        assert!(e("x=a,y=c", "x=\u{1b}[2J").contains("unknown value '\\u{1b}[2J'"));
     }
 
     #[test]

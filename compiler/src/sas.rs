@@ -168,11 +168,7 @@ impl<'a> Cursor<'a> {
     }
 
     fn err(&self, pos: Pos, message: impl Into<String>) -> DomainError {
-        DomainError {
-            file: self.file.to_string(),
-            pos,
-            message: message.into(),
-        }
+        DomainError::new(self.file, pos, &message.into())
     }
 
     /// Move to the next character that is not white space, across lines.
@@ -775,6 +771,12 @@ mod tests {
             (edit(76, "0 2 -2 0"), "76:5", "old value -2"),
             (edit(77, "-3"), "77:1", "negative cost"),
             (HAND.to_string() + "extra\n", "93:1", "unexpected 'extra'"),
+            // Control characters in quoted input are escaped, never echoed raw.
+            (
+                edit(1, "\u{1b}[2J\0"),
+                "1:1",
+                "expected 'begin_version', found '\\u{1b}[2J\\u{0}'",
+            ),
         ];
         for (text, at, what) in cases {
             let e = error(&text);
