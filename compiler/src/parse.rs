@@ -265,6 +265,17 @@ impl Parser<'_> {
     fn make_var(&self, items: &[Sexp], pos: Pos) -> Result<RawVar, DomainError> {
         let kw = self.keywords("make-var", items, &[":name", ":values", ":agent"])?;
         let name = self.name(&kw, "make-var", pos)?;
+        if name.contains('=') {
+            // A literal splits at its first '=', so no literal could name this variable.
+            let at = kw.get(":name").map_or(pos, |(s, _)| s.pos());
+            return Err(self.err(
+                at,
+                format!(
+                    "variable name '{name}' contains '=': a literal V=C splits at the first \
+                     '=', so no literal could name it"
+                ),
+            ));
+        }
         let Some((vals, vpos)) = kw.get(":values") else {
             return Err(self.err(pos, format!("make-var '{name}' needs :values")));
         };
@@ -273,9 +284,6 @@ impl Parser<'_> {
             let c = self.symbol(v, "a value")?;
             if values.iter().any(|(d, _)| d == c) {
                 return Err(self.err(v.pos(), format!("value '{c}' listed twice for '{name}'")));
-            }
-            if c.contains('=') {
-                return Err(self.err(v.pos(), format!("value '{c}' may not contain '='")));
             }
             values.push((c.to_string(), v.pos()));
         }
@@ -630,6 +638,23 @@ mod tests {
         let e = err("(make-var :name x\u{202e} :values (a))(make-op :name o :post (x\u{202e}=b))");
         assert!(e.message.contains("variable 'x\\u{202e}'"), "{e}");
         assert!(!e.to_string().chars().any(char::is_control), "{e}");
+    }
+
+    #[test]
+    fn a_variable_name_may_not_contain_equals_but_a_value_may() {
+        let e = err("(make-var :name x=y :values (1 2))\n(make-op :name a :post (x=y=1))\n");
+        assert_eq!(
+            e.to_string(),
+            "t.dom:1:17: variable name 'x=y' contains '=': a literal V=C splits at the first \
+             '=', so no literal could name it"
+        );
+        // A literal splits at its first '=', so a value with '=' in it can be named, declared
+        // or not.
+        let text = "(make-var :name x :values (a=b c))(make-op :name o :post (x=a=b y=c=d))";
+        let d = parse_domain("t.dom", text).unwrap();
+        assert_eq!(d.variables[0].values, vec!["a=b", "c"]);
+        assert_eq!(d.variables[1].values, vec!["c=d"]);
+        assert_eq!(d.operators[0].post[0], Assignment { var: 0, value: 0 });
     }
 
     #[test]
