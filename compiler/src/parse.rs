@@ -13,11 +13,14 @@
 
 use crate::domain::{AgentId, Assignment, Domain, Operator, ValueId, Variable};
 use crate::error::{DomainError, Pos};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// How deep lists may nest: `(a (b (c)))` nests three deep. A real domain needs two; a
 /// deeper list is refused at its opening parenthesis.
 pub const MAX_DEPTH: usize = 256;
+
+/// How many values a variable may have: a value's index is a [`ValueId`].
+pub const MAX_VALUES: usize = ValueId::MAX as usize;
 
 /// A token tree with the position of its first character.
 #[derive(Clone, Debug)]
@@ -238,6 +241,7 @@ impl Parser<'_> {
 
     fn literals(&self, s: &Sexp, key: &str) -> Result<Vec<RawLit>, DomainError> {
         let mut out: Vec<RawLit> = Vec::new();
+        let mut seen: HashSet<&str> = HashSet::new();
         for item in self.list(s, &format!("the literals of {key}"))? {
             let text = self.symbol(item, "a literal V=C")?;
             let pos = item.pos();
@@ -250,7 +254,7 @@ impl Parser<'_> {
                     format!("literal '{text}' needs a variable and a value"),
                 ));
             }
-            if out.iter().any(|l| l.var == var) {
+            if !seen.insert(var) {
                 return Err(self.err(pos, format!("variable '{var}' appears twice in {key}")));
             }
             out.push(RawLit {
@@ -280,18 +284,19 @@ impl Parser<'_> {
             return Err(self.err(pos, format!("make-var '{name}' needs :values")));
         };
         let mut values: Vec<(String, Pos)> = Vec::new();
+        let mut seen: HashSet<&str> = HashSet::new();
         for v in self.list(vals, "the values")? {
             let c = self.symbol(v, "a value")?;
-            if values.iter().any(|(d, _)| d == c) {
+            if values.len() == MAX_VALUES {
+                return Err(self.err(v.pos(), too_many_values(&name)));
+            }
+            if !seen.insert(c) {
                 return Err(self.err(v.pos(), format!("value '{c}' listed twice for '{name}'")));
             }
             values.push((c.to_string(), v.pos()));
         }
         if values.is_empty() {
             return Err(self.err(*vpos, format!("variable '{name}' needs at least one value")));
-        }
-        if values.len() > ValueId::MAX as usize {
-            return Err(self.err(*vpos, format!("variable '{name}' has too many values")));
         }
         Ok(RawVar {
             name,
@@ -340,6 +345,24 @@ impl Parser<'_> {
     }
 }
 
+/// The error for the first value beyond [`MAX_VALUES`].
+fn too_many_values(var: &str) -> String {
+    format!("variable '{var}' has more than {MAX_VALUES} values (the limit); this is one too many")
+}
+
+/// A variable's values for a message: all of them, or the first few when there are many.
+fn some_values(values: &[String]) -> String {
+    const SHOWN: usize = 20;
+    if values.len() <= SHOWN {
+        return values.join(" ");
+    }
+    format!(
+        "{} ... and {} more",
+        values[..SHOWN].join(" "),
+        values.len() - SHOWN
+    )
+}
+
 /// Parse a domain file's text. `file` names it in error messages.
 pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
     let mut reader = Reader {
@@ -353,6 +376,9 @@ pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
     let mut name: Option<(String, Pos)> = None;
     let mut raw_vars: Vec<RawVar> = Vec::new();
     let mut raw_ops: Vec<RawOp> = Vec::new();
+    // Where each variable was declared and each operator defined, by name.
+    let mut var_at: HashMap<String, Pos> = HashMap::new();
+    let mut op_at: HashMap<String, Pos> = HashMap::new();
     for form in &forms {
         let items = p.list(form, "a top-level form")?;
         let Some(head) = items.first() else {
@@ -375,26 +401,20 @@ pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
             }
             "make-var" => {
                 let v = p.make_var(rest, form.pos())?;
-                if let Some(prev) = raw_vars.iter().find(|w| w.name == v.name) {
+                if let Some(first) = var_at.insert(v.name.clone(), v.pos) {
                     return Err(p.err(
                         v.pos,
-                        format!(
-                            "variable '{}' declared twice (first at {})",
-                            v.name, prev.pos
-                        ),
+                        format!("variable '{}' declared twice (first at {first})", v.name),
                     ));
                 }
                 raw_vars.push(v);
             }
             "make-op" => {
                 let o = p.make_op(rest, form.pos())?;
-                if let Some(prev) = raw_ops.iter().find(|w| w.name == o.name) {
+                if let Some(first) = op_at.insert(o.name.clone(), o.pos) {
                     return Err(p.err(
                         o.pos,
-                        format!(
-                            "operator '{}' defined twice (first at {})",
-                            o.name, prev.pos
-                        ),
+                        format!("operator '{}' defined twice (first at {first})", o.name),
                     ));
                 }
                 raw_ops.push(o);
@@ -418,19 +438,23 @@ fn resolve(
     raw_vars: Vec<RawVar>,
     raw_ops: Vec<RawOp>,
 ) -> Result<Domain, DomainError> {
+    // Every lookup by name goes through a hash map: a domain may have many variables,
+    // values, operators or agents, and a linear search per mention would be quadratic.
     let mut agents: Vec<String> = Vec::new();
+    let mut agent_index: HashMap<String, AgentId> = HashMap::new();
     let mut agent_id = |a: &str| -> AgentId {
-        match agents.iter().position(|b| b == a) {
-            Some(i) => i,
-            None => {
-                agents.push(a.to_string());
-                agents.len() - 1
-            }
+        if let Some(&i) = agent_index.get(a) {
+            return i;
         }
+        agents.push(a.to_string());
+        agent_index.insert(a.to_string(), agents.len() - 1);
+        agents.len() - 1
     };
 
     let mut variables: Vec<Variable> = Vec::new();
     let mut declared: Vec<bool> = Vec::new();
+    // Each variable's values by name, beside `variables`.
+    let mut value_index: Vec<HashMap<String, ValueId>> = Vec::new();
     let mut index: HashMap<String, usize> = HashMap::new();
     for v in &raw_vars {
         index.insert(v.name.clone(), variables.len());
@@ -440,6 +464,13 @@ fn resolve(
             agent: v.agent.as_ref().map(|(a, _)| agent_id(a)),
         });
         declared.push(true);
+        value_index.push(
+            v.values
+                .iter()
+                .enumerate()
+                .map(|(i, (c, _))| (c.clone(), i as ValueId))
+                .collect(),
+        );
     }
     // Undeclared variables take their values from the operators, in order of first mention.
     for o in &raw_ops {
@@ -451,45 +482,43 @@ fn resolve(
                     agent: None,
                 });
                 declared.push(false);
+                value_index.push(HashMap::new());
                 variables.len() - 1
             });
-            let var = &mut variables[id];
-            if !var.values.contains(&l.value) {
-                if declared[id] {
-                    return Err(p.err(
-                        l.pos,
-                        format!(
-                            "value '{}' is not declared for variable '{}' (declared: {})",
-                            l.value,
-                            l.var,
-                            var.values.join(" ")
-                        ),
-                    ));
-                }
-                if var.values.len() == ValueId::MAX as usize {
-                    return Err(p.err(l.pos, format!("variable '{}' has too many values", l.var)));
-                }
-                var.values.push(l.value.clone());
+            if value_index[id].contains_key(&l.value) {
+                continue;
             }
+            let var = &mut variables[id];
+            if declared[id] {
+                return Err(p.err(
+                    l.pos,
+                    format!(
+                        "value '{}' is not declared for variable '{}' (declared: {})",
+                        l.value,
+                        l.var,
+                        some_values(&var.values)
+                    ),
+                ));
+            }
+            if var.values.len() == MAX_VALUES {
+                return Err(p.err(l.pos, too_many_values(&l.var)));
+            }
+            value_index[id].insert(l.value.clone(), var.values.len() as ValueId);
+            var.values.push(l.value.clone());
         }
     }
 
-    let lit = |l: &RawLit, variables: &[Variable]| -> Assignment {
+    let lit = |l: &RawLit| -> Assignment {
         let var = index[&l.var];
-        let value = variables[var]
-            .values
-            .iter()
-            .position(|c| *c == l.value)
-            .unwrap();
         Assignment {
             var,
-            value: value as ValueId,
+            value: value_index[var][&l.value],
         }
     };
     let mut operators = Vec::new();
     for o in &raw_ops {
-        let mut prec: Vec<Assignment> = o.prec.iter().map(|l| lit(l, &variables)).collect();
-        let mut post: Vec<Assignment> = o.post.iter().map(|l| lit(l, &variables)).collect();
+        let mut prec: Vec<Assignment> = o.prec.iter().map(lit).collect();
+        let mut post: Vec<Assignment> = o.post.iter().map(lit).collect();
         prec.sort();
         post.sort();
         operators.push(Operator {
@@ -527,13 +556,22 @@ fn resolve(
                 }
             }
         }
-        for (id, v) in variables.iter_mut().enumerate() {
-            if v.agent.is_some() {
-                continue;
+        // The one agent whose operators write each variable: `Some(Some(a))`, or
+        // `Some(None)` once two agents do; `None` while no operator does.
+        let mut writer: Vec<Option<Option<AgentId>>> = vec![None; variables.len()];
+        for o in &operators {
+            for a in &o.post {
+                let w = &mut writer[a.var];
+                match *w {
+                    None => *w = Some(o.agent),
+                    Some(first) if first != o.agent => *w = Some(None),
+                    Some(_) => {}
+                }
             }
-            let mut writers = operators.iter().filter(|o| o.writes(id)).map(|o| o.agent);
-            if let Some(first) = writers.next() {
-                if writers.all(|a| a == first) {
+        }
+        for (v, w) in variables.iter_mut().zip(writer) {
+            if v.agent.is_none() {
+                if let Some(first) = w {
                     v.agent = first;
                 }
             }
@@ -655,6 +693,43 @@ mod tests {
         assert_eq!(d.variables[0].values, vec!["a=b", "c"]);
         assert_eq!(d.variables[1].values, vec!["c=d"]);
         assert_eq!(d.operators[0].post[0], Assignment { var: 0, value: 0 });
+    }
+
+    #[test]
+    fn a_variable_with_too_many_values_is_refused_at_the_first_one_too_many() {
+        // 70 000 values, one a line: the 65 536th (line 65 537) is one too many. Looking
+        // values up by scanning took quadratic time here (about 13 s).
+        let values: Vec<String> = (0..70_000).map(|i| format!("v{i}")).collect();
+        let e = err(&format!(
+            "(make-var :name x :values (\n{}))",
+            values.join("\n")
+        ));
+        assert_eq!(
+            e.to_string(),
+            "t.dom:65537:1: variable 'x' has more than 65535 values (the limit); this is one \
+             too many"
+        );
+        // The same for a variable that takes its values from the operators.
+        let ops: Vec<String> = values
+            .iter()
+            .map(|v| format!("(make-op :name o{v} :post (x={v}))"))
+            .collect();
+        let e = err(&ops.join("\n"));
+        assert_eq!(
+            e.pos,
+            Pos {
+                line: 65536,
+                col: 31
+            }
+        );
+        assert!(e.message.contains("more than 65535 values"), "{e}");
+        // The limit itself is fine, and a value it lacks is named without listing them all.
+        let limit = &values[..MAX_VALUES];
+        let text = format!("(make-var :name x :values ({}))", limit.join(" "));
+        let d = parse_domain("t.dom", &text).unwrap();
+        assert_eq!(d.variables[0].values.len(), 65535);
+        let e = err(&format!("{text}(make-op :name o :post (x=w))"));
+        assert!(e.message.ends_with("v19 ... and 65515 more)"), "{e}");
     }
 
     #[test]
