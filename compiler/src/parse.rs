@@ -13,6 +13,7 @@
 
 use crate::domain::{AgentId, Assignment, Domain, Operator, ValueId, Variable};
 use crate::error::{DomainError, Pos};
+use crate::query::{max_cost_sum, MAX_COST};
 use std::collections::{HashMap, HashSet};
 
 /// How deep lists may nest: `(a (b (c)))` nests three deep. A real domain needs two; a
@@ -154,6 +155,8 @@ struct RawOp {
     post: Vec<RawLit>,
     post_pos: Option<Pos>,
     cost: u64,
+    /// Where `:cost`'s value is, or the form when it has none.
+    cost_pos: Pos,
     agent: Option<(String, Pos)>,
     pos: Pos,
 }
@@ -325,13 +328,20 @@ impl Parser<'_> {
             let at = post_pos.unwrap_or(pos);
             return Err(self.err(at, format!("operator '{name}' needs a non-empty :post")));
         }
-        let cost = match kw.get(":cost") {
+        let (cost, cost_pos) = match kw.get(":cost") {
             Some((s, _)) => {
                 let t = self.symbol(s, "a cost")?;
-                t.parse::<u64>()
-                    .map_err(|_| self.err(s.pos(), format!("cost '{t}' is not an integer >= 0")))?
+                let digits = t.bytes().all(|b| b.is_ascii_digit());
+                match t.parse::<u64>() {
+                    Ok(c) if c <= MAX_COST => (c, s.pos()),
+                    Ok(_) => return Err(self.err(s.pos(), cost_too_large(t))),
+                    Err(_) if digits => return Err(self.err(s.pos(), cost_too_large(t))),
+                    Err(_) => {
+                        return Err(self.err(s.pos(), format!("cost '{t}' is not an integer >= 0")))
+                    }
+                }
             }
-            None => 1,
+            None => (1, pos),
         };
         Ok(RawOp {
             name,
@@ -339,10 +349,16 @@ impl Parser<'_> {
             post,
             post_pos,
             cost,
+            cost_pos,
             agent: self.agent(&kw)?,
             pos,
         })
     }
+}
+
+/// The error for a cost above [`MAX_COST`], which no number of levels can take.
+fn cost_too_large(t: &str) -> String {
+    format!("cost {t} is too large: an operator may cost at most {MAX_COST}")
 }
 
 /// The error for the first value beyond [`MAX_VALUES`].
@@ -425,6 +441,24 @@ pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
                     format!("unknown form '{other}' (expected domain, make-var or make-op)"),
                 ))
             }
+        }
+    }
+    // Costs that not even one level can take (query::CostModel), named at the operator
+    // where their sum goes over; whether -n N fits is for the compiler to say.
+    let most = max_cost_sum(raw_ops.len());
+    let mut sum: u64 = 0;
+    for o in &raw_ops {
+        // No overflow: sum <= most < 2^63 and o.cost <= MAX_COST < 2^62.
+        sum += o.cost;
+        if sum > most {
+            return Err(p.err(
+                o.cost_pos,
+                format!(
+                    "the operators' costs add up to {sum} here, more than {most}, the most \
+                     that {} operators may cost together",
+                    raw_ops.len()
+                ),
+            ));
         }
     }
     resolve(&p, name.map(|(n, _)| n), raw_vars, raw_ops)
@@ -730,6 +764,39 @@ mod tests {
         assert_eq!(d.variables[0].values.len(), 65535);
         let e = err(&format!("{text}(make-op :name o :post (x=w))"));
         assert!(e.message.ends_with("v19 ... and 65515 more)"), "{e}");
+    }
+
+    #[test]
+    fn a_cost_too_large_for_any_number_of_levels_is_refused_at_its_cost() {
+        let e = err("(make-op :name a :prec (x=1) :post (y=1) :cost 9223372036854775807)\n");
+        assert_eq!(
+            e.to_string(),
+            "t.dom:1:48: cost 9223372036854775807 is too large: an operator may cost at most \
+             4611686018427387902"
+        );
+        let e = err("(make-op :name a :post (y=1) :cost 99999999999999999999999)");
+        assert!(e.message.contains("too large"), "{e}");
+        // The largest cost compiles for one level.
+        let d = parse_domain(
+            "t.dom",
+            &format!("(make-op :name a :post (y=1) :cost {MAX_COST})"),
+        )
+        .unwrap();
+        assert!(crate::query::CostModel::new(&d, 1).is_ok());
+        // Costs that are each fine but too much together: named where the sum goes over.
+        let half = 1u64 << 61;
+        let e = err(&format!(
+            "(make-op :name a :post (y=1) :cost {half})\n(make-op :name b :post (y=2) :cost {half})"
+        ));
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "t.dom:2:36: the operators' costs add up to {} here, more than {}, the most \
+                 that 2 operators may cost together",
+                2 * half,
+                max_cost_sum(2)
+            )
+        );
     }
 
     #[test]

@@ -132,21 +132,66 @@ pub struct CostModel {
 /// The cost of an impossible assignment.
 pub const INFINITE: u64 = u64::MAX;
 
+/// Every combined cost stays below this (2^63 − 1), so that adding two never overflows.
+const BOUND: u128 = INFINITE as u128 / 2;
+
+/// The most that `operators` operators may cost together: more, and no number of levels
+/// fits (even one level's worst plan, every operator once, would reach [`BOUND`]).
+pub const fn max_cost_sum(operators: usize) -> u64 {
+    // With n = 1, scale = operators + 1 and the worst plan is (sum + 1) · scale.
+    let scale = operators as u128 + 1;
+    ((BOUND - 1) / scale - 1) as u64
+}
+
+/// The most that one operator may cost: [`max_cost_sum`] of a lone operator, 2^62 − 2.
+pub const MAX_COST: u64 = max_cost_sum(1);
+
+/// Does the worst plan of `n` levels over `ops` operators costing `total` together stay
+/// below [`BOUND`]? Monotone in `n` and in `total`.
+fn fits(ops: u128, total: u128, n: u128) -> bool {
+    let scale = ops.saturating_mul(n).saturating_mul(n + 1) / 2 + 1;
+    total
+        .saturating_mul(n)
+        .saturating_add(1)
+        .saturating_mul(scale)
+        < BOUND
+}
+
 impl CostModel {
+    /// The cost model for `levels` levels, or an error saying what is too large: the
+    /// operators' costs (too much for any number of levels, [`max_cost_sum`]) or `levels`
+    /// for these costs (with the largest that fits).
     pub fn new(domain: &Domain, levels: u32) -> Result<CostModel> {
         let ops = domain.operators.len() as u128;
         let n = levels as u128;
-        let scale = ops * n * (n + 1) / 2 + 1;
-        let total_op_cost: u128 = domain.operators.iter().map(|o| o.cost as u128).sum();
-        let worst = (total_op_cost * n + 1) * scale;
-        if worst >= INFINITE as u128 / 2 {
+        let total: u128 = domain.operators.iter().map(|o| o.cost as u128).sum();
+        if !fits(ops, total, n) {
+            let count = domain.operators.len();
+            if !fits(ops, total, 1) {
+                return Err(Error::Invalid(format!(
+                    "the operators' costs sum to {total}, too much for even -n 1: {count} \
+                     operators may cost at most {} together",
+                    max_cost_sum(count)
+                )));
+            }
+            // The largest number of levels that fits: fits(lo), !fits(hi).
+            let (mut lo, mut hi) = (1, n);
+            while hi - lo > 1 {
+                let mid = lo + (hi - lo) / 2;
+                if fits(ops, total, mid) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
             return Err(Error::Invalid(format!(
-                "operator costs are too large for {levels} levels (the sum of all costs \
-                 times levels must stay below 2^63 / {scale})"
+                "-n {levels} is too large for this domain's costs ({count} operators costing \
+                 {total} together): -n may be at most {lo}, so that every plan's combined cost \
+                 stays below 2^63"
             )));
         }
         Ok(CostModel {
-            scale: scale as u64,
+            scale: (ops * n * (n + 1) / 2 + 1) as u64,
             levels,
         })
     }
@@ -242,11 +287,49 @@ mod tests {
         assert!(all_free < m.action(1, 0));
         assert!(m.action(2, 0) < m.action(2, 1));
         assert_eq!(m.split(m.action(2, 1) + m.action(0, 2)), (2, 5));
-        let huge = parse_domain(
+    }
+
+    #[test]
+    fn too_large_says_whether_the_costs_or_the_levels_are() {
+        // Every cost is 1: the problem is -n, and the message says how far it may go.
+        let d = parse_domain(
             "t",
-            &format!("(make-op :name a :post (x=b) :cost {})", u64::MAX / 4),
+            "(make-op :name a :post (x=b))(make-op :name b :post (x=a))",
         )
         .unwrap();
-        assert!(CostModel::new(&huge, 2).is_err());
+        let e = CostModel::new(&d, u32::MAX).unwrap_err().to_string();
+        let at_most = 1_664_510;
+        assert_eq!(
+            e,
+            format!(
+                "-n 4294967295 is too large for this domain's costs (2 operators costing 2 \
+                 together): -n may be at most {at_most}, so that every plan's combined cost \
+                 stays below 2^63"
+            )
+        );
+        assert!(CostModel::new(&d, at_most).is_ok());
+        assert!(CostModel::new(&d, at_most + 1).is_err());
+        // Costs too large for any -n: a domain built in memory, or read from a plan file or
+        // a .sas task, is checked here (a .dom file already at its :cost).
+        let mut huge = d.clone();
+        huge.operators[0].cost = max_cost_sum(2);
+        huge.operators[1].cost = 0;
+        assert!(CostModel::new(&huge, 1).is_ok());
+        huge.operators[1].cost = 1;
+        let e = CostModel::new(&huge, 1).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "the operators' costs sum to {}, too much for even -n 1: 2 operators may cost \
+                 at most {} together",
+                max_cost_sum(2) + 1,
+                max_cost_sum(2)
+            )
+        );
+        assert_eq!(MAX_COST, (1 << 62) - 2);
+        // The sums the check multiplies cannot overflow, whatever the costs and levels.
+        huge.operators[0].cost = u64::MAX;
+        huge.operators[1].cost = u64::MAX;
+        assert!(CostModel::new(&huge, u32::MAX).is_err());
     }
 }

@@ -52,7 +52,7 @@
 
 use crate::domain::{Assignment, Domain, Operator, ValueId, VarId, Variable};
 use crate::error::{DomainError, Pos};
-use crate::query::Query;
+use crate::query::{max_cost_sum, Query, MAX_COST};
 use std::collections::HashSet;
 
 /// The only file version read (Fast Downward 20.06 and later write it).
@@ -292,6 +292,7 @@ struct RawOp<'a> {
     prec: Vec<Assignment>,
     post: Vec<Assignment>,
     cost: u64,
+    cost_pos: Pos,
 }
 
 /// Read a `VAR VALUE` pair and check it against the variables.
@@ -485,6 +486,15 @@ pub fn parse_sas(file: &str, text: &str) -> Result<SasTask, DomainError> {
         if cost < 0 {
             return Err(c.err(cpos, format!("operator '{name}' has negative cost {cost}")));
         }
+        if metric == 1 && cost as u64 > MAX_COST {
+            return Err(c.err(
+                cpos,
+                format!(
+                    "operator '{name}' costs {cost}, too much: an operator may cost at most \
+                     {MAX_COST}"
+                ),
+            ));
+        }
         c.close("end_operator")?;
         let mut prec = prevail;
         prec.extend(olds);
@@ -493,6 +503,7 @@ pub fn parse_sas(file: &str, text: &str) -> Result<SasTask, DomainError> {
             prec,
             post,
             cost: cost as u64,
+            cost_pos: cpos,
         });
     }
 
@@ -509,6 +520,27 @@ pub fn parse_sas(file: &str, text: &str) -> Result<SasTask, DomainError> {
         return Err(c.err(pos, format!("unexpected '{w}' after the axiom section")));
     }
 
+    // Costs that not even one level can take (query::CostModel), named at the operator
+    // where their sum goes over. With metric 0 every operator costs 1.
+    if metric == 1 {
+        let kept: Vec<&RawOp<'_>> = raw_ops.iter().filter(|o| !o.post.is_empty()).collect();
+        let count = kept.len();
+        let most = max_cost_sum(count);
+        let mut sum: u64 = 0;
+        for o in kept {
+            // No overflow: sum <= most < 2^63 and o.cost <= MAX_COST < 2^62.
+            sum += o.cost;
+            if sum > most {
+                return Err(c.err(
+                    o.cost_pos,
+                    format!(
+                        "the operators' costs add up to {sum} here, more than {most}, the \
+                         most that {count} operators may cost together"
+                    ),
+                ));
+            }
+        }
+    }
     Ok(build(vars, initial, goal, raw_ops, metric == 1))
 }
 
@@ -770,6 +802,18 @@ mod tests {
             (edit(75, "2\n0 2 -1 0\n0 2 -1 1"), "77:3", "two effects"),
             (edit(76, "0 2 -2 0"), "76:5", "old value -2"),
             (edit(77, "-3"), "77:1", "negative cost"),
+            (
+                edit(77, "9223372036854775807"),
+                "77:1",
+                "operator 'open door' costs 9223372036854775807, too much: an operator may cost \
+                 at most 4611686018427387902",
+            ),
+            (
+                edit(77, "4611686018427387902"),
+                "77:1",
+                "the operators' costs add up to 4611686018427387907 here, more than \
+                 1537228672809129300, the most that 5 operators may cost together",
+            ),
             (HAND.to_string() + "extra\n", "93:1", "unexpected 'extra'"),
             // Control characters in quoted input are escaped, never echoed raw.
             (
