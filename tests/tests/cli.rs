@@ -166,6 +166,27 @@ fn bad_domains_name_file_line_and_column() {
             "(make-op :name o :prec (x=a) :post ())",
             &["emptypost.dom:1:30:", "non-empty :post"],
         ),
+        // Deep enough to overflow the main thread's stack if the tree were that deep.
+        (
+            "deep.dom",
+            &format!("{}{}", "(".repeat(200_000), ")".repeat(200_000)),
+            &["deep.dom:1:257:", "more than 256 deep"],
+        ),
+        (
+            "cost.dom",
+            "(make-op :name a :prec (x=1) :post (y=1) :cost 9223372036854775807)\n",
+            &["cost.dom:1:48:", "at most 4611686018427387902"],
+        ),
+        (
+            "eqname.dom",
+            "(make-var :name x=y :values (1 2))\n(make-op :name a :post (x=y=1))\n",
+            &["eqname.dom:1:17:", "variable name 'x=y' contains '='"],
+        ),
+        (
+            "nul.dom",
+            "(make-op :name a :post (x=1)\0)\n",
+            &["nul.dom:1:29:", "found '\\u{0}'"],
+        ),
     ];
     for (name, body, needles) in cases {
         let path = s.file(name, body);
@@ -198,6 +219,19 @@ fn bad_domains_name_file_line_and_column() {
             "",
         ),
         &["at least 1"],
+    );
+    // Every cost is 1: what is too large is -n, and the message says how large it may be.
+    invalid(
+        uplan(
+            &[
+                "stats",
+                domain("paper.dom").to_str().unwrap(),
+                "-n",
+                "4294967295",
+            ],
+            "",
+        ),
+        &["-n 4294967295 is too large", "-n may be at most 1664510"],
     );
 }
 
