@@ -77,7 +77,8 @@ pub struct ScalingArgs {
     /// Ticks per run; a p99 of fewer than 100 ticks is their slowest.
     #[arg(long, default_value_t = 100)]
     pub ticks: u64,
-    /// Tick period in ms (default: max(50, 8·K), generous for K processes on few cores).
+    /// Tick period in ms (default: max(50, 8·K), generous for K processes on few cores,
+    /// plus 8 · depth · D with a link delay D).
     #[arg(long)]
     pub tick_ms: Option<u64>,
     /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks (replaces --agents, -n, --ticks).
@@ -108,11 +109,19 @@ pub struct ScalingArgs {
     #[arg(long, value_name = "DIR")]
     pub keep_runs: Option<PathBuf>,
     /// Write the page and figures from a result saved with --json, without measuring.
-    #[arg(long, value_name = "FILE", requires = "out")]
-    pub from_json: Option<PathBuf>,
+    /// Several files, comma-separated, are one page: the first one's runs are read as the
+    /// sweep, and the runs of the others join them (say, a sweep with `--link-delay`).
+    #[arg(long, value_name = "FILE", requires = "out", value_delimiter = ',')]
+    pub from_json: Vec<PathBuf>,
     /// Ping-pongs per path and pacing for the round-trip measurement (before and after).
     #[arg(long, default_value_t = 200)]
     pub pings: usize,
+    /// Delays, comma-separated, that every message between two agents (tables up, choices
+    /// down) waits before it is sent, as on a slower network: `0`, or a duration such as
+    /// `2ms` (`uplan launch --faults delay=D`). Each delay is a series of its own; the page
+    /// compares the delayed runs in *Slow links* and reads the undelayed ones everywhere else.
+    #[arg(long, value_delimiter = ',', default_value = "0", value_parser = parse_link_delay, value_name = "D")]
+    pub link_delay: Vec<u64>,
 }
 
 /// One configuration.
@@ -125,15 +134,44 @@ pub struct Config {
     /// The agent tree's shape; results saved before the option existed ran balanced.
     #[serde(default)]
     pub agent_tree: GroupSplit,
+    /// `--link-delay` of this run, µs: what every message between two agents waited
+    /// before it was sent (0 in results saved before the option existed).
+    #[serde(default)]
+    pub link_delay_us: u64,
 }
 
 impl Config {
-    /// The coupling, and the agent tree when it is not the default.
+    /// The coupling, and the agent tree and the link delay when they are not the default.
     pub fn label(&self) -> String {
-        match self.agent_tree {
-            GroupSplit::Balanced => self.coupling.clone(),
-            t => format!("{} ({})", self.coupling, t.name()),
+        let mut notes = Vec::new();
+        if self.agent_tree != GroupSplit::Balanced {
+            notes.push(self.agent_tree.name().to_string());
         }
+        if self.link_delay_us > 0 {
+            notes.push(format!("links +{}", delay_name(self.link_delay_us)));
+        }
+        match notes.is_empty() {
+            true => self.coupling.clone(),
+            false => format!("{} ({})", self.coupling, notes.join(", ")),
+        }
+    }
+}
+
+/// `--link-delay`'s items: `0`, or a duration with its unit, in µs.
+fn parse_link_delay(s: &str) -> std::result::Result<u64, String> {
+    if s.trim() == "0" {
+        return Ok(0);
+    }
+    let d = uplan_agent::faults::duration(s).map_err(|e| format!("--link-delay: {e}"))?;
+    u64::try_from(d.as_micros()).map_err(|_| format!("--link-delay: '{s}' is too long"))
+}
+
+/// A delay as `--link-delay` and `--faults` write it: `2ms`, `500us`.
+pub fn delay_name(us: u64) -> String {
+    if us % 1000 == 0 {
+        format!("{}ms", us / 1000)
+    } else {
+        format!("{us}us")
     }
 }
 
@@ -265,6 +303,10 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
     if a.tries != 4 {
         s += &format!(" --tries {}", a.tries);
     }
+    if a.link_delay != [0] {
+        let d: Vec<String> = a.link_delay.iter().map(|&d| delay_name(d)).collect();
+        s += &format!(" --link-delay {}", d.join(","));
+    }
     // Always written: the default changed once (router, then direct), and a stored
     // command must say which it ran with.
     s += &format!(" --links {}", a.links.name());
@@ -308,27 +350,8 @@ impl Drop for Scratch {
 
 /// `uplan bench scaling`.
 pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
-    if let (Some(file), Some(dir)) = (&a.from_json, &a.out) {
-        let shown = file.display().to_string();
-        let bytes = std::fs::read(file).map_err(|e| Error::io(&shown, e))?;
-        let mut result: Scaling = serde_json::from_slice(&bytes)
-            .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
-        // Ratios follow from what was measured, so they are worked out again: a result
-        // saved by an older version gets the fields it lacks.
-        for r in &mut result.runs {
-            r.derived = derive(r, &result.rtt);
-        }
-        // The page quotes how it was made: measured once, written from the saved result.
-        if !result.command.contains(" --out ") {
-            let name = file
-                .file_name()
-                .map_or(shown.clone(), |f| f.to_string_lossy().into());
-            result.command = format!(
-                "{} --json > {name}` then `uplan bench scaling --from-json {name} --out {}",
-                result.command,
-                dir.display()
-            );
-        }
+    if let (false, Some(dir)) = (a.from_json.is_empty(), &a.out) {
+        let result = from_json(&a.from_json, dir)?;
         write_docs(dir, &result)?;
         return Ok(ExitCode::SUCCESS);
     }
@@ -399,48 +422,56 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     let mut trees = a.agent_tree.clone();
     trees.sort_by_key(|&t| t != GroupSplit::Balanced);
     trees.dedup();
-    let mut runs = Vec::new();
-    for coupling in &couplings {
-        for &tree in &trees {
-            for &n in &levels {
-                let mut stop: Option<String> = None;
-                for &k in &agents {
-                    let config = Config {
-                        family: a.family.clone(),
-                        coupling: coupling.name().to_string(),
-                        agents: k,
-                        levels: n,
-                        agent_tree: tree,
-                    };
-                    let record = match &stop {
-                        Some(why) => Record {
-                            config,
-                            status: "skipped".into(),
-                            reason: Some(why.clone()),
-                            sizes: None,
-                            run: None,
-                            derived: None,
-                        },
-                        None => {
-                            let dir = scratch.dir.join(format!(
-                                "{}-{}-{}-n{n}-k{k}",
-                                a.family,
-                                coupling,
-                                tree.name()
-                            ));
-                            let mut r =
-                                rt.block_on(runner::configuration(&env, config, *coupling, &dir));
-                            r.reason = r.reason.as_deref().map(short_reason);
-                            say(&runner::line(&r));
-                            if r.status != "ran" {
-                                stop = Some(format!("K = {k}: {}", r.status));
-                            }
-                            r
-                        }
-                    };
-                    runs.push(record);
-                }
+    let mut delays = a.link_delay.clone();
+    delays.sort_unstable();
+    delays.dedup();
+    // One series per delay, coupling, tree and n, in that order; K grows within it.
+    let mut series = Vec::new();
+    for &d in &delays {
+        for &c in &couplings {
+            for &t in &trees {
+                series.extend(levels.iter().map(|&n| (d, c, t, n)));
             }
+        }
+    }
+    let mut runs = Vec::new();
+    for (delay, coupling, tree, n) in series {
+        let mut stop: Option<String> = None;
+        for &k in &agents {
+            let config = Config {
+                family: a.family.clone(),
+                coupling: coupling.name().to_string(),
+                agents: k,
+                levels: n,
+                agent_tree: tree,
+                link_delay_us: delay,
+            };
+            let record = match &stop {
+                Some(why) => Record {
+                    config,
+                    status: "skipped".into(),
+                    reason: Some(why.clone()),
+                    sizes: None,
+                    run: None,
+                    derived: None,
+                },
+                None => {
+                    let dir = scratch.dir.join(format!(
+                        "{}-{}-{}-d{delay}-n{n}-k{k}",
+                        a.family,
+                        coupling,
+                        tree.name()
+                    ));
+                    let mut r = rt.block_on(runner::configuration(&env, config, coupling, &dir));
+                    r.reason = r.reason.as_deref().map(short_reason);
+                    say(&runner::line(&r));
+                    if r.status != "ran" {
+                        stop = Some(format!("K = {k}: {}", r.status));
+                    }
+                    r
+                }
+            };
+            runs.push(record);
         }
     }
     let rtt_after = rt.block_on(rtt::measure(&exe, pings))?;
@@ -466,7 +497,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         links: Some(a.links),
     };
     // Fits and limits describe the default tree; a flat one is compared on its own.
-    let balanced = result.balanced();
+    let balanced = result.undelayed().balanced();
     result.fits = report::fits(&balanced.runs);
     result.limits = report::limits(&balanced.runs);
     if let Some(dir) = &a.out {
@@ -481,6 +512,53 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The results saved with `--json` in `files`, as one: the first file's sweep, with the
+/// runs of the others after its own, and the command that made the page.
+fn from_json(files: &[PathBuf], dir: &Path) -> Result<Scaling> {
+    let mut result: Option<Scaling> = None;
+    let (mut made, mut names) = (Vec::new(), Vec::new());
+    for file in files {
+        let shown = file.display().to_string();
+        let bytes = std::fs::read(file).map_err(|e| Error::io(&shown, e))?;
+        let part: Scaling = serde_json::from_slice(&bytes)
+            .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
+        let name = file
+            .file_name()
+            .map_or(shown.clone(), |f| f.to_string_lossy().into());
+        // A command saved by `--out` already says how its page was made.
+        made.push(match part.command.contains(" --out ") {
+            true => part.command.clone(),
+            false => format!("{} --json > {name}", part.command),
+        });
+        names.push(name);
+        match &mut result {
+            None => result = Some(part),
+            Some(r) => {
+                r.runs.extend(part.runs);
+                r.wall_s += part.wall_s;
+            }
+        }
+    }
+    let mut result = result.ok_or_else(|| Error::Invalid("--from-json: no file".into()))?;
+    // Ratios follow from what was measured, so they are worked out again: a result saved
+    // by an older version gets the fields it lacks. A run measured its own round trip;
+    // older ones use their sweep's, and the first file's stands for all.
+    for r in &mut result.runs {
+        r.derived = derive(r, &result.rtt);
+    }
+    // The page quotes how it was made: measured, then written from the saved results.
+    result.command = match (made.as_slice(), names.as_slice()) {
+        ([one], _) if one.contains(" --out ") => one.clone(),
+        _ => format!(
+            "{}` then `uplan bench scaling --from-json {} --out {}",
+            made.join("` and `"),
+            names.join(","),
+            dir.display()
+        ),
+    };
+    Ok(result)
+}
+
 /// Pings of the round trip measured after each run: about 1.5 s of pinging (the first
 /// fifth warms up), a small price next to a run's compile and ticks.
 pub const RUN_PINGS: usize = 60;
@@ -493,14 +571,16 @@ fn say(line: &str) {
 fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
     let (s, m) = (r.sizes.as_ref()?, r.run.as_ref()?);
     let depth = s.depth as f64;
-    let rtt_us = m.rtt_p50_us.unwrap_or(rtt.p50_us);
+    // A delayed link adds its delay to every agent-to-agent message, twice a round trip.
+    let delay_us = 2.0 * r.config.link_delay_us as f64;
+    let rtt_us = m.rtt_p50_us.unwrap_or(rtt.p50_us) + delay_us;
     let unit = depth * rtt_us;
     let bound = m.dpop_bound_bytes_per_tick;
     let per = |x: f64| (bound > 0.0).then(|| x / bound);
     Some(Derived {
         rtt_us,
         latency_bound_us: 3.0 * unit,
-        pooled_latency_bound_us: 3.0 * depth * rtt.p50_us,
+        pooled_latency_bound_us: 3.0 * depth * (rtt.p50_us + delay_us),
         latency_p50_per_depth_rtt: m.tick_latency_us_p50 / unit,
         latency_p99_per_depth_rtt: m.tick_latency_us_p99 / unit,
         latency_within_bound: m.tick_latency_us_p99 <= 3.0 * unit,
@@ -512,6 +592,14 @@ fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
 }
 
 impl Scaling {
+    /// The result with its undelayed runs alone (`--link-delay 0`): what every section of
+    /// the page but *Slow links* describes.
+    pub fn undelayed(&self) -> Scaling {
+        let mut s = self.clone();
+        s.runs.retain(|r| r.config.link_delay_us == 0);
+        s
+    }
+
     /// The result with its balanced-tree runs alone: what every section of the page but
     /// the comparison of agent trees describes.
     pub fn balanced(&self) -> Scaling {
@@ -533,7 +621,34 @@ fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_levels;
+    use super::{delay_name, parse_levels, parse_link_delay, Config};
+    use uplan_compiler::dtree::GroupSplit;
+
+    #[test]
+    fn link_delays_need_a_unit_and_are_written_back_as_given() {
+        assert_eq!(parse_link_delay("0"), Ok(0));
+        assert_eq!(parse_link_delay("2ms"), Ok(2000));
+        assert_eq!(parse_link_delay("500us"), Ok(500));
+        assert_eq!(parse_link_delay("1.5s"), Ok(1_500_000));
+        assert!(parse_link_delay("2").unwrap_err().contains("needs a unit"));
+        assert!(parse_link_delay("-1ms").is_err());
+        assert_eq!(delay_name(2000), "2ms");
+        assert_eq!(delay_name(500), "500us");
+        assert_eq!(delay_name(1500), "1500us");
+        let mut c = Config {
+            family: "rovers".into(),
+            coupling: "star".into(),
+            agents: 4,
+            levels: 1,
+            agent_tree: GroupSplit::Balanced,
+            link_delay_us: 0,
+        };
+        assert_eq!(c.label(), "star");
+        c.link_delay_us = 2000;
+        assert_eq!(c.label(), "star (links +2ms)");
+        c.agent_tree = GroupSplit::Flat;
+        assert_eq!(c.label(), "star (flat, links +2ms)");
+    }
 
     #[test]
     fn reasons_lose_source_locations_and_log_paths() {

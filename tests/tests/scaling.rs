@@ -223,6 +223,31 @@ fn quick_scaling_holds_its_structural_claims() {
         md4.contains("(img/scaling-trees.svg)") || md4.contains("Not drawn:"),
         "{md4}"
     );
+    // A second result, of delayed links, joins the first on one page: the runs of
+    // `--link-delay` have their section, *Slow links*, and stay out of every other.
+    // (Made from the measured runs, as above.)
+    let mut slow = v.clone();
+    slow["command"] = "uplan bench scaling --quick --link-delay 2ms".into();
+    for r in slow["runs"].as_array_mut().unwrap() {
+        r["link_delay_us"] = 2000.into();
+    }
+    let slow = scratch.file("slow.json", slow.to_string().as_bytes());
+    let md5 = page_from_json(&format!("{saved},{slow}"), &scratch.path("slow"));
+    assert!(
+        md5.contains(
+            "` and `uplan bench scaling --quick --link-delay 2ms --json > slow.json` \
+                      then `uplan bench scaling --from-json quick.json,slow.json --out "
+        ),
+        "{md5}"
+    );
+    assert!(md5.contains("**Slow links: the same protocol when the network sets the pace.**"));
+    assert!(md5.contains("Of 9 runs, the tick latency p99 is within 3 × depth × (RTT + 2 · 2ms)"));
+    assert_eq!(
+        tables(&md5),
+        tables(&md2),
+        "delayed runs stay out of every other section"
+    );
+    assert!(!md2.contains("Slow links"));
     let junk = scratch.file("junk.json", "{\"runs\": 3}");
     let out = Command::new(bin("uplan"))
         .args(["bench", "scaling", "--from-json", &junk, "--out"])
@@ -231,4 +256,53 @@ fn quick_scaling_holds_its_structural_claims() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a bench scaling result"));
+}
+
+/// `--link-delay`: a real run whose every table and choice the agents held back, each
+/// one counted, and whose ticks still come out coordinated at the centralized cost.
+#[test]
+fn a_link_delay_holds_back_every_message_between_agents() {
+    let _scratch = Scratch::new("scaling-delay");
+    bin("uplan-agent");
+    let out = Command::new(bin("uplan"))
+        .args([
+            "bench",
+            "scaling",
+            "--agents",
+            "2",
+            "--coupling",
+            "chain",
+            "-n",
+            "1",
+            "--ticks",
+            "3",
+            "--pings",
+            "10",
+            "--link-delay",
+            "2ms",
+            "--json",
+        ])
+        .output()
+        .expect("run uplan bench scaling");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let v: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert!(
+        v["command"].as_str().unwrap().contains(" --link-delay 2ms"),
+        "{v}"
+    );
+    let r = &v["runs"][0];
+    assert_eq!(r["status"], "ran", "{}", r["reason"]);
+    assert_eq!(r["link_delay_us"], 2000);
+    let m = &r["run"];
+    let ticks = m["ticks"].as_u64().unwrap();
+    assert_eq!(m["coordinated_ticks"].as_u64(), Some(ticks), "{m}");
+    assert_eq!(m["cost_matches"].as_u64(), Some(ticks), "{m}");
+    // One edge: a table up and a choice down per tick, every one delayed.
+    let per_tick = f(&m["wire"]["tables"]) + f(&m["wire"]["choices"]);
+    assert_eq!(per_tick, 2.0, "{m}");
+    assert_eq!(m["delayed_messages"].as_u64(), Some(2 * ticks), "{m}");
+    // The bound is of the delayed round trip: the run's own RTT plus twice the delay.
+    let d = &r["derived"];
+    assert_eq!(f(&d["rtt_us"]), f(&m["rtt_p50_us"]) + 4000.0, "{d}");
 }

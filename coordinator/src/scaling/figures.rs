@@ -23,13 +23,15 @@ fn colour_of(coupling: &str) -> RGBColor {
 
 /// Draw every figure into `img`; returns (file stem, caption) of each, or why none could
 /// be drawn (no font on this machine). Every figure but the comparison of agent trees
-/// (drawn when a flat tree ran) shows the balanced runs alone.
+/// (drawn when a flat tree ran) shows the balanced runs alone, and every one the
+/// undelayed runs (`--link-delay 0`).
 pub fn draw_all(
     img: &Path,
     all: &Scaling,
 ) -> Result<std::result::Result<Vec<(String, String)>, String>> {
     type Draw<'a> = Box<dyn Fn(&Path) -> Result<()> + 'a>;
-    let s = &all.balanced();
+    let plain = &all.undelayed();
+    let s = &plain.balanced();
     let mut figs: Vec<(&str, &str, Draw)> = vec![
         (
             "scaling-nodes",
@@ -47,11 +49,11 @@ pub fn draw_all(
             Box::new(|p| save_both(&Bytes(s), p, SIZE)),
         ),
     ];
-    if !super::report::trees::pairs(all).is_empty() {
+    if !super::report::trees::pairs(plain).is_empty() {
         figs.push((
             "scaling-trees",
             "A flat agent tree (depth 2) against the balanced one at the same K: tick latency and DNNF nodes",
-            Box::new(|p| save_both(&trees::Trees(all), p, SIZE)),
+            Box::new(|p| save_both(&trees::Trees(plain), p, SIZE)),
         ));
     }
     if let Err(e) = crate::plot::font() {

@@ -10,6 +10,7 @@ use uplan_compiler::dtree::GroupSplit;
 
 mod claims;
 pub(super) mod regression;
+mod slow;
 pub(super) mod trees;
 use claims::claims;
 
@@ -312,9 +313,11 @@ fn direct_links(s: &Scaling) -> bool {
 }
 
 /// The page, with the figures that were drawn (`Err`: why none were). Every section but
-/// the comparison of agent trees reads the balanced runs alone.
+/// the comparison of agent trees reads the balanced runs alone, and every section but
+/// *Slow links* the undelayed ones.
 pub fn markdown(all: &Scaling, figures: &Result<Vec<(String, String)>, String>) -> String {
-    let s = &all.balanced();
+    let plain = &all.undelayed();
+    let s = &plain.balanced();
     let mut t = String::new();
     writeln!(t, "# Scaling across agent counts, measured\n").unwrap();
     writeln!(
@@ -367,7 +370,8 @@ pub fn markdown(all: &Scaling, figures: &Result<Vec<(String, String)>, String>) 
     )
     .unwrap();
     t += &claims(s);
-    t += &trees::comparison(all);
+    t += &trees::comparison(plain);
+    t += &slow::section(all);
     t += "\n## Every configuration\n\n";
     t += COLUMNS;
     t += "\n### Sizes\n\n";

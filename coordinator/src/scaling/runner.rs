@@ -121,6 +121,10 @@ pub struct Measured {
     /// saved before runs measured their own.
     #[serde(default)]
     pub rtt_p50_us: Option<f64>,
+    /// Messages that the agents held back by the link delay (`summary.json`'s
+    /// `injected_delayed`): with `--link-delay`, every table and every choice.
+    #[serde(default)]
+    pub delayed_messages: u64,
 }
 
 fn failed(config: Config, status: &str, reason: String, sizes: Option<Sizes>) -> Record {
@@ -389,7 +393,11 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
     let k = c.agents as u64;
     // Ten times the slowest tick latency measured at any K (K = 64: ~45 ms of 512), and short
     // enough that a run's 100 ticks, the fewest whose p99 is not their slowest, stay cheap.
-    let tick_ms = env.tick_ms.unwrap_or((8 * k).max(50));
+    // A delayed link adds its delay twice per level (a table up, a choice down); the
+    // period leaves room for four times that, so that the deadline, half a period, is not
+    // what a delayed tick measures.
+    let delayed_ms = (8 * sizes.depth as u64 * c.link_delay_us).div_ceil(1000);
+    let tick_ms = env.tick_ms.unwrap_or((8 * k).max(50) + delayed_ms);
     let join_ms = 10_000 + 500 * k;
     // The launch opens its router on this port only after compiling, seconds later:
     // outside the ephemeral range, no outgoing connection takes it in the meantime.
@@ -410,6 +418,13 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .args(["--join-timeout-ms", &join_ms.to_string()])
         .args(["--links", env.links.name()])
         .args(["--agent-tree", c.agent_tree.name()])
+        .args(match c.link_delay_us {
+            0 => Vec::new(),
+            d => vec![
+                "--faults".to_string(),
+                format!("delay={}", super::delay_name(d)),
+            ],
+        })
         .arg("--out")
         .arg(&run)
         .stdin(Stdio::null())
@@ -569,6 +584,7 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
             .next()
             .map(|t| t.duration_since(started).as_secs_f64() * 1e3),
         wall_s,
+        delayed_messages: counted("injected_delayed").unwrap_or(0),
         // The run's own yardstick, once everything of it has stopped: the host as this
         // run found it. A failed measurement leaves the sweep's in its place.
         rtt_p50_us: super::rtt::measure_paced(&env.exe, super::RUN_PINGS)

@@ -57,13 +57,20 @@ fn one_delay(s: &Scaling, d: u64) -> String {
         t += "None of them ran.\n";
         return t;
     }
-    let mut yardsticks: Vec<f64> = ran.iter().filter_map(|r| Some(r.derived.as_ref()?.rtt_us)).collect();
+    let mut yardsticks: Vec<f64> = ran
+        .iter()
+        .filter_map(|r| Some(r.derived.as_ref()?.rtt_us))
+        .collect();
     let rtt = pct(&mut yardsticks, 50);
     let within = |p99: bool| {
         ran.iter()
             .filter(|r| {
                 let (m, x) = (r.run.as_ref().unwrap(), r.derived.as_ref().unwrap());
-                let latency = if p99 { m.tick_latency_us_p99 } else { m.tick_latency_us_p50 };
+                let latency = if p99 {
+                    m.tick_latency_us_p99
+                } else {
+                    m.tick_latency_us_p50
+                };
                 latency <= x.latency_bound_us
             })
             .count()

@@ -23,7 +23,7 @@ pub(in crate::scaling) struct Side<'a> {
 }
 
 impl<'a> Side<'a> {
-    fn of(r: &'a Record) -> Option<Side<'a>> {
+    pub(super) fn of(r: &'a Record) -> Option<Side<'a>> {
         if r.status != "ran" {
             return None;
         }
@@ -35,7 +35,7 @@ impl<'a> Side<'a> {
         })
     }
 
-    fn p50(&self) -> f64 {
+    pub(super) fn p50(&self) -> f64 {
         self.run.tick_latency_us_p50
     }
 }
@@ -65,13 +65,13 @@ impl Pair<'_> {
 }
 
 /// The balanced run of `flat`'s configuration, if there was one.
-fn balanced_of<'a>(runs: &'a [Record], flat: &Record) -> Option<&'a Record> {
+pub(super) fn balanced_of<'a>(runs: &'a [Record], flat: &Record) -> Option<&'a Record> {
     let c = &flat.config;
     runs.iter().find(|b| {
         let d = &b.config;
         d.agent_tree == GroupSplit::Balanced
-            && (&d.family, &d.coupling, d.levels, d.agents)
-                == (&c.family, &c.coupling, c.levels, c.agents)
+            && (&d.family, &d.coupling, d.levels, d.agents, d.link_delay_us)
+                == (&c.family, &c.coupling, c.levels, c.agents, c.link_delay_us)
     })
 }
 
@@ -211,11 +211,29 @@ pub(super) fn comparison(s: &Scaling) -> String {
 /// [`super::regression`]). Nothing when no coupling has runs enough to fit.
 fn level_cost(s: &Scaling) -> String {
     let rtt = s.rtt.p50_us;
-    let mut rows = String::new();
-    let mut said = Vec::new();
+    let fits = joint_fits(&s.runs);
+    if fits.is_empty() {
+        return String::new();
+    }
+    let mut t = format!(
+        "\nThe balanced runs alone cannot part depth from K, which rise together; with the flat \
+         runs beside them they can. Least squares of the tick latency p50 of every run of a \
+         coupling, both trees and every n, on K, depth and n at once, each coefficient ± two \
+         standard errors (*a level ÷ RTT* divides by the sweep's RTT, {rtt:.0} µs):\n\n\
+         | coupling | runs | µs per agent | µs per level | a level ÷ RTT | µs per step of n | R² |\n\
+         |---|---|---|---|---|---|---|\n{}\n",
+        fit_rows(&fits, rtt)
+    );
+    t += &level_words(&fits, rtt);
+    t
+}
+
+/// Per coupling, the least-squares fit of the tick latency p50 of `runs` that ran on K,
+/// depth and n at once; couplings without runs enough to fit are left out.
+pub(super) fn joint_fits(runs: &[Record]) -> Vec<(&'static str, Regression<3>)> {
+    let mut fits = Vec::new();
     for coupling in ["none", "chain", "star"] {
-        let points: Vec<([f64; 3], f64)> = s
-            .runs
+        let points: Vec<([f64; 3], f64)> = runs
             .iter()
             .filter(|r| r.config.coupling == coupling)
             .filter_map(Side::of)
@@ -231,9 +249,18 @@ fn level_cost(s: &Scaling) -> String {
                 )
             })
             .collect();
-        let Some(f) = regression(&points) else {
-            continue;
-        };
+        if let Some(f) = regression(&points) {
+            fits.push((coupling, f));
+        }
+    }
+    fits
+}
+
+/// The rows of a table of [`joint_fits`]: coupling, runs, µs per agent, per level, a level
+/// ÷ `rtt`, per step of n (± two standard errors), R².
+pub(super) fn fit_rows(fits: &[(&str, Regression<3>)], rtt: f64) -> String {
+    let mut rows = String::new();
+    for (coupling, f) in fits {
         let [(k, ke), (d, de), (n, ne)] = [0, 1, 2].map(|j| (f.slopes[j], 2.0 * f.slope_errors[j]));
         writeln!(
             rows,
@@ -245,27 +272,14 @@ fn level_cost(s: &Scaling) -> String {
             f.r2
         )
         .unwrap();
-        said.push((coupling, f));
     }
-    if said.is_empty() {
-        return String::new();
-    }
-    let mut t = format!(
-        "\nThe balanced runs alone cannot part depth from K, which rise together; with the flat \
-         runs beside them they can. Least squares of the tick latency p50 of every run of a \
-         coupling, both trees and every n, on K, depth and n at once, each coefficient ± two \
-         standard errors (*a level ÷ RTT* divides by the sweep's RTT, {rtt:.0} µs):\n\n\
-         | coupling | runs | µs per agent | µs per level | a level ÷ RTT | µs per step of n | R² |\n\
-         |---|---|---|---|---|---|---|\n{rows}\n"
-    );
-    t += &level_words(&said, rtt);
-    t
+    rows
 }
 
 /// The fits of [`level_cost`] in words: for each coupling, whether one more level at equal
 /// K costs less than, about, or more than one round trip (two standard errors either
 /// side), whether it can be told from nothing, and what one more agent costs.
-fn level_words(fits: &[(&str, Regression<3>)], rtt: f64) -> String {
+pub(super) fn level_words(fits: &[(&str, Regression<3>)], rtt: f64) -> String {
     let mut t = String::new();
     for (coupling, f) in fits {
         let (d, de) = (f.slopes[1], 2.0 * f.slope_errors[1]);
@@ -320,6 +334,7 @@ mod tests {
                 agents: k,
                 levels: 4,
                 agent_tree: tree,
+                link_delay_us: 0,
             },
             status: status.into(),
             reason: None,
