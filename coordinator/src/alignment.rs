@@ -141,11 +141,10 @@ pub fn stats(
         compare_unaligned,
     )?;
     if json_out {
-        println!("{v}");
+        crate::sink::println(v)
     } else {
-        print!("{}", agent_stats_text(&v));
+        crate::sink::print(agent_stats_text(&v))
     }
-    Ok(())
 }
 
 /// `uplan bench agents`: docs/agents.md.

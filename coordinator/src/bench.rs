@@ -114,14 +114,14 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             let plan = load(&source)?;
             let r = bench_eval(
                 &plan,
-                count.max(1),
+                count,
                 query_seed,
                 Duration::from_secs_f64(search_budget),
             );
             if json {
-                println!("{}", r);
+                crate::sink::println(&r)?;
             } else {
-                print_eval(&r);
+                crate::sink::print(eval_text(&r))?;
             }
             if r["mismatches"].as_u64() != Some(0) {
                 eprintln!("uplan: the engines disagree on some queries; this is a bug");
@@ -135,6 +135,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             count,
             search_budget,
         } => {
+            refuse_overwriting(&out, &domains, PAPER.iter().map(|p| p.0))?;
             let text = report(&domains, count, Duration::from_secs_f64(search_budget))?;
             emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
@@ -146,6 +147,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             seed,
         } => {
             let names = ["rovers.dom", "workshop2.dom", "satellites.dom"];
+            refuse_overwriting(&out, &domains, names)?;
             let text = crate::alignment::report(&domains, &names, tries, seed)?;
             emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
@@ -156,6 +158,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             tries,
             seed,
         } => {
+            refuse_overwriting(&out, &domains, PAPER.iter().map(|p| p.0))?;
             let text = table1(&domains, tries, seed)?;
             emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
@@ -240,11 +243,14 @@ fn bench_eval(
     })
 }
 
-fn print_eval(r: &serde_json::Value) {
+/// `bench eval`'s result for people.
+fn eval_text(r: &serde_json::Value) -> String {
+    let mut s = String::new();
     if r["release_build"] == false {
-        println!("note: a debug build; measure with cargo run --release");
+        s.push_str("note: a debug build; measure with cargo run --release\n");
     }
-    println!(
+    writeln!(
+        s,
         "{} n={} ({}): {} nodes, {} edges; {} queries ({} reachable)",
         r["domain"].as_str().unwrap_or("-"),
         r["levels"],
@@ -253,25 +259,33 @@ fn print_eval(r: &serde_json::Value) {
         r["edges"],
         r["queries"],
         r["reachable"]
-    );
-    println!(
+    )
+    .unwrap();
+    writeln!(
+        s,
         "  dnnf    {:>12.0} ns/query  ({:.2} ns/edge)",
         r["dnnf_ns_per_query"].as_f64().unwrap_or(0.0),
         r["dnnf_ns_per_edge"].as_f64().unwrap_or(0.0)
-    );
-    println!(
+    )
+    .unwrap();
+    writeln!(
+        s,
         "  search  {:>12.0} ns/query  (p99 {:.0} ns, max {:.0} ns, over {} queries)",
         r["search_ns_per_query"].as_f64().unwrap_or(0.0),
         r["search_p99_ns"].as_f64().unwrap_or(0.0),
         r["search_max_ns"].as_f64().unwrap_or(0.0),
         r["searched"]
-    );
-    println!(
+    )
+    .unwrap();
+    writeln!(
+        s,
         "  speed-up {:.1}x on the mean, {:.1}x on the p99 search; engines disagree on {} queries",
         r["speedup"].as_f64().unwrap_or(0.0),
         r["speedup_p99"].as_f64().unwrap_or(0.0),
         r["mismatches"]
-    );
+    )
+    .unwrap();
+    s
 }
 
 fn report(dir: &Path, count: usize, budget: Duration) -> Result<String> {
@@ -476,18 +490,28 @@ const TABLE1_NOTES: &str = "## Reading the numbers
   constants; ours does. Node merging (the unique table) makes every literal a single node.
 ";
 
+/// Write a report to `path` ([`crate::sink::write`]: atomically, through links).
 pub fn write_atomically(path: &Path, text: &str) -> Result<()> {
-    uplan_compiler::planfile::write_atomically(path, text.as_bytes())
+    crate::sink::write(path, text.as_bytes())
+}
+
+/// Refuse an `--out` that is one of the domain files `dir/names` a report reads.
+fn refuse_overwriting<'a>(
+    out: &Option<PathBuf>,
+    dir: &Path,
+    names: impl IntoIterator<Item = &'a str>,
+) -> Result<()> {
+    let Some(out) = out else { return Ok(()) };
+    let inputs: Vec<PathBuf> = names.into_iter().map(|n| dir.join(n)).collect();
+    let inputs: Vec<(&str, &Path)> = inputs.iter().map(|p| ("the domain", p.as_path())).collect();
+    crate::sink::refuse_same_files(&inputs, &[("--out", out)])
 }
 
 /// Write a report to `out`, or to standard output.
 fn emit(out: Option<PathBuf>, text: &str) -> Result<()> {
     match out {
         Some(path) => write_atomically(&path, text),
-        None => {
-            print!("{text}");
-            Ok(())
-        }
+        None => crate::sink::print(text),
     }
 }
 

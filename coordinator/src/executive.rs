@@ -356,12 +356,16 @@ pub fn summary(plan: &UniversalPlan, s: &Scenario, o: &Outcome) -> Value {
     })
 }
 
-fn print_summary(r: &Value) {
+/// `uplan run`'s summary for people.
+fn summary_text(r: &Value) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
     if r["release_build"] == false {
-        println!("note: a debug build; time with cargo run --release");
+        s.push_str("note: a debug build; time with cargo run --release\n");
     }
     let f = |k: &str| r[k].as_f64().unwrap_or(0.0);
-    println!(
+    let _ = writeln!(
+        s,
         "{} n={} ({}, {} edges): {} ticks, disturbance {} per variable per tick (seed {})",
         r["domain"].as_str().unwrap_or("-"),
         r["levels"],
@@ -373,38 +377,50 @@ fn print_summary(r: &Value) {
     );
     let goals = r["goals"].as_array().cloned().unwrap_or_default();
     for (i, g) in goals.iter().enumerate() {
-        println!(
+        let _ = writeln!(
+            s,
             "  goal {}: {}  — achieved {} times",
             i + 1,
             g["goal"].as_str().unwrap_or(""),
             g["achieved"]
         );
     }
-    match r["ticks_per_goal"].as_f64() {
-        Some(t) => println!(
+    let _ = match r["ticks_per_goal"].as_f64() {
+        Some(t) => writeln!(
+            s,
             "  goals achieved: {}, {:.2} ticks per goal (longest {})",
             r["goals_achieved"], t, r["max_ticks_per_goal"]
         ),
-        None => println!("  goals achieved: 0"),
-    }
-    println!(
+        None => writeln!(s, "  goals achieved: 0"),
+    };
+    let _ = writeln!(
+        s,
         "  failure signals: {} ({:.1} per 1000 ticks); {} actions; {} disturbed values",
         r["failures"],
         f("failures_per_1000_ticks"),
         r["actions"],
         r["disturbances"]
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  evaluation per tick: mean {:.0} ns, p50 {} ns, p99 {} ns, max {} ns",
         f("eval_ns_mean"),
         r["eval_ns_p50"],
         r["eval_ns_p99"],
         r["eval_ns_max"]
     );
+    s
 }
 
 /// `uplan run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
+    if let Some(dir) = &args.out {
+        let (trace, summary) = (dir.join("trace.jsonl"), dir.join("run.json"));
+        crate::sink::refuse_same_files(
+            &[("the input", &args.source.input)],
+            &[("--out", &trace), ("--out", &summary)],
+        )?;
+    }
     let plan = load(&args.source)?;
     let s = scenario(&plan, args)?;
     let outcome = match &args.out {
@@ -449,9 +465,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         crate::bench::write_atomically(&path, &format!("{r:#}\n"))?;
     }
     if args.json {
-        println!("{r}");
+        crate::sink::println(r)?;
     } else {
-        print_summary(&r);
+        crate::sink::print(summary_text(&r))?;
     }
     Ok(ExitCode::SUCCESS)
 }

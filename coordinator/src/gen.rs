@@ -30,7 +30,6 @@
 
 use std::collections::{BTreeSet, HashMap};
 use std::fmt::Write as _;
-use std::io::Write as _;
 use uplan_compiler::Error;
 
 /// The families `uplan gen` knows.
@@ -107,17 +106,8 @@ pub fn run(args: &GenArgs) -> Result<(), Error> {
     let coupling: Coupling = args.coupling.parse().map_err(Error::Invalid)?;
     let text = generate(&args.name, args.agents, coupling, args.seed).map_err(Error::Invalid)?;
     match &args.output {
-        Some(path) => uplan_compiler::planfile::write_atomically(path, text.as_bytes()),
-        None => {
-            let stdout = std::io::stdout();
-            let mut out = stdout.lock();
-            match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
-                // A reader that stops early (`uplan gen ... | head`) is not a failure.
-                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-                Err(e) => Err(Error::io("standard output", e)),
-                Ok(()) => Ok(()),
-            }
-        }
+        Some(path) => crate::sink::write(path, text.as_bytes()),
+        None => crate::sink::print(text),
     }
 }
 

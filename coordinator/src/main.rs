@@ -13,6 +13,7 @@ mod launch;
 mod output;
 mod plot;
 mod scaling;
+mod sink;
 
 use clap::{Args, Parser, Subcommand};
 use input::{load, Source};
@@ -46,11 +47,16 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Compile a domain into a universal(n) plan file (.unp).
-    #[command(after_help = "Example:\n  uplan compile domains/3blocks.dom -n 4 -o 3blocks-4.unp")]
+    #[command(
+        after_help = "Example:\n  uplan compile domains/3blocks.dom -n 4 -o 3blocks-4.unp",
+        mut_arg("input", |a| a.help("A domain file (.dom, or Fast Downward's output.sas); \
+            not a .unp, which is compiled already"))
+    )]
     Compile {
         #[command(flatten)]
         source: SourceArgs,
-        /// Where to write the plan (default: the domain's name with -N.unp).
+        /// Where to write the plan (default: the domain's name with -N.unp); not the
+        /// domain itself.
         #[arg(short, long)]
         output: Option<PathBuf>,
         /// Print the compile statistics as JSON.
@@ -187,34 +193,39 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             output,
             json,
         } => {
-            let plan = load(&source)?;
-            let out = match (output, &source_kind(&source)) {
-                (Some(o), _) => o,
-                (None, Source::Domain) => {
-                    let stem = source
-                        .input
-                        .file_stem()
-                        .unwrap_or_default()
-                        .to_string_lossy();
-                    PathBuf::from(format!("{stem}-{}.unp", plan.levels()))
-                }
-                (None, Source::PlanFile) => {
-                    return Err(Error::Invalid(
-                        "compile needs a domain file, not a .unp".into(),
-                    ))
-                }
+            // A plan file is compiled already (`<INPUT>` of compile is a domain).
+            if source_kind(&source) == Source::PlanFile {
+                return Err(Error::Invalid(format!(
+                    "{}: compile needs a domain file, not a .unp (it is compiled already)",
+                    source.input.display()
+                )));
+            }
+            let default_out = |n: u32| {
+                let stem = source
+                    .input
+                    .file_stem()
+                    .unwrap_or_default()
+                    .to_string_lossy();
+                PathBuf::from(format!("{stem}-{n}.unp"))
             };
-            planfile::write(&out, &plan)?;
+            // Without -n the domain is refused below; with it, the output is known now.
+            let out = output.or_else(|| source.levels.map(default_out));
+            if let Some(out) = &out {
+                sink::refuse_same_files(&[("the input", &source.input)], &[("-o", out)])?;
+            }
+            let plan = load(&source)?;
+            let out = out.unwrap_or_else(|| default_out(plan.levels()));
+            sink::write(&out, &planfile::to_bytes(&plan))?;
             if json {
-                println!("{}", output::stats_json(&plan));
+                sink::println(output::stats_json(&plan))?;
             } else {
-                println!(
+                sink::println(format_args!(
                     "wrote {} ({} nodes, {} edges, {:.1} ms)",
                     out.display(),
                     plan.stats.nodes,
                     plan.stats.edges,
                     plan.stats.compile_ms
-                );
+                ))?;
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -240,9 +251,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         Command::Stats { source, json, .. } => {
             let plan = load(&source)?;
             if json {
-                println!("{}", output::stats_json(&plan));
+                sink::println(output::stats_json(&plan))?;
             } else {
-                print!("{}", output::stats_text(&plan));
+                sink::print(output::stats_text(&plan))?;
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -274,9 +285,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             if let Some(q) = single {
                 let a = answer(&q);
                 if json {
-                    println!("{}", output::answer_json(&plan, &a));
+                    sink::println(output::answer_json(&plan, &a))?;
                 } else {
-                    print!("{}", output::answer_text(&plan, &a));
+                    sink::print(output::answer_text(&plan, &a))?;
                 }
                 return Ok(ExitCode::SUCCESS);
             }

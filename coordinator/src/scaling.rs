@@ -351,6 +351,12 @@ impl Drop for Scratch {
 /// `uplan bench scaling`.
 pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     if let (false, Some(dir)) = (a.from_json.is_empty(), &a.out) {
+        let inputs: Vec<(&str, &Path)> = a
+            .from_json
+            .iter()
+            .map(|f| ("--from-json", f.as_path()))
+            .collect();
+        crate::sink::refuse_same_files(&inputs, &[("--out", &dir.join("scaling.md"))])?;
         let result = from_json(&a.from_json, dir)?;
         write_docs(dir, &result)?;
         return Ok(ExitCode::SUCCESS);
@@ -505,9 +511,9 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     }
     if a.json {
         let v: Value = serde_json::to_value(&result).expect("plain data");
-        println!("{v}");
+        crate::sink::println(v)?;
     } else {
-        print!("{}", report::table(&result));
+        crate::sink::print(report::table(&result))?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -367,8 +367,18 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     if args.max_n == 0 {
         return Err(Error::Invalid("--max-n must be at least 1".into()));
     }
+    let jobs = jobs(args)?;
+    let md = args.out.join("coverage.md");
+    let img = args.out.join("img");
+    let pictures = ["svg", "png"].map(|ext| img.join(format!("coverage.{ext}")));
+    let inputs: Vec<(&str, &Path)> = jobs.iter().map(|j| ("the domain", j.0.as_path())).collect();
+    let outputs: Vec<(&str, &Path)> = std::iter::once(&md)
+        .chain(&pictures)
+        .map(|p| ("--out", p.as_path()))
+        .collect();
+    crate::sink::refuse_same_files(&inputs, &outputs)?;
     let mut series = Vec::new();
-    for (path, name, goals) in jobs(args)? {
+    for (path, name, goals) in jobs {
         let domain = read_domain(&path)?;
         series.push(measure(
             &path.display().to_string(),
@@ -378,19 +388,16 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
             args,
         )?);
     }
-    let img = args.out.join("img");
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let report = markdown(args, &series);
-    let md = args.out.join("coverage.md");
     write_atomically(&md, &report)?;
     eprintln!("coverage: wrote {}", md.display());
-    for ext in ["svg", "png"] {
-        let path = img.join(format!("coverage.{ext}"));
+    for path in pictures {
         super::plot::draw(&path, &series, args)?;
         eprintln!("coverage: wrote {}", path.display());
     }
     if args.json {
-        println!("{}", to_json(args, &series));
+        crate::sink::println(to_json(args, &series))?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -113,7 +113,7 @@ pub fn compile_probe(a: &CompileArgs) -> Result<ExitCode> {
         goal,
         peak_rss_kib: crate::output::peak_rss_kib(),
     };
-    println!("{}", serde_json::to_string(&sizes).expect("plain data"));
+    crate::sink::println(serde_json::to_string(&sizes).expect("plain data"))?;
     Ok(ExitCode::SUCCESS)
 }
 

@@ -1,0 +1,212 @@
+//! Where results go: standard output, and the files that options name.
+//!
+//! * Standard output is written whole and flushed; a failure (a reader that closed the pipe,
+//!   a full disk) is an I/O error, exit status 1 (SPEC §3), never a panic as `println!`
+//!   would make it.
+//! * An output path that names an input of the same command (or another output) is refused
+//!   before any work, exit status 2: the input would be lost.
+//! * An output path is written atomically (a temporary file beside it, then a rename) when
+//!   it is a regular file or does not exist yet; through a symbolic link, atomically to what
+//!   it points at (the link stays); into a FIFO or a device directly, as a shell's `>` does.
+
+use std::fmt::Display;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use uplan_compiler::{Error, Result};
+
+/// What errors say for standard output.
+pub const STDOUT: &str = "standard output";
+
+/// Write `text` to standard output and flush it.
+pub fn print(text: impl AsRef<[u8]>) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_ref())
+        .and_then(|()| out.flush())
+        .map_err(|e| Error::io(STDOUT, e))
+}
+
+/// Write `line` and a newline to standard output and flush it.
+pub fn println(line: impl Display) -> Result<()> {
+    print(format!("{line}\n"))
+}
+
+/// Symbolic links followed at most, as Linux's `open` does (ELOOP beyond).
+const MAX_LINKS: usize = 40;
+
+/// The path that writing `path` must change: `path` itself, or the end of its chain of
+/// symbolic links (which need not exist yet).
+fn resolve(path: &Path) -> Result<PathBuf> {
+    let mut p = path.to_path_buf();
+    for _ in 0..MAX_LINKS {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let target = std::fs::read_link(&p).map_err(|e| Error::io(shown(path), e))?;
+                p = match p.parent() {
+                    Some(dir) if target.is_relative() => dir.join(target),
+                    _ => target,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    Err(Error::io(
+        shown(path),
+        std::io::Error::other("too many levels of symbolic links"),
+    ))
+}
+
+fn shown(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Is `path` (already resolved) something to write into rather than replace: a FIFO, a
+/// character or block device, a socket?
+fn is_stream(path: &Path) -> bool {
+    std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir())
+}
+
+/// Write `bytes` to `path`, as the module docs say.
+pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    let target = resolve(path)?;
+    if is_stream(&target) {
+        let result = std::fs::OpenOptions::new()
+            .write(true)
+            .open(&target)
+            .and_then(|mut f| f.write_all(bytes).and_then(|()| f.flush()));
+        return result.map_err(|e| Error::io(shown(path), e));
+    }
+    uplan_compiler::planfile::write_atomically(&target, bytes)
+}
+
+/// What a file is, for telling two paths of one file apart from two files.
+#[derive(Debug, PartialEq, Eq)]
+enum Identity {
+    /// An existing file: its device and inode.
+    Inode(u64, u64),
+    /// A file still to be made: its absolute path, through existing directories'
+    /// canonical paths.
+    Path(PathBuf),
+}
+
+fn identity(path: &Path) -> Identity {
+    use std::os::unix::fs::MetadataExt;
+    let p = resolve(path).unwrap_or_else(|_| path.to_path_buf());
+    if let Ok(m) = std::fs::metadata(&p) {
+        return Identity::Inode(m.dev(), m.ino());
+    }
+    let absolute = std::path::absolute(&p).unwrap_or(p);
+    let canonical = match (absolute.parent(), absolute.file_name()) {
+        (Some(dir), Some(name)) => std::fs::canonicalize(dir)
+            .map(|d| d.join(name))
+            .unwrap_or_else(|_| absolute.clone()),
+        _ => absolute,
+    };
+    Identity::Path(canonical)
+}
+
+/// Refuse, as invalid input, an output that is one of the inputs or another output. Each
+/// path comes with what names it on the command line (`-o`, `--labels`, `the input`).
+pub fn refuse_same_files(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {
+    let ids: Vec<Identity> = inputs
+        .iter()
+        .chain(outputs)
+        .map(|(_, p)| identity(p))
+        .collect();
+    let (input_ids, output_ids) = ids.split_at(inputs.len());
+    for (i, (what, path)) in outputs.iter().enumerate() {
+        let clash = input_ids
+            .iter()
+            .position(|id| *id == output_ids[i])
+            .map(|j| (inputs[j], "an input"))
+            .or_else(|| {
+                output_ids[..i]
+                    .iter()
+                    .position(|id| *id == output_ids[i])
+                    .map(|j| (outputs[j], "another output"))
+            });
+        if let Some(((other_what, other), kind)) = clash {
+            return Err(Error::Invalid(format!(
+                "{what} {} is the same file as {other_what} {}: writing it would lose {kind}",
+                path.display(),
+                other.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Dir(PathBuf);
+    impl Dir {
+        fn new(tag: &str) -> Dir {
+            let d = std::env::temp_dir().join(format!("uplan-sink-{tag}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(&d).unwrap();
+            Dir(d)
+        }
+    }
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn the_same_file_by_another_name_is_refused() {
+        let d = Dir::new("same");
+        let a = d.0.join("a.dom");
+        std::fs::write(&a, "x").unwrap();
+        let link = d.0.join("link.dom");
+        std::os::unix::fs::symlink("a.dom", &link).unwrap();
+        let hard = d.0.join("hard.dom");
+        std::fs::hard_link(&a, &hard).unwrap();
+        let dotted = d.0.join(".").join("a.dom");
+        for out in [&a, &link, &hard, &dotted] {
+            let e = refuse_same_files(&[("the input", &a)], &[("-o", out)]).unwrap_err();
+            assert!(e.is_invalid_input(), "{e}");
+            assert!(e.to_string().contains("lose an input"), "{e}");
+        }
+        // Two outputs that do not exist yet, one path spelled two ways.
+        let x = d.0.join("x.nnf");
+        let x2 = d.0.join("sub/../x.nnf");
+        std::fs::create_dir(d.0.join("sub")).unwrap();
+        let e =
+            refuse_same_files(&[("the input", &a)], &[("-o", &x), ("--labels", &x2)]).unwrap_err();
+        assert!(e.to_string().contains("--labels"), "{e}");
+        assert!(e.to_string().contains("another output"), "{e}");
+        // A dangling link to an output still to be made.
+        let dangling = d.0.join("dangling");
+        std::os::unix::fs::symlink("x.nnf", &dangling).unwrap();
+        assert!(refuse_same_files(&[], &[("-o", &x), ("--labels", &dangling)]).is_err());
+        // Different files are fine.
+        let y = d.0.join("y.json");
+        refuse_same_files(&[("the input", &a)], &[("-o", &x), ("--labels", &y)]).unwrap();
+    }
+
+    #[test]
+    fn a_link_is_written_through_and_kept() {
+        let d = Dir::new("link");
+        let target = d.0.join("target.unp");
+        std::fs::write(&target, "old").unwrap();
+        let link = d.0.join("link.unp");
+        std::os::unix::fs::symlink("target.unp", &link).unwrap();
+        write(&link, b"new").unwrap();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&target).unwrap(), b"new");
+        // A link to a file still to be made makes it.
+        let ahead = d.0.join("ahead");
+        std::os::unix::fs::symlink("made.unp", &ahead).unwrap();
+        write(&ahead, b"made").unwrap();
+        assert_eq!(std::fs::read(d.0.join("made.unp")).unwrap(), b"made");
+        // A loop is an error, not a hang.
+        let l1 = d.0.join("l1");
+        std::os::unix::fs::symlink("l1", &l1).unwrap();
+        assert!(!write(&l1, b"x").unwrap_err().is_invalid_input());
+    }
+}
