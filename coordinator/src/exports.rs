@@ -3,50 +3,82 @@
 
 use crate::input::load;
 use crate::SourceArgs;
-use clap::{Args, ValueEnum};
-use std::path::PathBuf;
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
 use uplan_compiler::dnnf::Node;
 use uplan_compiler::export;
 use uplan_compiler::query::Query;
-use uplan_compiler::{Error, Result};
+use uplan_compiler::Result;
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum Format {
+/// `uplan export FORMAT`: each format takes only the options that apply to it.
+#[derive(Subcommand)]
+pub enum ExportCommand {
     /// The n-level CNF, DIMACS, one-hot, with `c` lines naming the variables.
-    Cnf,
+    #[command(after_help = "Example:\n  uplan export cnf domains/paper.dom -n 2 -o paper-2.cnf")]
+    Cnf(Common),
     /// The DNNF in c2d's .nnf format (same variable numbering as `cnf`).
-    Nnf,
+    #[command(
+        after_help = "Example:\n  uplan export nnf domains/paper.dom -n 2 -o paper-2.nnf --labels paper-2.json"
+    )]
+    Nnf {
+        #[command(flatten)]
+        common: Common,
+        /// Also write what each boolean variable means (JSON) to this file.
+        #[arg(long)]
+        labels: Option<PathBuf>,
+    },
     /// The DNNF as Graphviz; with --state and --goal, annotated with that query's costs.
-    Dot,
+    #[command(
+        after_help = "Example:\n  uplan export dot domains/paper.dom -n 2 --state at=a --goal at=b | dot -Tpng -o fig5.png"
+    )]
+    Dot {
+        #[command(flatten)]
+        common: Common,
+        /// The query whose evaluation to draw: the current state, every variable as V=C,...
+        #[arg(long, requires = "goal")]
+        state: Option<String>,
+        /// The query's goal, as V=C,...
+        #[arg(long, requires = "state")]
+        goal: Option<String>,
+    },
 }
 
+/// What every format takes: the input and where to write.
 #[derive(Args)]
-#[command(after_help = "Examples:\n  \
-    uplan export cnf domains/paper.dom -n 2 -o paper-2.cnf\n  \
-    uplan export dot domains/paper.dom -n 2 --state at=a --goal at=b | dot -Tpng -o fig5.png")]
-pub struct ExportArgs {
-    pub format: Format,
+pub struct Common {
     #[command(flatten)]
     pub source: SourceArgs,
     /// Write here instead of standard output.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
-    /// With nnf: also write what each boolean variable means (JSON) to this file.
-    #[arg(long)]
-    pub labels: Option<PathBuf>,
-    /// With dot: the query whose evaluation to draw.
-    #[arg(long, requires = "goal")]
-    pub state: Option<String>,
-    #[arg(long, requires = "state")]
-    pub goal: Option<String>,
 }
 
-pub fn run(a: &ExportArgs) -> Result<()> {
-    let plan = load(&a.source)?;
-    let text = match a.format {
-        Format::Cnf => export::dimacs(&plan.domain, &plan.encoding),
-        Format::Nnf => export::c2d_nnf(&plan.encoding, &plan.dnnf),
-        Format::Dot => match (&a.state, &a.goal) {
+impl ExportCommand {
+    fn common(&self) -> &Common {
+        match self {
+            ExportCommand::Cnf(c)
+            | ExportCommand::Nnf { common: c, .. }
+            | ExportCommand::Dot { common: c, .. } => c,
+        }
+    }
+}
+
+pub fn run(cmd: &ExportCommand) -> Result<()> {
+    let Common { source, output } = cmd.common();
+    let labels = match cmd {
+        ExportCommand::Nnf { labels, .. } => labels.as_deref(),
+        _ => None,
+    };
+    let outputs: Vec<(&str, &Path)> = [("-o", output.as_deref()), ("--labels", labels)]
+        .into_iter()
+        .filter_map(|(what, p)| Some((what, p?)))
+        .collect();
+    crate::sink::refuse_same_files(&[("the input", &source.input)], &outputs)?;
+    let plan = load(source)?;
+    let text = match cmd {
+        ExportCommand::Cnf(_) => export::dimacs(&plan.domain, &plan.encoding),
+        ExportCommand::Nnf { .. } => export::c2d_nnf(&plan.encoding, &plan.dnnf),
+        ExportCommand::Dot { state, goal, .. } => match (state, goal) {
             (Some(s), Some(g)) => {
                 let q = Query::parse(&plan.domain, s, g)?;
                 let mut eval = plan.evaluator();
@@ -62,17 +94,12 @@ pub fn run(a: &ExportArgs) -> Result<()> {
             _ => export::dot(&plan.domain, &plan.encoding, &plan.dnnf, None),
         },
     };
-    if let Some(path) = &a.labels {
+    if let Some(path) = labels {
         crate::bench::write_atomically(path, &export::labels_json(&plan.domain, &plan.encoding))?;
     }
-    match &a.output {
+    match output {
         Some(path) => crate::bench::write_atomically(path, &text),
-        None => {
-            use std::io::Write;
-            std::io::stdout()
-                .write_all(text.as_bytes())
-                .map_err(|e| Error::io("standard output", e))
-        }
+        None => crate::sink::print(text),
     }
 }
 

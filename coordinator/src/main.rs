@@ -115,7 +115,13 @@ enum Command {
         uplan run domains/robot.dom -n 3 --goals 'loc=site,arm=deployed;loc=dock,battery=full' --ticks 10000 --disturb 0.05")]
     Run(executive::RunArgs),
     /// Export the CNF (DIMACS), the DNNF (c2d .nnf) or a picture of it (Graphviz).
-    Export(exports::ExportArgs),
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  \
+            uplan export cnf domains/paper.dom -n 2 -o paper-2.cnf\n  \
+            uplan export dot domains/paper.dom -n 2 --state at=a --goal at=b | dot -Tpng -o fig5.png"
+    )]
+    Export(exports::ExportCommand),
     /// Write a domain family for K agents.
     #[command(
         after_help = "Example:\n  uplan gen rovers --agents 8 --coupling chain -o rovers-8.dom"
