@@ -34,8 +34,8 @@ pub enum BenchCommand {
     Eval {
         #[command(flatten)]
         source: SourceArgs,
-        /// How many random queries.
-        #[arg(long = "queries", default_value_t = 200)]
+        /// How many random queries (at least 1).
+        #[arg(long = "queries", default_value_t = 200, value_parser = crate::at_least::<usize>(1))]
         count: usize,
         /// Seed of the random queries.
         #[arg(long, default_value_t = 1)]
@@ -52,7 +52,8 @@ pub enum BenchCommand {
         domains: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
-        #[arg(long = "queries", default_value_t = 200)]
+        /// How many random queries per row (at least 1).
+        #[arg(long = "queries", default_value_t = 200, value_parser = crate::at_least::<usize>(1))]
         count: usize,
         /// Seconds the search baseline may take per row.
         #[arg(long, default_value_t = 5.0)]
@@ -76,7 +77,7 @@ pub enum BenchCommand {
         domains: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
         tries: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -90,8 +91,8 @@ pub enum BenchCommand {
         /// Where to write the Markdown table (standard output when absent).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Dtrees to try per compilation.
-        #[arg(long, default_value_t = 4)]
+        /// Dtrees to try per compilation (at least 1).
+        #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
         tries: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,

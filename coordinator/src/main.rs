@@ -157,7 +157,7 @@ pub struct SourceArgs {
     /// Dtrees to try; the smallest compiled DNNF is kept. With two or more agents, every
     /// other one is agent-aligned (all of them in a per-agent compile), and a try that makes
     /// 4 times the nodes of the cheapest is abandoned.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = at_least::<usize>(1))]
     pub tries: usize,
     /// Keep the always-zero leaves (false actions, intermediate states).
     #[arg(long)]
@@ -358,6 +358,23 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         }
         Command::Bench(cmd) => bench::run(cmd),
         Command::Launch(args) => launch::run(*args),
+    }
+}
+
+/// A count option's parser: a number of at least `min` (`--queries`, `--tries`, ...). A
+/// smaller one is refused as clap refuses any bad value, exit status 2, rather than quietly
+/// raised.
+pub fn at_least<T>(min: u64) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static
+where
+    T: std::str::FromStr + TryFrom<u64> + PartialOrd,
+    <T as std::str::FromStr>::Err: std::fmt::Display,
+{
+    move |s| {
+        let v: T = s.parse().map_err(|e| format!("{e}"))?;
+        match T::try_from(min) {
+            Ok(m) if v < m => Err(format!("must be at least {min}")),
+            _ => Ok(v),
+        }
     }
 }
 

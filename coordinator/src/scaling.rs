@@ -97,7 +97,7 @@ pub struct ScalingArgs {
     #[arg(long, value_enum, default_value_t = Links::Direct)]
     pub links: Links,
     /// Dtrees to try per compile (as `uplan launch --tries`).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
     pub tries: usize,
     /// Seconds one configuration may take to compile.
     #[arg(long, default_value_t = 60.0, value_name = "S")]
@@ -113,8 +113,9 @@ pub struct ScalingArgs {
     /// sweep, and the runs of the others join them (say, a sweep with `--link-delay`).
     #[arg(long, value_name = "FILE", requires = "out", value_delimiter = ',')]
     pub from_json: Vec<PathBuf>,
-    /// Ping-pongs per path and pacing for the round-trip measurement (before and after).
-    #[arg(long, default_value_t = 200)]
+    /// Ping-pongs per path and pacing for the round-trip measurement (before and after);
+    /// at least 10.
+    #[arg(long, default_value_t = 200, value_parser = crate::at_least::<usize>(10))]
     pub pings: usize,
     /// Delays, comma-separated, that every message between two agents (tables up, choices
     /// down) waits before it is sent, as on a slower network: `0`, or a duration such as
@@ -420,7 +421,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         memory_kib: a.compile_memory.max(64) * 1024,
         links: a.links,
     };
-    let pings = if a.quick { a.pings.min(100) } else { a.pings }.max(10);
+    let pings = if a.quick { a.pings.min(100) } else { a.pings };
     say(&format!(
         "measuring the Zenoh round trip ({pings} pings per path)"
     ));

@@ -96,7 +96,7 @@ pub struct CoverageArgs {
     #[arg(long, default_value_t = 8, value_name = "M")]
     pub max_n: u32,
     /// Ticks of the executive loop per (domain, n).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, value_parser = crate::at_least::<u64>(1))]
     pub ticks: u64,
     /// Per tick, the probability that a variable gets a uniformly random value.
     #[arg(long, default_value_t = 0.05, value_name = "P")]
@@ -105,7 +105,7 @@ pub struct CoverageArgs {
     #[arg(long, default_value_t = 1, value_name = "S")]
     pub disturb_seed: u64,
     /// Dtrees to try per compilation (coverage does not depend on it, sizes do).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
     pub tries: usize,
     /// Seed of the randomised partitioning.
     #[arg(long, default_value_t = 0)]

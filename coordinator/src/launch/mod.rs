@@ -105,7 +105,7 @@ pub struct LaunchArgs {
     #[arg(long, default_value_t = 10_000)]
     pub join_timeout_ms: u64,
     /// Dtrees to try when compiling; the smallest distribution is kept.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
     pub tries: usize,
     /// The agent tree's shape: balanced, from a min-cut bisection of the agents (about
     /// log2 K + 1 deep), or flat, one root with every other agent its child (2 deep; each

@@ -29,7 +29,7 @@ pub struct CompileArgs {
     pub levels: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
     pub tries: usize,
     #[arg(long, default_value = "balanced")]
     pub agent_tree: GroupSplit,
