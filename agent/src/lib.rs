@@ -79,3 +79,73 @@ pub mod outbox;
 pub mod ports;
 pub mod run;
 pub mod wire;
+
+/// `text` without the source locations that Zenoh's errors end in (` at
+/// /root/.cargo/registry/src/.../zenoh-config-1.10.2/src/lib.rs:1507.`): they say where
+/// in Zenoh the error was made, which tells a user nothing and names a build machine's
+/// paths. What every user-facing error that may carry a Zenoh error goes through, in the
+/// agent and in the coordinator. Only ` at /...FILE.rs:LINE` goes; any other ` at /...`
+/// stays.
+pub fn without_source_locations(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(" at /") {
+        let path = i + " at ".len();
+        let end = rest[path..]
+            .find(char::is_whitespace)
+            .map_or(rest.len(), |j| path + j);
+        if is_source_location(&rest[path..end]) {
+            out.push_str(&rest[..i]);
+        } else {
+            out.push_str(&rest[..end]);
+        }
+        rest = &rest[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// `/.../FILE.rs:LINE`, perhaps with the full stop that ends a sentence.
+fn is_source_location(token: &str) -> bool {
+    let token = token.strip_suffix('.').unwrap_or(token);
+    token.rsplit_once(':').is_some_and(|(file, line)| {
+        file.ends_with(".rs") && !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::without_source_locations as strip;
+
+    #[test]
+    fn zenoh_source_locations_are_stripped_and_nothing_else() {
+        assert_eq!(
+            strip(
+                "/x.json5: bad Zenoh configuration: No such file or directory (os error 2) at \
+                 /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-config-1.10.2/\
+                 src/lib.rs:1507."
+            ),
+            "/x.json5: bad Zenoh configuration: No such file or directory (os error 2)"
+        );
+        // Mid-text, and more than one.
+        assert_eq!(
+            strip("a at /z/a.rs:1. b at /z/b.rs:22 (log: /tmp/l)"),
+            "a b (log: /tmp/l)"
+        );
+        // Multi-line (a JSON5 syntax error): the lines stay.
+        assert_eq!(
+            strip(" --> 1:1\n  |\n  = expected value at /r/lib.rs:1486."),
+            " --> 1:1\n  |\n  = expected value"
+        );
+        // Anything else after " at /" is kept.
+        for kept in [
+            "cannot join Zenoh at tcp/127.0.0.1:1",
+            "wrote it at /tmp/x.json5",
+            "at /a/b.rs:line",
+            "at /a/b.rs:12:5",
+            "",
+        ] {
+            assert_eq!(strip(kept), kept);
+        }
+    }
+}

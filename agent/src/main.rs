@@ -116,7 +116,7 @@ fn main() -> ExitCode {
     match rt.block_on(run(opts)) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("uplan-agent: {e}");
+            eprintln!("uplan-agent: {}", uplan_agent::without_source_locations(&e));
             ExitCode::from(1)
         }
     }

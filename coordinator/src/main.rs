@@ -182,7 +182,11 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("uplan: {e}");
+            // Zenoh's errors end in where in Zenoh they were made; a user needs none of it.
+            eprintln!(
+                "uplan: {}",
+                uplan_agent::without_source_locations(&e.to_string())
+            );
             if e.is_invalid_input() {
                 ExitCode::from(2)
             } else {

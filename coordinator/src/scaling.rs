@@ -325,14 +325,7 @@ pub fn short_reason(why: &str) -> String {
         let end = s[i..].find(')').map_or(s.len(), |j| i + j + 1);
         s.replace_range(i..end, "");
     }
-    while let Some(i) = s.find(" at /") {
-        let path = i + 4;
-        let end = s[path..]
-            .find(char::is_whitespace)
-            .map_or(s.len(), |j| path + j);
-        s.replace_range(i..end, "");
-    }
-    s.trim().to_string()
+    uplan_agent::without_source_locations(&s).trim().to_string()
 }
 
 /// A scratch directory for the runs, removed at the end unless `--keep-runs`.

@@ -287,10 +287,16 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
             "--disturb must be a probability in [0, 1]".into(),
         ));
     }
-    // A bad Zenoh configuration is invalid input, found before anything is started.
+    // Found before anything is started: a Zenoh configuration that cannot be read is an
+    // environment problem (exit status 1, as for any input file), a bad one invalid input.
     if let Some(p) = &a.zenoh_config {
+        let shown = p.display().to_string();
+        std::fs::read(p).map_err(|e| Error::io(&shown, e))?;
         zenoh::Config::from_file(p).map_err(|e| {
-            Error::Invalid(format!("{}: bad Zenoh configuration: {e}", p.display()))
+            Error::Invalid(format!(
+                "{shown}: bad Zenoh configuration: {}",
+                uplan_agent::without_source_locations(&e.to_string())
+            ))
         })?;
     }
     let dist = distribution(&a)?;

@@ -244,7 +244,11 @@ impl Agents {
             .rev()
             .find(|l| !l.trim().is_empty())
             .unwrap_or("");
-        format!("{} (log: {})", line.trim(), log.display())
+        format!(
+            "{} (log: {})",
+            uplan_agent::without_source_locations(line.trim()),
+            log.display()
+        )
     }
 
     pub fn log(&self, i: usize) -> &Path {
