@@ -1,0 +1,491 @@
+//! The edges of what `uplan` reads and writes: a standard output that fails, output paths
+//! that are inputs, FIFOs or links, count options of 0, options that do not apply — each a
+//! clear message and the documented exit status (SPEC §3), never a panic, and nothing a
+//! user gave lost or half-written.
+
+use std::fs::File;
+use std::os::unix::fs::FileTypeExt;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use uplan_tests::{bin, domain, uplan, Scratch};
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Assert exit status `code` and a message on standard error containing every needle.
+fn status(o: &Output, code: i32, needles: &[&str]) {
+    let (out, err) = text(o);
+    assert_eq!(o.status.code(), Some(code), "stdout: {out}\nstderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr lacks {n:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// The write end of a pipe whose read end is closed already: every write is EPIPE.
+fn closed_pipe() -> Stdio {
+    let mut reader = Command::new("true")
+        .stdin(Stdio::piped())
+        .spawn()
+        .expect("start true");
+    let w = reader.stdin.take().unwrap();
+    reader.wait().expect("wait for true");
+    Stdio::from(w)
+}
+
+/// Run `uplan args` with `stdout` as its standard output.
+fn with_stdout(args: &[&str], stdout: Stdio) -> Output {
+    Command::new(bin("uplan"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(Stdio::piped())
+        .output()
+        .expect("run uplan")
+}
+
+#[test]
+fn a_failed_write_to_standard_output_is_exit_status_1() {
+    let s = Scratch::new("stdout");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let robot = domain("robot.dom");
+    let robot = robot.to_str().unwrap();
+    let sat = domain("satellites.dom");
+    let sat = sat.to_str().unwrap();
+    let unp = s.path("p.unp");
+    let unp = unp.to_str().unwrap();
+    status(
+        &uplan(&["compile", paper, "-n", "2", "-o", unp], ""),
+        0,
+        &[],
+    );
+    let out = s.path("again.unp");
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["stats", unp],
+        vec!["stats", unp, "--json"],
+        vec!["stats", sat, "-n", "2", "--agents"],
+        vec!["stats", sat, "-n", "2", "--agents", "--json"],
+        vec![
+            "plan", paper, "-n", "2", "--state", "at=a", "--goal", "at=b",
+        ],
+        vec!["plan", unp, "--state", "at=a", "--goal", "at=b", "--json"],
+        vec!["compile", paper, "-n", "2", "-o", out.to_str().unwrap()],
+        vec![
+            "compile",
+            paper,
+            "-n",
+            "2",
+            "-o",
+            out.to_str().unwrap(),
+            "--json",
+        ],
+        vec![
+            "run", robot, "-n", "2", "--goals", "loc=site", "--ticks", "5",
+        ],
+        vec![
+            "run", robot, "-n", "2", "--goals", "loc=site", "--ticks", "5", "--json",
+        ],
+        vec![
+            "bench",
+            "eval",
+            unp,
+            "--queries",
+            "2",
+            "--search-budget",
+            "0.1",
+        ],
+        vec![
+            "bench",
+            "eval",
+            unp,
+            "--queries",
+            "2",
+            "--search-budget",
+            "0.1",
+            "--json",
+        ],
+        vec!["export", "cnf", unp],
+        vec!["gen", "rovers", "--agents", "2"],
+    ];
+    for args in &cases {
+        // A reader that is gone (`uplan ... | true`), and a full disk (`> /dev/full`,
+        // opened for writing only: the device is never replaced).
+        let full = File::options().write(true).open("/dev/full");
+        let outs = [Some(closed_pipe()), full.ok().map(Stdio::from)];
+        for (stdout, what) in outs.into_iter().zip(["Broken pipe", "No space left"]) {
+            let Some(stdout) = stdout else { continue };
+            let o = with_stdout(args, stdout);
+            status(&o, 1, &["uplan: standard output: ", what]);
+            assert!(
+                !text(&o).1.contains("backtrace"),
+                "{args:?}: {}",
+                text(&o).1
+            );
+        }
+    }
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused_before_any_work() {
+    let s = Scratch::new("same-file");
+    let original = std::fs::read(domain("paper.dom")).unwrap();
+    let io = s.file("io.dom", &original);
+    let dotted = s.path(".").join("io.dom");
+    let dotted = dotted.to_str().unwrap();
+    let hard = s.path("hard.dom");
+    std::fs::hard_link(&io, &hard).unwrap();
+    let link = s.path("link.dom");
+    std::os::unix::fs::symlink("io.dom", &link).unwrap();
+    let out = s.path("out.nnf");
+    let out = out.to_str().unwrap();
+    let refused = |args: &[&str], needles: &[&str]| {
+        let o = uplan(args, "");
+        status(&o, 2, needles);
+        assert_eq!(
+            std::fs::read(&io).unwrap(),
+            original,
+            "{args:?} changed the domain"
+        );
+    };
+    let same = "is the same file as the input";
+    for o in [
+        io.as_str(),
+        dotted,
+        hard.to_str().unwrap(),
+        link.to_str().unwrap(),
+    ] {
+        refused(&["compile", &io, "-n", "2", "-o", o], &["-o", same]);
+        refused(&["export", "cnf", &io, "-n", "2", "-o", o], &["-o", same]);
+        refused(
+            &["export", "nnf", &io, "-n", "2", "--labels", o],
+            &["--labels", same],
+        );
+        refused(&["export", "dot", &io, "-n", "2", "-o", o], &["-o", same]);
+    }
+    // Two outputs in one file: one would be lost. Refused before either is written.
+    refused(
+        &["export", "nnf", &io, "-n", "2", "-o", out, "--labels", out],
+        &[
+            "--labels ",
+            "out.nnf is the same file as -o ",
+            "another output",
+        ],
+    );
+    assert!(!Path::new(out).exists());
+    // run --out DIR writes DIR/run.json and DIR/trace.jsonl.
+    let dir = s.path("run");
+    std::fs::create_dir(&dir).unwrap();
+    let input = dir.join("run.json");
+    std::fs::write(&input, &original).unwrap();
+    let o = uplan(
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goals",
+            "at=b",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 2, &["--out", same]);
+    assert_eq!(std::fs::read(&input).unwrap(), original);
+    assert!(!dir.join("trace.jsonl").exists());
+    // A report's --out that is one of the domains it reads.
+    let domains = s.path("domains");
+    std::fs::create_dir(&domains).unwrap();
+    let robot = domains.join("robot.dom");
+    std::fs::copy(domain("robot.dom"), &robot).unwrap();
+    let d = domains.to_str().unwrap();
+    for cmd in ["table1", "report"] {
+        let o = uplan(
+            &[
+                "bench",
+                cmd,
+                "--domains",
+                d,
+                "--out",
+                robot.to_str().unwrap(),
+            ],
+            "",
+        );
+        status(&o, 2, &["--out", "is the same file as the domain"]);
+    }
+    assert_eq!(
+        std::fs::read(&robot).unwrap(),
+        std::fs::read(domain("robot.dom")).unwrap()
+    );
+}
+
+/// `cat FIFO` in the background, killed if it is still waiting when `uplan` is done.
+struct Reader(std::process::Child);
+
+impl Reader {
+    fn start(fifo: &Path) -> Reader {
+        Reader(
+            Command::new("cat")
+                .arg(fifo)
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("start cat"),
+        )
+    }
+
+    /// What it read, once the writer has closed the FIFO.
+    fn finish(mut self) -> Vec<u8> {
+        use std::io::Read;
+        let mut bytes = Vec::new();
+        self.0
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_end(&mut bytes)
+            .unwrap();
+        bytes
+    }
+}
+
+impl Drop for Reader {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+fn mkfifo(path: &Path) {
+    let st = Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .expect("run mkfifo");
+    assert!(st.success());
+}
+
+#[test]
+fn outputs_go_into_fifos_and_through_links() {
+    let s = Scratch::new("fifo-link");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+
+    // A FIFO is written into, and stays a FIFO.
+    let fifo = s.path("ff");
+    mkfifo(&fifo);
+    let reader = Reader::start(&fifo);
+    let o = uplan(
+        &["compile", paper, "-n", "2", "-o", fifo.to_str().unwrap()],
+        "",
+    );
+    status(&o, 0, &[]);
+    // Checked before reading: a FIFO replaced by a file would leave `cat` waiting for
+    // ever (dropping the reader ends it).
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    let bytes = reader.finish();
+    let got = s.file("got.unp", &bytes);
+    status(&uplan(&["stats", &got], ""), 0, &[]);
+
+    // A FIFO whose reader goes away: the write error is exit status 1. The domain is
+    // far larger than a pipe's buffer, so the writer is still writing when it goes.
+    let gone = Command::new("sh")
+        .args(["-c", ": < \"$0\"", fifo.to_str().unwrap()])
+        .spawn()
+        .expect("start sh");
+    let gone = Reader(gone);
+    let o = uplan(
+        &[
+            "gen",
+            "rovers",
+            "--agents",
+            "256",
+            "-o",
+            fifo.to_str().unwrap(),
+        ],
+        "",
+    );
+    drop(gone);
+    status(&o, 1, &["ff: Broken pipe"]);
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+
+    // A symbolic link: what it points at is written (atomically), the link stays.
+    let target = s.path("target.unp");
+    status(
+        &uplan(
+            &["compile", paper, "-n", "2", "-o", target.to_str().unwrap()],
+            "",
+        ),
+        0,
+        &[],
+    );
+    let link = s.path("link.unp");
+    std::os::unix::fs::symlink("target.unp", &link).unwrap();
+    let robot = domain("robot.dom");
+    let o = uplan(
+        &[
+            "compile",
+            robot.to_str().unwrap(),
+            "-n",
+            "2",
+            "-o",
+            link.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    let o = uplan(&["stats", target.to_str().unwrap()], "");
+    assert!(text(&o).0.contains("robot"), "{:?}", text(&o));
+
+    // A write that fails half-way (the file size limit; SIGXFSZ ignored so that the write
+    // reports EFBIG) leaves the file that was there whole, and no temporary file.
+    let before = std::fs::read(&target).unwrap();
+    let o = Command::new("sh")
+        .args([
+            "-c",
+            "trap '' XFSZ; ulimit -f 1; exec \"$0\" compile \"$1\" -n 3 -o \"$2\"",
+            bin("uplan").to_str().unwrap(),
+            robot.to_str().unwrap(),
+            target.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    status(&o, 1, &["target.unp"]);
+    assert_eq!(std::fs::read(&target).unwrap(), before);
+    let left: Vec<_> = std::fs::read_dir(&s.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+#[test]
+fn compile_takes_a_domain_never_a_plan_file() {
+    let s = Scratch::new("compile-unp");
+    let unp = s.path("paper-2.unp");
+    let unp = unp.to_str().unwrap();
+    let paper = domain("paper.dom");
+    status(
+        &uplan(
+            &["compile", paper.to_str().unwrap(), "-n", "2", "-o", unp],
+            "",
+        ),
+        0,
+        &[],
+    );
+    let x = s.path("x.unp");
+    for args in [
+        vec!["compile", unp],
+        vec!["compile", unp, "-o", x.to_str().unwrap()],
+    ] {
+        status(
+            &uplan(&args, ""),
+            2,
+            &["compile needs a domain file, not a .unp"],
+        );
+    }
+    assert!(!x.exists());
+    let help = text(&uplan(&["compile", "--help"], "")).0;
+    let input = help.lines().find(|l| l.contains("<INPUT>  ")).unwrap_or("");
+    assert!(input.contains("not a .unp"), "{help}");
+}
+
+#[test]
+fn counts_of_zero_are_refused() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    for args in [
+        vec!["bench", "eval", paper, "-n", "2", "--queries", "0"],
+        vec!["bench", "eval", paper, "-n", "2", "--tries", "0"],
+        vec!["bench", "report", "--queries", "0"],
+        vec!["bench", "table1", "--tries", "0"],
+        vec!["bench", "agents", "--tries", "0"],
+        vec!["bench", "coverage", "--tries", "0"],
+        vec!["bench", "coverage", "--ticks", "0"],
+        vec!["bench", "scaling", "--tries", "0"],
+        vec!["compile", paper, "-n", "2", "--tries", "0"],
+    ] {
+        let o = uplan(&args, "");
+        status(&o, 2, &["invalid value '0'", "must be at least 1"]);
+    }
+    let o = uplan(&["bench", "scaling", "--pings", "5"], "");
+    status(&o, 2, &["--pings", "must be at least 10"]);
+}
+
+#[test]
+fn export_options_belong_to_their_format() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let base = ["-n", "2"];
+    for (format, extra, arg) in [
+        ("cnf", vec!["--state", "at=a", "--goal", "at=b"], "--state"),
+        ("nnf", vec!["--state", "at=a", "--goal", "at=b"], "--state"),
+        ("cnf", vec!["--labels", "l.json"], "--labels"),
+        ("dot", vec!["--labels", "l.json"], "--labels"),
+    ] {
+        let mut args = vec!["export", format, paper];
+        args.extend(base);
+        args.extend(&extra);
+        let o = uplan(&args, "");
+        status(&o, 2, &[&format!("unexpected argument '{arg}'")]);
+        let help = text(&uplan(&["export", format, "--help"], "")).0;
+        assert!(!help.contains(arg), "{format}: {help}");
+    }
+    let o = uplan(
+        &[
+            "export", "dot", paper, "-n", "2", "--state", "at=a", "--goal", "at=b",
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(text(&o).0.contains("digraph"), "{:?}", text(&o));
+}
+
+#[test]
+fn zenoh_configurations_unreadable_or_bad() {
+    let s = Scratch::new("zenoh-config");
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let launch = |config: &str| {
+        uplan(
+            &[
+                "launch",
+                rovers,
+                "-n",
+                "5",
+                "--ticks",
+                "2",
+                "--goal",
+                "sent-r1=t",
+                "--zenoh-config",
+                config,
+            ],
+            "",
+        )
+    };
+    let missing = s.path("missing.json5");
+    let o = launch(missing.to_str().unwrap());
+    status(&o, 1, &["missing.json5", "No such file or directory"]);
+    let bad = s.file("bad.json5", "{bad");
+    let unreadable = text(&o).1;
+    let o = launch(&bad);
+    status(&o, 2, &["bad.json5: bad Zenoh configuration"]);
+    for err in [unreadable, text(&o).1] {
+        assert!(!err.contains(".rs:"), "a source location: {err}");
+    }
+}
