@@ -283,7 +283,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                     Ok(q) => Some(q),
                     Err(e) => {
                         if json {
-                            println!("{}", output::error_json(&e));
+                            sink::println(output::error_json(&e))?;
                         }
                         return Err(e);
                     }

@@ -702,21 +702,31 @@ fn launch_refuses_bad_input_before_starting_anything() {
             "missing",
         ),
     ];
+    // A configuration file that cannot be read is not invalid input but a failure to
+    // read (exit status 1, docs/design.md); one that says nothing valid is invalid.
     let missing_config = s.path("none.json5");
-    let mut cases = cases;
-    cases.push((
-        vec![
-            rovers.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "sent-r1=t",
-            "--zenoh-config",
-            missing_config.to_str().unwrap(),
-        ],
-        "bad Zenoh configuration",
-    ));
-    for (args, needle) in cases {
+    let bad_config = s.file("bad.json5", "{ mode: 7 }");
+    let mut cases: Vec<(Vec<&str>, &str, i32)> =
+        cases.into_iter().map(|(a, n)| (a, n, 2)).collect();
+    for (config, needle, code) in [
+        (missing_config.to_str().unwrap(), "No such file", 1),
+        (bad_config.as_str(), "bad Zenoh configuration", 2),
+    ] {
+        cases.push((
+            vec![
+                rovers.to_str().unwrap(),
+                "-n",
+                "2",
+                "--goal",
+                "sent-r1=t",
+                "--zenoh-config",
+                config,
+            ],
+            needle,
+            code,
+        ));
+    }
+    for (args, needle, code) in cases {
         let o = Command::new(bin("uplan"))
             .arg("launch")
             .args(&args)
@@ -724,7 +734,7 @@ fn launch_refuses_bad_input_before_starting_anything() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(
             !Path::new(out).join("agents.json").exists(),
