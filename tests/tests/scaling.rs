@@ -241,7 +241,9 @@ fn quick_scaling_holds_its_structural_claims() {
         "{md5}"
     );
     assert!(md5.contains("**Slow links: the same protocol when the network sets the pace.**"));
-    assert!(md5.contains("Of 9 runs, the tick latency p99 is within 3 × depth × (RTT + 2 · 2ms)"));
+    assert!(md5.contains(
+        "Of 9 runs (5 ticks each), the tick latency p99 is within 3 × depth × (RTT + 2 · 2ms)"
+    ));
     assert_eq!(
         tables(&md5),
         tables(&md2),

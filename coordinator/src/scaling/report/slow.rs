@@ -12,6 +12,7 @@
 //! depth and n at once, [`super::trees::joint_fits`]) tells what a level costs when the
 //! network, not the host, is the bottleneck: about one delayed round trip, RTT + 2D.
 
+use super::regression::Regression;
 use super::trees::{self, Pair};
 use super::Scaling;
 use crate::scaling::delay_name;
@@ -78,9 +79,13 @@ fn one_delay(s: &Scaling, d: u64) -> String {
     writeln!(
         t,
         "That round trip is {rtt:.0} µs at the median of these runs (each run's bound uses the \
-         RTT measured right after it, plus 2 · {name}). Of {} runs, the tick latency p99 is \
-         within 3 × depth × (RTT + 2 · {name}) in **{}**, and p50 in **{}**.",
+         RTT measured right after it, plus 2 · {name}). Of {} runs ({} ticks each), the tick \
+         latency p99 is within 3 × depth × (RTT + 2 · {name}) in **{}**, and p50 in **{}**.",
         ran.len(),
+        ran.iter()
+            .filter_map(|r| Some(r.run.as_ref()?.ticks))
+            .max()
+            .unwrap_or(0),
         within(true),
         within(false)
     )
@@ -98,9 +103,38 @@ fn one_delay(s: &Scaling, d: u64) -> String {
         )
         .unwrap();
         t += &trees::level_words(&fits, rtt);
+        t += &levels_in_agents(&fits);
     }
     t += &pair_rows(&trees::pairs(s), rtt);
     t
+}
+
+/// What one more level costs, counted in agents: the claim "latency grows with depth, not
+/// with K" in one number per coupling.
+fn levels_in_agents(fits: &[(&str, Regression<3>)]) -> String {
+    let ratios: Vec<f64> = fits
+        .iter()
+        .filter(|(_, f)| f.slopes[0] > 0.0)
+        .map(|(_, f)| f.slopes[1] / f.slopes[0])
+        .collect();
+    let (Some(lo), Some(hi)) = (
+        ratios.iter().copied().reduce(f64::min),
+        ratios.iter().copied().reduce(f64::max),
+    ) else {
+        return String::new();
+    };
+    let verdict = if lo >= 4.0 {
+        "with links this slow, the depth of the agent tree, not K, sets the latency"
+    } else {
+        "K still counts for about as much as depth"
+    };
+    let (lo, hi) = (format!("{lo:.0}"), format!("{hi:.0}"));
+    let many = if lo == hi {
+        lo
+    } else {
+        format!("{lo} to {hi}")
+    };
+    format!("\nOne more level costs as much as {many} more agents: {verdict}.\n")
 }
 
 /// The balanced and the flat run of each delayed configuration side by side.
@@ -135,4 +169,34 @@ fn pair_rows(pairs: &[Pair], rtt: f64) -> String {
         .unwrap();
     }
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fit(per_agent: f64, per_level: f64) -> Regression<3> {
+        Regression {
+            intercept: 0.0,
+            slopes: [per_agent, per_level, 0.0],
+            slope_errors: [1.0; 3],
+            r2: 0.99,
+            points: 28,
+        }
+    }
+
+    #[test]
+    fn a_level_is_counted_in_agents() {
+        let t = levels_in_agents(&[("none", fit(271.0, 3430.0)), ("star", fit(243.0, 3735.0))]);
+        assert_eq!(
+            t,
+            "\nOne more level costs as much as 13 to 15 more agents: with links this slow, the \
+             depth of the agent tree, not K, sets the latency.\n"
+        );
+        let t = levels_in_agents(&[("none", fit(200.0, 300.0)), ("star", fit(100.0, 300.0))]);
+        assert!(t.contains("2 to 3 more agents: K still counts"), "{t}");
+        let t = levels_in_agents(&[("chain", fit(100.0, 500.0))]);
+        assert!(t.contains("as much as 5 more agents: with links"), "{t}");
+        assert_eq!(levels_in_agents(&[("none", fit(-5.0, 300.0))]), "");
+    }
 }
