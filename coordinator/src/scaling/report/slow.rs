@@ -105,7 +105,7 @@ fn one_delay(s: &Scaling, d: u64) -> String {
         t += &trees::level_words(&fits, rtt);
         t += &levels_in_agents(&fits);
     }
-    t += &pair_rows(&trees::pairs(s), rtt);
+    t += &pair_rows(&trees::pairs(s));
     t
 }
 
@@ -138,7 +138,7 @@ fn levels_in_agents(fits: &[(&str, Regression<3>)]) -> String {
 }
 
 /// The balanced and the flat run of each delayed configuration side by side.
-fn pair_rows(pairs: &[Pair], rtt: f64) -> String {
+fn pair_rows(pairs: &[Pair]) -> String {
     if pairs.is_empty() {
         return String::new();
     }
@@ -151,7 +151,6 @@ fn pair_rows(pairs: &[Pair], rtt: f64) -> String {
         let (b, f) = (&p.balanced, &p.flat);
         let c = &b.record.config;
         let (pb, pf) = (b.p50(), f.p50());
-        let removed = b.sizes.depth.saturating_sub(f.sizes.depth) as f64;
         writeln!(
             t,
             "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | {:.0} |",
@@ -164,7 +163,7 @@ fn pair_rows(pairs: &[Pair], rtt: f64) -> String {
             b.run.tick_latency_us_p99,
             f.run.tick_latency_us_p99,
             pb - pf,
-            removed * rtt
+            p.saving_by_depth()
         )
         .unwrap();
     }

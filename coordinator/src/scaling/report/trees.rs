@@ -54,7 +54,7 @@ impl Pair<'_> {
 
     /// What the flat tree would save if every level cost one round trip (a tick crosses
     /// it up and down): the levels removed × the balanced run's RTT.
-    fn saving_by_depth(&self) -> f64 {
+    pub(super) fn saving_by_depth(&self) -> f64 {
         let removed = self
             .balanced
             .sizes
