@@ -4,7 +4,7 @@
 
 use serde_json::Value;
 use std::process::Command;
-use uplan_tests::{bin, Scratch};
+use uplan_tests::{bin, root, Scratch};
 
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
@@ -230,6 +230,7 @@ fn quick_scaling_holds_its_structural_claims() {
     slow["command"] = "uplan bench scaling --quick --link-delay 2ms".into();
     for r in slow["runs"].as_array_mut().unwrap() {
         r["link_delay_us"] = 2000.into();
+        r["run"]["ticks"] = 4.into();
     }
     let slow = scratch.file("slow.json", slow.to_string().as_bytes());
     let md5 = page_from_json(&format!("{saved},{slow}"), &scratch.path("slow"));
@@ -242,8 +243,14 @@ fn quick_scaling_holds_its_structural_claims() {
     );
     assert!(md5.contains("**Slow links: the same protocol when the network sets the pace.**"));
     assert!(md5.contains(
-        "Of 9 runs (5 ticks each), the tick latency p99 is within 3 × depth × (RTT + 2 · 2ms)"
+        "Of 9 runs (4 ticks each), the tick latency p99 is within 3 × depth × (RTT + 2 · 2ms)"
     ));
+    // The header says how long the runs of each sweep were.
+    assert!(
+        md5.contains("(5 ticks per run, 4 with a link delay, seed 0,"),
+        "{md5}"
+    );
+    assert!(md2.contains("(5 ticks per run, seed 0,"), "{md2}");
     assert_eq!(
         tables(&md5),
         tables(&md2),
@@ -307,4 +314,42 @@ fn a_link_delay_holds_back_every_message_between_agents() {
     // The bound is of the delayed round trip: the run's own RTT plus twice the delay.
     let d = &r["derived"];
     assert_eq!(f(&d["rtt_us"]), f(&m["rtt_p50_us"]) + 4000.0, "{d}");
+}
+
+/// docs/scaling.md is generated, not typed: written again from the results saved beside
+/// it, with the command its header quotes, it comes out the same. The figures section
+/// is left out of the comparison, since it says "Not drawn" on a host without a font.
+#[test]
+fn the_committed_scaling_page_is_what_its_saved_results_give() {
+    let scratch = Scratch::new("scaling-page");
+    let docs = root().join("docs");
+    let committed = std::fs::read_to_string(docs.join("scaling.md")).expect("docs/scaling.md");
+    let saved = ["scaling.json", "scaling-slow.json"].map(|f| docs.join(f).display().to_string());
+    let out = scratch.path("docs");
+    let again = page_from_json(&saved.join(","), &out);
+    let text = |md: &str| -> String {
+        let (head, tail) = md.split_once("## Figures").expect("a figures section");
+        let tail = tail
+            .split_once("## How it is measured")
+            .expect("a methods section")
+            .1;
+        // The command names the directory it wrote to.
+        head.replace(&format!("--out {}", out.display()), "--out docs") + tail
+    };
+    assert!(committed.contains(
+        "then `uplan bench scaling --from-json scaling.json,scaling-slow.json --out docs`"
+    ));
+    let (committed, again) = (text(&committed), text(&again));
+    if committed != again {
+        let line = committed
+            .lines()
+            .zip(again.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or(committed.lines().count().min(again.lines().count()));
+        panic!(
+            "docs/scaling.md differs from its saved results at line {} (regenerate it: \
+             uplan bench scaling --from-json docs/scaling.json,docs/scaling-slow.json --out docs)",
+            line + 1
+        );
+    }
 }
