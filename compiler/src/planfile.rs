@@ -80,9 +80,19 @@ pub fn write(path: &Path, plan: &UniversalPlan) -> Result<()> {
     write_atomically(path, &to_bytes(plan))
 }
 
-/// Write `bytes` to a temporary file beside `path`, sync it, then rename it into place: a
-/// reader never sees half a file, and a failed write leaves what was there alone.
+/// Write `bytes` to `path` as [`write_atomically_with`] does.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomically_with(path, |w| w.write_all(bytes))
+}
+
+/// Write what `fill` writes (into a buffer, flushed here) to a temporary file beside
+/// `path`, sync it, then rename it into place: a reader never sees half a file, and a
+/// failed write — `fill`'s own error, a full disk, a panic — leaves what was there alone
+/// and no temporary file behind.
+pub fn write_atomically_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
     let shown = path.display().to_string();
     let dir = path
         .parent()
@@ -91,22 +101,40 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| Error::Invalid(format!("{shown}: not a file name")))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(shown, e));
-    }
+    // Beside the target, so that the rename stays on one file system and is atomic.
+    let mut tmp = Temporary {
+        path: dir.join(format!(
+            ".{}.tmp{}",
+            name.to_string_lossy(),
+            std::process::id()
+        )),
+        renamed: false,
+    };
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(&tmp.path).map_err(|e| Error::io(&shown, e))?,
+    );
+    fill(&mut w)
+        .and_then(|()| w.into_inner().map_err(std::io::IntoInnerError::into_error))
+        .and_then(|f| f.sync_all())
+        .and_then(|()| std::fs::rename(&tmp.path, path))
+        .map_err(|e| Error::io(&shown, e))?;
+    tmp.renamed = true;
     Ok(())
+}
+
+/// A temporary file, removed when dropped unless it was renamed into place: after a
+/// failed write, or a panic in the middle of one.
+struct Temporary {
+    path: std::path::PathBuf,
+    renamed: bool,
+}
+
+impl Drop for Temporary {
+    fn drop(&mut self) {
+        if !self.renamed {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
 }
 
 /// Read a plan file.

@@ -8,6 +8,11 @@
 //! * An output path is written atomically (a temporary file beside it, then a rename) when
 //!   it is a regular file or does not exist yet; through a symbolic link, atomically to what
 //!   it points at (the link stays); into a FIFO or a device directly, as a shell's `>` does.
+//!   Every output a user asks for goes through [`write`] or [`write_with`] (reports, pages,
+//!   figures, traces, summaries): an interrupted or failed run leaves the old file or the
+//!   whole new one, never half of one. Files that record a live run as it goes (`uplan
+//!   launch`'s `world.jsonl`, the agents' logs) are appended to in place instead, whole
+//!   lines at a time, so that what happened before an interruption is kept.
 
 use std::fmt::Display;
 use std::io::Write;
@@ -67,15 +72,29 @@ fn is_stream(path: &Path) -> bool {
 
 /// Write `bytes` to `path`, as the module docs say.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_with(path, |w| w.write_all(bytes))
+}
+
+/// Write what `fill` writes to `path`, as the module docs say: for an output made as it
+/// is written (a trace, say), so that it need not be held whole in memory first. When
+/// `fill` fails, a regular file keeps what it held and no temporary file is left.
+pub fn write_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
     let target = resolve(path)?;
     if is_stream(&target) {
         let result = std::fs::OpenOptions::new()
             .write(true)
             .open(&target)
-            .and_then(|mut f| f.write_all(bytes).and_then(|()| f.flush()));
+            .and_then(|f| {
+                let mut w = std::io::BufWriter::new(f);
+                fill(&mut w)?;
+                w.flush()
+            });
         return result.map_err(|e| Error::io(shown(path), e));
     }
-    uplan_compiler::planfile::write_atomically(&target, bytes)
+    uplan_compiler::planfile::write_atomically_with(&target, fill)
 }
 
 /// What a file is, for telling two paths of one file apart from two files.
@@ -184,6 +203,59 @@ mod tests {
         // Different files are fine.
         let y = d.0.join("y.json");
         refuse_same_files(&[("the input", &a)], &[("-o", &x), ("--labels", &y)]).unwrap();
+    }
+
+    /// The names in `dir`, sorted: what a failed write might have left behind.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_write_that_fails_midway_leaves_the_old_file_and_no_temporary() {
+        let d = Dir::new("midway");
+        let old = d.0.join("report.md");
+        std::fs::write(&old, "old").unwrap();
+        // More than a buffer's worth first, so that some of it reached the temporary file.
+        let half = |w: &mut dyn Write| {
+            w.write_all(&[b'x'; 64 * 1024])?;
+            Err(std::io::Error::other("the writer gave up"))
+        };
+        let e = write_with(&old, half).unwrap_err();
+        assert!(!e.is_invalid_input(), "{e}");
+        assert!(e.to_string().contains("the writer gave up"), "{e}");
+        assert_eq!(std::fs::read(&old).unwrap(), b"old");
+        // A file that did not exist is not made.
+        let new = d.0.join("new.md");
+        write_with(&new, half).unwrap_err();
+        assert!(!new.exists());
+        // Through a link: the link and what it points at both stay as they were.
+        let link = d.0.join("link.md");
+        std::os::unix::fs::symlink("report.md", &link).unwrap();
+        write_with(&link, half).unwrap_err();
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read(&old).unwrap(), b"old");
+        // A panic in the middle of a write leaves nothing behind either.
+        let panicked = std::panic::catch_unwind(|| {
+            let _ = write_with(&old, |w| {
+                w.write_all(b"part")?;
+                panic!("in the middle of a write")
+            });
+        });
+        assert!(panicked.is_err());
+        assert_eq!(std::fs::read(&old).unwrap(), b"old");
+        assert_eq!(names(&d.0), ["link.md", "report.md"]);
+        // And a write that completes replaces the file whole.
+        write_with(&link, |w| w.write_all(b"new")).unwrap();
+        assert_eq!(std::fs::read(&old).unwrap(), b"new");
+        assert_eq!(names(&d.0), ["link.md", "report.md"]);
     }
 
     #[test]
