@@ -6,6 +6,7 @@
 //! fonts-dejavu-core provides the first one). Nothing about fonts is needed to build; a
 //! machine without any font gets an error that says what to install.
 
+use image::ImageEncoder;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -77,27 +78,52 @@ pub fn font() -> Result<()> {
 
 /// Draw `fig` into `path`: SVG for a `.svg` name, PNG otherwise.
 pub fn save(fig: &impl Figure, path: &Path, size: (u32, u32)) -> Result<()> {
+    let bytes = render(fig, path, size)?;
+    crate::sink::write(path, &bytes)
+}
+
+/// Draw `fig` as `stem.svg` and `stem.png`. Both are drawn before either is written, so
+/// that a figure that cannot be drawn leaves the old pair as it was.
+pub fn save_both(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<()> {
+    let paths = ["svg", "png"].map(|ext| stem.with_extension(ext));
+    let drawn = paths
+        .iter()
+        .map(|p| render(fig, p, size))
+        .collect::<Result<Vec<_>>>()?;
+    for (path, bytes) in paths.iter().zip(drawn) {
+        crate::sink::write(path, &bytes)?;
+    }
+    Ok(())
+}
+
+/// The bytes of `fig` as the file `path` (SVG or PNG by its name) should hold. Drawn in
+/// memory, not by the backends into `path`, so that the file is written atomically
+/// ([`crate::sink::write`]) and never left half-drawn.
+fn render(fig: &impl Figure, path: &Path, size: (u32, u32)) -> Result<Vec<u8>> {
     font()?;
     let shown = path.display().to_string();
     let fail = |e: String| Error::io(&shown, std::io::Error::other(e));
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("svg") => {
-            let root = SVGBackend::new(path, size).into_drawing_area();
+    if path.extension().and_then(|e| e.to_str()) == Some("svg") {
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
             fig.render(&root).map_err(|e| fail(e.to_string()))?;
-            root.present().map_err(|e| fail(e.to_string()))
+            root.present().map_err(|e| fail(e.to_string()))?;
         }
-        _ => {
-            let root = BitMapBackend::new(path, size).into_drawing_area();
-            fig.render(&root).map_err(|e| fail(e.to_string()))?;
-            root.present().map_err(|e| fail(e.to_string()))
-        }
+        return Ok(svg.into_bytes());
     }
-}
-
-/// Draw `fig` as `stem.svg` and `stem.png`.
-pub fn save_both(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<()> {
-    for ext in ["svg", "png"] {
-        save(fig, &stem.with_extension(ext), size)?;
+    let (w, h) = size;
+    let mut rgb = vec![0u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        fig.render(&root).map_err(|e| fail(e.to_string()))?;
+        root.present().map_err(|e| fail(e.to_string()))?;
     }
-    Ok(())
+    // The encoder and settings that plotters' own file target uses (`image`'s default PNG
+    // encoder), so the bytes are what drawing into the file made.
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(&rgb, w, h, image::ColorType::Rgb8)
+        .map_err(|e| fail(e.to_string()))?;
+    Ok(png)
 }
