@@ -32,7 +32,6 @@ use crate::SourceArgs;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};
-use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -427,36 +426,33 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         None => simulate(&plan, &s, |_| {}),
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir.display().to_string(), e))?;
-            let path = dir.join("trace.jsonl");
-            let shown = path.display().to_string();
-            let file = std::fs::File::create(&path).map_err(|e| Error::io(&shown, e))?;
-            let mut w = std::io::BufWriter::new(file);
-            let mut failed: Option<std::io::Error> = None;
+            // The whole trace goes to a temporary file, renamed into place once complete.
+            let mut outcome = None;
             let domain = &plan.domain;
-            let o = simulate(&plan, &s, |t| {
-                if failed.is_some() {
-                    return;
-                }
-                let line = json!({
-                    "tick": t.tick,
-                    "goal": t.goal,
-                    "state": show_state(domain, &t.state),
-                    "status": if t.acted.is_some() { "plan" } else { "failure" },
-                    "actions": t.acted.as_ref().map(|a| a.iter()
-                        .map(|&o| domain.operators[o].name.as_str()).collect::<Vec<_>>()),
-                    "disturbed": t.disturbed.iter()
-                        .map(|&v| domain.variables[v].name.as_str()).collect::<Vec<_>>(),
-                    "achieved": t.achieved,
-                });
-                if let Err(e) = writeln!(w, "{line}") {
-                    failed = Some(e);
-                }
-            });
-            if let Some(e) = failed {
-                return Err(Error::io(shown, e));
-            }
-            w.flush().map_err(|e| Error::io(&shown, e))?;
-            o
+            crate::sink::write_with(&dir.join("trace.jsonl"), |w| {
+                let mut failed: Option<std::io::Error> = None;
+                outcome = Some(simulate(&plan, &s, |t| {
+                    if failed.is_some() {
+                        return;
+                    }
+                    let line = json!({
+                        "tick": t.tick,
+                        "goal": t.goal,
+                        "state": show_state(domain, &t.state),
+                        "status": if t.acted.is_some() { "plan" } else { "failure" },
+                        "actions": t.acted.as_ref().map(|a| a.iter()
+                            .map(|&o| domain.operators[o].name.as_str()).collect::<Vec<_>>()),
+                        "disturbed": t.disturbed.iter()
+                            .map(|&v| domain.variables[v].name.as_str()).collect::<Vec<_>>(),
+                        "achieved": t.achieved,
+                    });
+                    if let Err(e) = writeln!(w, "{line}") {
+                        failed = Some(e);
+                    }
+                }));
+                failed.map_or(Ok(()), Err)
+            })?;
+            outcome.expect("the trace was written")
         }
     };
     let r = summary(&plan, &s, &outcome);

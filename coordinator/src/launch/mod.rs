@@ -692,9 +692,11 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
     )
 }
 
+/// `summary.json`, `agents.json`: written whole ([`crate::sink::write`]), so that a reader
+/// (a test killing agents by their pids, say) never sees half of one.
 fn write_json(path: &Path, v: &Value) -> std::result::Result<(), String> {
     let text = serde_json::to_string_pretty(v).expect("JSON of plain values");
-    std::fs::write(path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))
+    crate::sink::write(path, (text + "\n").as_bytes()).map_err(|e| e.to_string())
 }
 
 fn signal(

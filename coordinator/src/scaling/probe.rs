@@ -289,7 +289,7 @@ pub fn write_domain(
     seed: u64,
 ) -> Result<()> {
     let text = crate::gen::generate(family, agents, coupling, seed).map_err(Error::Invalid)?;
-    uplan_compiler::planfile::write_atomically(path, text.as_bytes())
+    crate::sink::write(path, text.as_bytes())
 }
 
 #[cfg(test)]
