@@ -41,7 +41,7 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 1)]
         query_seed: u64,
         /// Seconds the search baseline may take at most (it answers a prefix of the queries).
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(long, default_value_t = 10.0, value_parser = crate::seconds(0.0, true))]
         search_budget: f64,
         #[arg(long)]
         json: bool,
@@ -56,7 +56,7 @@ pub enum BenchCommand {
         #[arg(long = "queries", default_value_t = 200, value_parser = crate::at_least::<usize>(1))]
         count: usize,
         /// Seconds the search baseline may take per row.
-        #[arg(long, default_value_t = 5.0)]
+        #[arg(long, default_value_t = 5.0, value_parser = crate::seconds(0.0, true))]
         search_budget: f64,
     },
     /// Regenerate docs/coverage.md: state-space coverage and failure signals against n

@@ -92,7 +92,7 @@ pub fn semantics(s: &Option<String>) -> Result<Option<Semantics>> {
 pub fn compile_options(a: &SourceArgs) -> CompileOptions {
     CompileOptions {
         keep_zero_leaves: a.keep_zero_leaves,
-        tries: a.tries.max(1),
+        tries: a.tries,
         seed: a.seed,
         ..Default::default()
     }

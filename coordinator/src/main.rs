@@ -382,6 +382,27 @@ where
     }
 }
 
+/// A time option's parser: a finite number of seconds, at least `min` (or more than it,
+/// when `min` itself is not allowed: a budget of 0 s for what must run at all). Refused like
+/// [`at_least`]; `inf`, `NaN` or a negative number would otherwise make
+/// `Duration::from_secs_f64` panic.
+pub fn seconds(
+    min: f64,
+    min_allowed: bool,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s| {
+        let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+        if !v.is_finite() {
+            return Err("must be a finite number of seconds".into());
+        }
+        match (min_allowed, v < min, v <= min) {
+            (true, true, _) => Err(format!("must be at least {min} s")),
+            (false, _, true) => Err(format!("must be more than {min} s")),
+            _ => Ok(v),
+        }
+    }
+}
+
 fn source_kind(s: &SourceArgs) -> Source {
     input::kind(&s.input)
 }

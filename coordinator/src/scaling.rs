@@ -79,10 +79,11 @@ pub struct ScalingArgs {
     pub ticks: u64,
     /// Tick period in ms (default: max(50, 8·K), generous for K processes on few cores,
     /// plus 8 · depth · D with a link delay D).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::at_least::<u64>(1))]
     pub tick_ms: Option<u64>,
-    /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks (replaces --agents, -n, --ticks).
-    #[arg(long)]
+    /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks, 100 pings (replaces --agents,
+    /// -n, --ticks and --pings, which it cannot be given with).
+    #[arg(long, conflicts_with_all = ["agents", "levels", "ticks", "pings"])]
     pub quick: bool,
     /// Print the whole result as one JSON object.
     #[arg(long)]
@@ -99,11 +100,13 @@ pub struct ScalingArgs {
     /// Dtrees to try per compile (as `uplan launch --tries`).
     #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
     pub tries: usize,
-    /// Seconds one configuration may take to compile.
-    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    /// Seconds one configuration may take to compile (the smallest compiles take about
+    /// 0.2 s, most of it starting the child; the budget is checked every 50 ms).
+    #[arg(long, default_value_t = 60.0, value_name = "S", value_parser = crate::seconds(0.0, false))]
     pub compile_budget: f64,
-    /// Resident memory one compile may take, in MiB.
-    #[arg(long, default_value_t = 4096, value_name = "MIB")]
+    /// Resident memory one compile may take, in MiB (the child of a small compile peaks at
+    /// about 8).
+    #[arg(long, default_value_t = 4096, value_name = "MIB", value_parser = crate::at_least::<u64>(1))]
     pub compile_memory: u64,
     /// Keep every run's directory under DIR (default: a temporary directory, removed).
     #[arg(long, value_name = "DIR")]
@@ -357,7 +360,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     }
     let started = Instant::now();
     let (agents, levels, ticks) = if a.quick {
-        (vec![1, 2, 4], vec![2], a.ticks.min(5))
+        (vec![1, 2, 4], vec![2], 5)
     } else {
         let mut k = a.agents.clone();
         k.sort_unstable();
@@ -409,12 +412,13 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         ticks,
         tick_ms: a.tick_ms,
         seed: a.seed,
-        tries: a.tries.max(1),
-        budget: std::time::Duration::from_secs_f64(a.compile_budget.max(1.0)),
-        memory_kib: a.compile_memory.max(64) * 1024,
+        tries: a.tries,
+        budget: std::time::Duration::from_secs_f64(a.compile_budget),
+        // No real cap is this large; saturating rather than wrapping keeps it none.
+        memory_kib: a.compile_memory.saturating_mul(1024),
         links: a.links,
     };
-    let pings = if a.quick { a.pings.min(100) } else { a.pings };
+    let pings = if a.quick { QUICK_PINGS } else { a.pings };
     say(&format!(
         "measuring the Zenoh round trip ({pings} pings per path)"
     ));
@@ -485,7 +489,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         release_build: !cfg!(debug_assertions),
         ticks,
         seed: a.seed,
-        tries: a.tries.max(1),
+        tries: a.tries,
         compile_budget_s: a.compile_budget,
         compile_memory_mib: a.compile_memory,
         rtt,
@@ -558,6 +562,9 @@ fn from_json(files: &[PathBuf], dir: &Path) -> Result<Scaling> {
     };
     Ok(result)
 }
+
+/// `--quick`'s pings per path for the round trip measured before and after the sweep.
+const QUICK_PINGS: usize = 100;
 
 /// Pings of the round trip measured after each run: about 1.5 s of pinging (the first
 /// fifth warms up), a small price next to a run's compile and ticks.

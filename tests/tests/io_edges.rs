@@ -427,6 +427,65 @@ fn counts_of_zero_are_refused() {
     status(&o, 2, &["--pings", "must be at least 10"]);
 }
 
+/// Limits below what an option allows are refused, naming the option, the value and the
+/// limit, never raised to it in silence; so are options that `--quick` replaces.
+#[test]
+fn limits_below_their_floor_are_refused_not_raised() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    for (args, needles) in [
+        (
+            vec!["bench", "scaling", "--compile-budget", "0"],
+            vec!["invalid value '0'", "--compile-budget", "more than 0 s"],
+        ),
+        (
+            vec!["bench", "scaling", "--compile-budget=-1"],
+            vec!["invalid value '-1'", "--compile-budget", "more than 0 s"],
+        ),
+        (
+            vec!["bench", "scaling", "--compile-budget", "inf"],
+            vec!["invalid value 'inf'", "--compile-budget", "finite"],
+        ),
+        (
+            vec!["bench", "scaling", "--compile-memory", "0"],
+            vec!["invalid value '0'", "--compile-memory", "at least 1"],
+        ),
+        (
+            vec!["bench", "scaling", "--tick-ms", "0"],
+            vec!["invalid value '0'", "--tick-ms", "at least 1"],
+        ),
+        (
+            vec!["bench", "eval", paper, "-n", "2", "--search-budget=-1"],
+            vec!["invalid value '-1'", "--search-budget", "at least 0 s"],
+        ),
+        (
+            vec!["bench", "scaling", "--quick", "--ticks", "50"],
+            vec!["'--quick' cannot be used with '--ticks"],
+        ),
+        (
+            vec!["bench", "scaling", "--quick", "--pings", "500"],
+            vec!["'--quick' cannot be used with '--pings"],
+        ),
+    ] {
+        status(&uplan(&args, ""), 2, &needles);
+    }
+    // A small budget is honoured, not refused: the run goes on to its next check.
+    let o = uplan(
+        &[
+            "bench",
+            "scaling",
+            "--compile-budget",
+            "0.5",
+            "--compile-memory",
+            "16",
+            "--family",
+            "nope",
+        ],
+        "",
+    );
+    status(&o, 2, &["unknown domain family 'nope'"]);
+}
+
 #[test]
 fn export_options_belong_to_their_format() {
     let paper = domain("paper.dom");

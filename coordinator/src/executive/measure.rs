@@ -228,7 +228,7 @@ pub fn measure(
         parse_goals(domain, goals_text).map_err(|e| Error::Query(format!("{file}: {e}")))?;
     let states = for_each_state(domain, |_| {})?;
     let opts = CompileOptions {
-        tries: args.tries.max(1),
+        tries: args.tries,
         seed: args.seed,
         ..Default::default()
     };

@@ -216,7 +216,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             let opts = CompileOptions {
                 keep_zero_leaves: plan.keep_zero_leaves,
                 seed: plan.seed,
-                tries: a.tries.max(1),
+                tries: a.tries,
                 ..Default::default()
             };
             let sem = sem.unwrap_or(plan.semantics());
@@ -231,7 +231,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             };
             let opts = CompileOptions {
                 seed: a.seed,
-                tries: a.tries.max(1),
+                tries: a.tries,
                 ..Default::default()
             };
             (

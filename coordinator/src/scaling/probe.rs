@@ -78,7 +78,7 @@ pub fn compile_probe(a: &CompileArgs) -> Result<ExitCode> {
     let domain = crate::input::read_domain(&a.domain)?;
     let opts = CompileOptions {
         seed: a.seed,
-        tries: a.tries.max(1),
+        tries: a.tries,
         dtree: DtreeOptions {
             group_split: a.agent_tree,
             ..Default::default()

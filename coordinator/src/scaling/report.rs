@@ -454,7 +454,7 @@ fn bound_text(status: &str, why: &str) -> String {
 
 fn limits_text(s: &Scaling) -> String {
     let mut t = format!(
-        "\n## Where the limits are\n\nBudget: {:.0} s and {} MiB for a compile (the launch then \
+        "\n## Where the limits are\n\nBudget: {} s and {} MiB for a compile (the launch then \
          compiles again); K agent processes on {} cores. A series stops at its first failure. \
          The middle columns describe the largest K that ran.\n\n\
          | coupling | n | largest K compiled | largest K run | compile s | nodes | max entries/edge | \

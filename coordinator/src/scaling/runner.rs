@@ -163,7 +163,7 @@ pub async fn configuration(
     let sizes = match probe::probe(env, &domain, config.levels, config.agent_tree).await {
         Ok(s) => s,
         Err(Failure::Timeout) => {
-            let why = format!("did not compile within {budget_s:.0} s");
+            let why = format!("did not compile within {budget_s} s");
             return failed(config, "compile-timeout", why, None);
         }
         Err(Failure::Memory(kib)) => {
