@@ -66,8 +66,18 @@ pub struct Launch {
 impl Launch {
     pub fn start(tag: &str, args: &[&str], env: &[(&str, &str)]) -> Launch {
         let scratch = Scratch::new(tag);
-        let out = scratch.path("run");
         let stdout = std::fs::File::create(scratch.path("stdout")).unwrap();
+        Launch::start_in(scratch, args, env, stdout.into())
+    }
+
+    /// As [`Launch::start`], with `stdout` as the run's standard output (a pipe, a full
+    /// device) rather than a file.
+    pub fn start_with_stdout(tag: &str, args: &[&str], stdout: Stdio) -> Launch {
+        Launch::start_in(Scratch::new(tag), args, &[], stdout)
+    }
+
+    fn start_in(scratch: Scratch, args: &[&str], env: &[(&str, &str)], stdout: Stdio) -> Launch {
+        let out = scratch.path("run");
         let stderr = std::fs::File::create(scratch.path("stderr")).unwrap();
         // Build both binaries before starting the clock.
         bin("uplan-agent");

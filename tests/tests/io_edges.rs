@@ -4,9 +4,12 @@
 //! user gave lost or half-written.
 
 use std::fs::File;
+use std::io::{BufRead, BufReader};
 use std::os::unix::fs::FileTypeExt;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+use uplan_tests::launch::Launch;
 use uplan_tests::{bin, domain, uplan, Scratch};
 
 fn text(o: &Output) -> (String, String) {
@@ -128,6 +131,59 @@ fn a_failed_write_to_standard_output_is_exit_status_1() {
             );
         }
     }
+}
+
+/// `uplan launch`'s line per tick fails as any write to standard output does: the run
+/// stops in order (every agent stopped, `summary.json` written and saying why), exit
+/// status 1. At the header (`> /dev/full`), and mid-run (`| head -1`).
+#[test]
+fn launch_stops_in_order_when_standard_output_fails() {
+    let rovers = domain("rovers.dom");
+    let args = [
+        rovers.to_str().unwrap(),
+        "-n",
+        "3",
+        "--goal",
+        "sent-r1=t",
+        "--ticks",
+        "50",
+        "--tick-ms",
+        "100",
+    ];
+    let check = |l: &mut Launch, what: &str| {
+        let st = l.wait(Duration::from_secs(30));
+        let err = l.stderr();
+        assert_eq!(st.code(), Some(1), "{err}");
+        assert!(err.contains("uplan: launch: standard output: "), "{err}");
+        assert!(
+            err.contains(what) && err.contains("stopped the run"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        l.assert_nothing_left();
+        let s = l.summary();
+        assert_eq!(s["interrupted"], true, "{s}");
+        assert!(s["stdout_error"].as_str().unwrap().contains(what), "{s}");
+        // Every tick run is in the record, whole.
+        assert_eq!(
+            l.jsonl("world.jsonl").len() as u64,
+            s["ticks"].as_u64().unwrap()
+        );
+        s["ticks"].as_u64().unwrap()
+    };
+    if let Ok(full) = File::options().write(true).open("/dev/full") {
+        let mut l = Launch::start_with_stdout("launch-full", &args, full.into());
+        assert_eq!(check(&mut l, "No space left"), 0);
+    }
+    // A reader that takes the header and the first tick's line, then goes.
+    let mut l = Launch::start_with_stdout("launch-head", &args, Stdio::piped());
+    let mut lines = BufReader::new(l.child.stdout.take().unwrap()).lines();
+    for _ in 0..2 {
+        lines.next().expect("a line").expect("a line");
+    }
+    drop(lines);
+    let ticks = check(&mut l, "Broken pipe");
+    assert!((1..50).contains(&ticks), "{ticks}");
 }
 
 #[test]

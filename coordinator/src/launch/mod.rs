@@ -10,8 +10,9 @@
 //! so the parts are compiled anew from the domain the file holds, for its levels,
 //! semantics and seed. The centralized check uses the whole plan of that same compile.
 //!
-//! Every exit path — the end of the run, an error, SIGINT or SIGTERM — stops every agent
-//! process that was started; see [`supervise`] for how.
+//! Every exit path — the end of the run, an error, SIGINT or SIGTERM, a failed write to
+//! standard output — stops every agent process that was started; see [`supervise`] for
+//! how. A signal or a failed write ends the run in order, its record complete.
 //!
 //! `--faults` injects failures ([`faults`]; the language is in `uplan_agent::faults`):
 //! message faults travel to the agents with their arguments, process faults are carried
@@ -442,11 +443,17 @@ impl Ctx<'_> {
             )?;
         }
         self.write_pids(&agents)?;
-        output::say(&self.header(&endpoint));
-
-        let joined = self
-            .wait_joined(&mut agents, &mut events, &mut shutdown)
-            .await?;
+        // A standard output that fails ends the run as an interrupt does: in order, with
+        // its record whole; the exit status is then 1, as for any failed write.
+        let mut stdout_error = output::say(&self.header(&endpoint)).err();
+        let joined = match stdout_error {
+            None => {
+                self.wait_joined(&mut agents, &mut events, &mut shutdown)
+                    .await?
+            }
+            // No tick will run: the orderly end below stops the agents, joined or not.
+            Some(_) => Joined::All,
+        };
         let mut world = World::new(
             dist,
             run.to_string(),
@@ -465,7 +472,7 @@ impl Ctx<'_> {
             Joined::Interrupted(c) => Some(c),
         };
         let mut t = 0;
-        while interrupted.is_none() && (a.ticks == 0 || t < a.ticks) {
+        while interrupted.is_none() && stdout_error.is_none() && (a.ticks == 0 || t < a.ticks) {
             // The signal may have been seen inside the last tick, so look at the value,
             // not only for a change.
             interrupted = *shutdown.borrow();
@@ -480,7 +487,8 @@ impl Ctx<'_> {
                 .await?
             {
                 Some(report) => {
-                    let record = out.tick(&world, &report, &mut stats)?;
+                    let (record, line) = out.tick(&world, &report, &mut stats)?;
+                    stdout_error = output::say(&line).err();
                     world.publish_record(record).await;
                 }
                 None => interrupted = *shutdown.borrow(),
@@ -513,7 +521,10 @@ impl Ctx<'_> {
         extra.insert("disturb".into(), json!(a.disturb));
         extra.insert("router".into(), json!(endpoint));
         extra.insert("links".into(), json!(a.links.name()));
-        extra.insert("interrupted".into(), json!(interrupted.is_some()));
+        // Cut short, by a signal or by a failed write to standard output (which says).
+        let cut = interrupted.is_some() || stdout_error.is_some();
+        extra.insert("interrupted".into(), json!(cut));
+        extra.insert("stdout_error".into(), json!(stdout_error));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));
         // Zenoh's default when not given.
@@ -522,10 +533,25 @@ impl Ctx<'_> {
         let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
         let summary = stats.summary(&world, &recovery, extra);
         write_json(&self.dir.join("summary.json"), &summary)?;
-        output::say(&final_line(&summary, n, &self.dir));
+        let cut_by_stdout = stdout_error.is_some();
+        if !cut_by_stdout {
+            stdout_error = output::say(&final_line(&summary, n, &self.dir)).err();
+        }
 
         drop(world);
         net.close().await;
+        if let Some(e) = stdout_error {
+            let when = match (cut_by_stdout, stats.ticks) {
+                (false, _) => "at the end of the run".to_string(),
+                (true, 0) => "stopped the run before its first tick".to_string(),
+                (true, 1) => "stopped the run after 1 tick".to_string(),
+                (true, n) => format!("stopped the run after {n} ticks"),
+            };
+            return Err(format!(
+                "{e}; {when}, its record is in {}",
+                self.dir.display()
+            ));
+        }
         Ok(match interrupted {
             Some(code) => ExitCode::from(code as u8),
             None => ExitCode::SUCCESS,

@@ -9,7 +9,9 @@
 //!   stopped, or started again and not back yet), and `missing` for none otherwise.
 //! - `summary.json`: the totals (see [`Stats::summary`]).
 //!
-//! Lines are flushed every tick, so an interrupted run leaves whole lines. The same tick,
+//! Lines are flushed every tick, so an interrupted run leaves whole lines (they are the
+//! record as the run goes, so they are appended in place; `summary.json` is written whole,
+//! at the end). The same tick,
 //! the world line with the agents' lines under `decisions`, is the record that the client
 //! API publishes.
 
@@ -64,13 +66,11 @@ fn names(d: &Domain, ops: impl IntoIterator<Item = OpId>) -> Vec<&str> {
         .collect()
 }
 
-/// A line on stdout. A closed stdout (`uplan launch ... | head`) must not abort the run
-/// half-way, so write errors are ignored: the files hold the record.
-pub fn say(line: &str) {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "{line}");
-    let _ = out.flush();
+/// A line on stdout, or why it could not be written (a reader gone, `uplan launch ... |
+/// head -1`; a full disk). The caller ends the run in order on an error, as on an
+/// interrupt, rather than abort it half-way: see `Ctx::launch`.
+pub fn say(line: &str) -> Result<(), String> {
+    crate::sink::println(line).map_err(|e| e.to_string())
 }
 
 /// Running totals over the ticks.
@@ -225,9 +225,14 @@ impl Outputs {
         })
     }
 
-    /// Write one tick's lines, print its line on stdout, and count it in `stats`. Returns
-    /// the tick's record for the clients.
-    pub fn tick(&mut self, w: &World, r: &TickReport, stats: &mut Stats) -> Result<String, String> {
+    /// Write one tick's lines and count it in `stats`. Returns the tick's record for the
+    /// clients and its line for stdout.
+    pub fn tick(
+        &mut self,
+        w: &World,
+        r: &TickReport,
+        stats: &mut Stats,
+    ) -> Result<(String, String), String> {
         let d = w.domain();
         let model: CostModel = w.cost_model();
         let split = |c: Option<u64>| c.map(|c| model.split(c).0);
@@ -302,9 +307,8 @@ impl Outputs {
         }
         self.world.flush().map_err(io)?;
         self.decisions.flush().map_err(io)?;
-        say(&tick_line(w, r, central));
         line["decisions"] = Value::Array(lines);
-        Ok(line.to_string())
+        Ok((line.to_string(), tick_line(w, r, central)))
     }
 }
 
