@@ -382,10 +382,14 @@ where
     }
 }
 
+/// The longest time option, s (about 31 years): a deadline that is never reached, and far
+/// from what would overflow a `Duration` or the clock it is added to (a panic).
+const MAX_SECONDS: f64 = 1e9;
+
 /// A time option's parser: a finite number of seconds, at least `min` (or more than it,
-/// when `min` itself is not allowed: a budget of 0 s for what must run at all). Refused like
-/// [`at_least`]; `inf`, `NaN` or a negative number would otherwise make
-/// `Duration::from_secs_f64` panic.
+/// when `min` itself is not allowed: a budget of 0 s for what must run at all) and at most
+/// [`MAX_SECONDS`]. Refused like [`at_least`]; `inf`, `NaN`, a negative or a huge number
+/// would otherwise make `Duration::from_secs_f64` panic.
 pub fn seconds(
     min: f64,
     min_allowed: bool,
@@ -398,6 +402,7 @@ pub fn seconds(
         match (min_allowed, v < min, v <= min) {
             (true, true, _) => Err(format!("must be at least {min} s")),
             (false, _, true) => Err(format!("must be more than {min} s")),
+            _ if v > MAX_SECONDS => Err(format!("must be at most {MAX_SECONDS} s")),
             _ => Ok(v),
         }
     }

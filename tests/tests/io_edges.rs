@@ -503,6 +503,14 @@ fn limits_below_their_floor_are_refused_not_raised() {
             vec!["invalid value 'inf'", "--compile-budget", "finite"],
         ),
         (
+            vec!["bench", "scaling", "--compile-budget", "1e300"],
+            vec![
+                "invalid value '1e300'",
+                "--compile-budget",
+                "at most 1000000000 s",
+            ],
+        ),
+        (
             vec!["bench", "scaling", "--compile-memory", "0"],
             vec!["invalid value '0'", "--compile-memory", "at least 1"],
         ),
