@@ -44,27 +44,11 @@ impl DomainError {
 /// `text` with its control characters written as escapes, for quoting input in a message:
 /// tab, line feed and carriage return as `\t`, `\n`, `\r`, every other control character
 /// (NUL, ESC, DEL, C1 controls) as `\u{HEX}` (`\u{0}`, `\u{1b}`), and so are the Unicode
-/// bidirectional controls, which reorder what a terminal shows. Other characters, backslash
-/// included, are kept.
+/// bidirectional controls, which reorder what a terminal shows. A backslash is written
+/// `\\`, so that a name that holds `\u{0}` as text cannot pass for one that holds a NUL.
+/// This is [`names::show`](crate::names::show) with no list separators.
 pub fn escape_controls(text: &str) -> Cow<'_, str> {
-    fn needs(c: char) -> bool {
-        c.is_control()
-            || matches!(c, '\u{61c}' | '\u{200e}' | '\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}')
-    }
-    if !text.chars().any(needs) {
-        return Cow::Borrowed(text);
-    }
-    let mut out = String::with_capacity(text.len() + 8);
-    for c in text.chars() {
-        match c {
-            '\t' => out.push_str("\\t"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            c if needs(c) => out.push_str(&format!("\\u{{{:x}}}", c as u32)),
-            c => out.push(c),
-        }
-    }
-    Cow::Owned(out)
+    crate::names::show(text, &[])
 }
 
 /// Every error the library reports.
@@ -111,13 +95,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn control_characters_are_escaped_and_the_rest_kept() {
+    fn control_characters_and_backslashes_are_escaped_and_the_rest_kept() {
         assert_eq!(escape_controls("found 'a\0b'"), "found 'a\\u{0}b'");
         assert_eq!(escape_controls("\x1b[31mred\x7f"), "\\u{1b}[31mred\\u{7f}");
         assert_eq!(escape_controls("\t\r\n\u{202e}"), "\\t\\r\\n\\u{202e}");
+        assert_eq!(escape_controls("a\\u{0}b"), "a\\\\u{0}b");
         assert!(matches!(
-            escape_controls("do[a->b] é \\ ok"),
-            Cow::Borrowed("do[a->b] é \\ ok")
+            escape_controls("do[a->b] é ok"),
+            Cow::Borrowed("do[a->b] é ok")
         ));
     }
 }

@@ -25,6 +25,7 @@
 //! | `output.sas` reader | [`sas`] | Fast Downward's SAS+ translator output |
 //! | search baseline | [`search`] | what compilation replaces |
 //! | one part per agent | [`distribute`] | *Future Work*: distributed execution |
+//! | names in command-line lists | [`names`] | — |
 //!
 //! ```
 //! use uplan_compiler::{parse::parse_domain, universal::UniversalPlan, query::{Query, Answer}};
@@ -46,6 +47,7 @@ pub mod encode;
 pub mod error;
 pub mod eval;
 pub mod export;
+pub mod names;
 pub mod parse;
 pub mod partition;
 pub mod planfile;
