@@ -2,12 +2,8 @@
 //! (SPEC §2), and the lexicographic cost that makes "optimal" precise.
 
 use crate::domain::{Domain, OpId, ValueId, VarId};
-use crate::error::{escape_controls, Error, Result};
-
-/// A query error; control characters it quotes from the input are escaped.
-fn bad(message: String) -> Error {
-    Error::Query(escape_controls(&message).into_owned())
-}
+use crate::error::{Error, Result};
+use crate::names::{self, ASSIGNMENTS};
 
 /// A current state (every variable) and a goal (any subset), by value index.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -40,27 +36,58 @@ impl Query {
     }
 
     /// Build a query from `(variable, value)` names. The state must assign every variable
-    /// once; the goal any variables, once each.
+    /// once; the goal any variables, once each. Messages quote the names with their control
+    /// characters and backslashes escaped.
     pub fn from_names<'a>(
         domain: &Domain,
         state: impl IntoIterator<Item = (&'a str, &'a str)>,
         goal: impl IntoIterator<Item = (&'a str, &'a str)>,
     ) -> Result<Query> {
+        Query::from_names_shown(domain, state, goal, &[])
+    }
+
+    /// [`Query::from_names`] for names read from a command-line list
+    /// ([`parse_assignments`]): messages quote them as the list spells them, `,` `=` `;`
+    /// and `\` escaped.
+    pub fn from_list_names<'a>(
+        domain: &Domain,
+        state: impl IntoIterator<Item = (&'a str, &'a str)>,
+        goal: impl IntoIterator<Item = (&'a str, &'a str)>,
+    ) -> Result<Query> {
+        Query::from_names_shown(domain, state, goal, ASSIGNMENTS)
+    }
+
+    /// [`Query::from_names`], with messages showing names escaped as
+    /// [`names::show`] does with `specials`.
+    fn from_names_shown<'a>(
+        domain: &Domain,
+        state: impl IntoIterator<Item = (&'a str, &'a str)>,
+        goal: impl IntoIterator<Item = (&'a str, &'a str)>,
+        specials: &[char],
+    ) -> Result<Query> {
+        let show = |name: &str| names::show(name, specials).into_owned();
         let n = domain.variables.len();
         let fill = |what: &str, pairs: &mut dyn Iterator<Item = (&'a str, &'a str)>| {
             let mut out: Vec<Option<ValueId>> = vec![None; n];
             for (var, value) in pairs {
-                let v = domain
-                    .var_by_name(var)
-                    .ok_or_else(|| bad(format!("{what}: unknown variable '{var}'")))?;
+                let v = domain.var_by_name(var).ok_or_else(|| {
+                    Error::Query(format!("{what}: unknown variable '{}'", show(var)))
+                })?;
                 let c = domain.value_by_name(v, value).ok_or_else(|| {
-                    bad(format!(
-                        "{what}: unknown value '{value}' for variable '{var}' (values: {})",
-                        domain.variables[v].values.join(" ")
+                    let values: Vec<String> =
+                        domain.variables[v].values.iter().map(|c| show(c)).collect();
+                    Error::Query(format!(
+                        "{what}: unknown value '{}' for variable '{}' (values: {})",
+                        show(value),
+                        show(var),
+                        values.join(" ")
                     ))
                 })?;
                 if out[v].is_some() {
-                    return Err(bad(format!("{what}: variable '{var}' given twice")));
+                    return Err(Error::Query(format!(
+                        "{what}: variable '{}' given twice",
+                        show(var)
+                    )));
                 }
                 out[v] = Some(c);
             }
@@ -68,12 +95,12 @@ impl Query {
         };
         let state = fill("state", &mut state.into_iter())?;
         let goal = fill("goal", &mut goal.into_iter())?;
-        let missing: Vec<&str> = (0..n)
+        let missing: Vec<String> = (0..n)
             .filter(|&v| state[v].is_none())
-            .map(|v| domain.variables[v].name.as_str())
+            .map(|v| show(&domain.variables[v].name))
             .collect();
         if !missing.is_empty() {
-            return Err(bad(format!(
+            return Err(Error::Query(format!(
                 "state: every variable needs a value; missing {}",
                 missing.join(", ")
             )));
@@ -84,22 +111,11 @@ impl Query {
         })
     }
 
-    /// Parse the command line's `V=C,V=C,...` lists.
+    /// Parse the command line's `V=C,V=C,...` lists (see [`parse_assignments`]).
     pub fn parse(domain: &Domain, state: &str, goal: &str) -> Result<Query> {
-        let pairs = |what: &str, text: &'_ str| -> Result<Vec<(String, String)>> {
-            text.split(',')
-                .map(str::trim)
-                .filter(|t| !t.is_empty())
-                .map(|t| {
-                    t.split_once('=')
-                        .map(|(a, b)| (a.to_string(), b.to_string()))
-                        .ok_or_else(|| bad(format!("{what}: '{t}' is not V=C")))
-                })
-                .collect()
-        };
-        let s = pairs("state", state)?;
-        let g = pairs("goal", goal)?;
-        Query::from_names(
+        let s = parse_assignments("state", state)?;
+        let g = parse_assignments("goal", goal)?;
+        Query::from_list_names(
             domain,
             s.iter().map(|(a, b)| (a.as_str(), b.as_str())),
             g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
@@ -112,6 +128,29 @@ impl Query {
             .zip(state)
             .all(|(g, s)| g.is_none_or(|g| g == *s))
     }
+}
+
+/// Parse one command-line list `V=C,V=C,...` into its (variable, value) names; `what`
+/// begins each message. Items are separated by `,` and split at their first `=`, with the
+/// backslash escape of [`crate::names`]: `x=a\,b` gives `x` the value `a,b`, and `\\` is a
+/// backslash. Empty items are skipped, as they always were.
+pub fn parse_assignments(what: &str, text: &str) -> Result<Vec<(String, String)>> {
+    let items = names::split(text, ',').map_err(|e| Error::Query(format!("{what}: {e}")))?;
+    items
+        .into_iter()
+        .map(names::trim)
+        .filter(|t| !t.is_empty())
+        .map(|t| match names::split_once(t, "=") {
+            Some((v, c)) => Ok((
+                names::unescape(v).into_owned(),
+                names::unescape(c).into_owned(),
+            )),
+            None => Err(Error::Query(format!(
+                "{what}: '{}' is not V=C",
+                names::show(&names::unescape(t), ASSIGNMENTS)
+            ))),
+        })
+        .collect()
 }
 
 /// The cost that the evaluator and the search baseline both minimise.
@@ -271,6 +310,40 @@ mod tests {
         assert!(e("x=a,y=c,x=b", "").contains("twice"));
         assert!(e("x=a,yc", "").contains("not V=C"));
         assert!(e("x=a,y=c", "x=\u{1b}[2J").contains("unknown value '\\u{1b}[2J'"));
+    }
+
+    #[test]
+    fn values_with_commas_equals_and_backslashes_are_escaped() {
+        let d = parse_domain(
+            "t",
+            r"(make-var :name x :values (a,b c=d e\f))(make-var :name y :values (f t))
+              (make-op :name o :prec (x=a,b) :post (x=c=d y=t))",
+        )
+        .unwrap();
+        let q = Query::parse(&d, r"x=a\,b, y=f", r"x=c=d,y=t").unwrap();
+        assert_eq!((q.state, q.goal), (vec![0, 0], vec![Some(1), Some(1)]));
+        // `\=` is the same `=` as a bare one in a value; `\\` is one backslash.
+        let q = Query::parse(&d, r"x=e\\f,y=t", r"x=c\=d").unwrap();
+        assert_eq!((q.state, q.goal), (vec![2, 1], vec![Some(1), None]));
+        let e = |s, g| Query::parse(&d, s, g).unwrap_err().to_string();
+        // Without the escape the comma separates, and `b` is not V=C.
+        assert_eq!(e("x=a,b,y=f", ""), "state: 'b' is not V=C");
+        // Names are quoted as they would be typed.
+        assert_eq!(
+            e(r"x=a\,c,y=f", ""),
+            r"state: unknown value 'a\,c' for variable 'x' (values: a\,b c\=d e\\f)"
+        );
+        assert_eq!(e(r"x=a\,b,y=f,x\,z", ""), r"state: 'x\,z' is not V=C");
+        assert_eq!(
+            e(r"x=a\,b,y=f", r"y=t\"),
+            r"goal: a lone '\' at character 4 escapes nothing; write '\\' for a backslash"
+        );
+        // A batch query's names are not a list: only the backslash is escaped there.
+        let e = Query::from_names(&d, [("x", "a,c")], []).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            r"state: unknown value 'a,c' for variable 'x' (values: a,b c=d e\\f)"
+        );
     }
 
     #[test]
