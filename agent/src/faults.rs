@@ -23,8 +23,12 @@
 //!   without it, the fault lasts the whole run. A message is faulted by the tick it
 //!   belongs to, so a fault window is exact in ticks however slow the run is.
 //! - `P` is a probability in [0, 1]; `D` is a duration with a unit: `20ms`, `1.5s`, `500us`.
-//! - Agents are named as in the domain; a name that holds `,` `:` `@` `<` `>` or `=`
-//!   cannot be named here.
+//! - Agents are named as in the domain. A backslash takes the next character literally
+//!   (`uplan_compiler::names`), so a name that holds one of the spec's separators
+//!   `,` `=` `:` `@` `<` `>`, or a backslash, is written with a backslash before it:
+//!   `kill=a\,b@3` kills agent `a,b`, `drop=1:p\>q>r` drops what `p>q` sends `r`, and
+//!   `stop=back\\slash@2..4` stops `back\slash`. An unescaped separator in a name is
+//!   refused, and messages quote names escaped, as they are typed.
 //!
 //! Each agent draws its message faults from its own random stream, seeded from `--seed`
 //! and its index, in the order it sends: the same run replays the same faults.
@@ -37,6 +41,15 @@ pub mod inject;
 
 use std::fmt;
 use std::time::Duration;
+use uplan_compiler::names;
+
+/// The characters a spec splits at, which an agent name writes escaped.
+const SEPARATORS: &[char] = &[',', '=', ':', '@', '<', '>'];
+
+/// An agent's name as a spec writes it, for messages about faults.
+pub fn show(name: &str) -> std::borrow::Cow<'_, str> {
+    names::show(name, SEPARATORS)
+}
 
 /// The kinds of message fault.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -163,13 +176,13 @@ fn err<T>(item: &str, why: impl fmt::Display) -> Result<T, SpecError> {
 }
 
 fn tick(item: &str, s: &str) -> Result<u64, SpecError> {
-    s.trim()
+    names::unescape(names::trim(s))
         .parse::<u64>()
         .or_else(|_| err(item, format!("'{s}' is not a tick number")))
 }
 
 fn ticks(item: &str, s: &str) -> Result<Ticks, SpecError> {
-    let r = match s.split_once("..") {
+    let r = match names::split_once(s, "..") {
         None => {
             let t = tick(item, s)?;
             Ticks {
@@ -193,7 +206,7 @@ fn ticks(item: &str, s: &str) -> Result<Ticks, SpecError> {
 }
 
 fn probability(item: &str, s: &str) -> Result<f64, SpecError> {
-    match s.trim().parse::<f64>() {
+    match names::unescape(names::trim(s)).parse::<f64>() {
         Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
         _ => err(item, format!("'{s}' is not a probability in [0, 1]")),
     }
@@ -222,18 +235,31 @@ pub fn duration(s: &str) -> Result<Duration, String> {
     }
 }
 
+/// An agent's name, unescaped. A separator in it must be escaped even where the spec
+/// would not split at it (`kill=a:b@1`): one rule is easier to follow than a rule per
+/// position.
 fn agent_name(item: &str, s: &str) -> Result<String, SpecError> {
-    let s = s.trim();
-    if s.is_empty() || s.contains(['=', ':', '@', '<', '>', ',']) {
-        return err(item, format!("'{s}' is not an agent name"));
+    let s = names::trim(s);
+    if s.is_empty() {
+        return err(item, "an agent name is missing");
     }
-    Ok(s.to_string())
+    if names::contains(s, SEPARATORS) {
+        return err(
+            item,
+            format!(
+                "'{s}' is not an agent name: write it '{}' (a backslash before each , = : @ \
+                 < > and \\ of a name)",
+                show(&names::unescape(s))
+            ),
+        );
+    }
+    Ok(names::unescape(s).into_owned())
 }
 
 fn link(item: &str, s: &str) -> Result<Link<String>, SpecError> {
-    let (a, b, both) = if let Some((a, b)) = s.split_once("<>") {
+    let (a, b, both) = if let Some((a, b)) = names::split_once(s, "<>") {
         (a, b, true)
-    } else if let Some((a, b)) = s.split_once('>') {
+    } else if let Some((a, b)) = names::split_once(s, ">") {
         (a, b, false)
     } else {
         return err(item, format!("'{s}' is not a link: write A>B or A<>B"));
@@ -247,18 +273,18 @@ fn link(item: &str, s: &str) -> Result<Link<String>, SpecError> {
 
 /// One message fault: `VALUE[:LINK][@TICKS]` after `kind=`.
 fn message(item: &str, kind: MessageKind, rest: &str) -> Result<MessageFault<String>, SpecError> {
-    let (rest, window) = match rest.rsplit_once('@') {
+    let (rest, window) = match names::rsplit_once(rest, "@") {
         Some((r, w)) => (r, ticks(item, w)?),
         None => (rest, Ticks::ALL),
     };
-    let (value, link) = match rest.split_once(':') {
+    let (value, link) = match names::split_once(rest, ":") {
         Some((v, l)) => (v, Some(link(item, l)?)),
         None => (rest, None),
     };
     let (p, delay) = match kind {
         MessageKind::Delay => {
-            let d = |s: &str| duration(s).or_else(|e| err(item, e));
-            let (lo, hi) = match value.split_once("..") {
+            let d = |s: &str| duration(&names::unescape(s)).or_else(|e| err(item, e));
+            let (lo, hi) = match names::split_once(value, "..") {
                 Some((a, b)) => (d(a)?, d(b)?),
                 None => (d(value)?, d(value)?),
             };
@@ -279,7 +305,7 @@ fn message(item: &str, kind: MessageKind, rest: &str) -> Result<MessageFault<Str
 }
 
 fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, SpecError> {
-    let Some((who, when)) = rest.rsplit_once('@') else {
+    let Some((who, when)) = names::rsplit_once(rest, "@") else {
         return err(item, format!("{kind} needs a tick: {kind}=AGENT@TICK"));
     };
     let agent = agent_name(item, who)?;
@@ -294,7 +320,7 @@ fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, S
         },
         _ => {
             let w = ticks(item, when)?;
-            let Some(to) = w.to.filter(|_| when.contains("..")) else {
+            let Some(to) = w.to.filter(|_| names::split_once(when, "..").is_some()) else {
                 return err(item, "stop needs a closed range: stop=AGENT@T1..T2");
             };
             ProcessFault::Stop {
@@ -313,27 +339,33 @@ impl Spec<String> {
         if text.trim().is_empty() || text.trim() == "none" {
             return Ok(spec);
         }
-        for item in text.split(',').map(str::trim) {
+        for item in names::split(text, ',').map_err(SpecError)? {
+            let item = names::trim(item);
             if item.is_empty() {
                 return Err(SpecError(format!("an empty item in '{text}'")));
             }
-            if let Some(at) = item.strip_prefix("router-restart@") {
+            // Keywords and numbers are read unescaped too: the escape means the same
+            // everywhere in the spec, though only a name needs it.
+            let router = names::split_once(item, "@")
+                .filter(|(kind, _)| names::unescape(names::trim(kind)) == "router-restart");
+            if let Some((_, at)) = router {
                 spec.processes.push(ProcessFault::RouterRestart {
                     at: tick(item, at)?,
                 });
                 continue;
             }
-            let Some((kind, rest)) = item.split_once('=') else {
+            let Some((kind, rest)) = names::split_once(item, "=") else {
                 return err(item, SYNTAX);
             };
-            let m = match kind.trim() {
+            let kind = names::unescape(names::trim(kind));
+            let m = match &*kind {
                 "drop" => Some(MessageKind::Drop),
                 "dup" => Some(MessageKind::Dup),
                 "reorder" => Some(MessageKind::Reorder),
                 "delay" => Some(MessageKind::Delay),
                 _ => None,
             };
-            match (m, kind.trim()) {
+            match (m, &*kind) {
                 (Some(k), _) => spec.messages.push(message(item, k, rest)?),
                 (None, k @ ("kill" | "restart" | "stop")) => {
                     spec.processes.push(process(item, k, rest)?)
@@ -348,9 +380,11 @@ impl Spec<String> {
     pub fn resolve(&self, agents: &[String]) -> Result<Spec<usize>, SpecError> {
         let idx = |n: &String| {
             agents.iter().position(|a| a == n).ok_or_else(|| {
+                let all: Vec<_> = agents.iter().map(|a| show(a)).collect();
                 SpecError(format!(
-                    "no agent '{n}' in this domain (agents: {})",
-                    agents.join(", ")
+                    "no agent '{}' in this domain (agents: {})",
+                    show(n),
+                    all.join(", ")
                 ))
             })
         };
@@ -406,10 +440,10 @@ impl Spec<usize> {
             if let Some(l) = &m.link {
                 let (a, b) = (l.from, l.to);
                 if parent[a] != Some(b) && parent[b] != Some(a) {
+                    let (a, b) = (show(&names[a]), show(&names[b]));
                     return Err(SpecError(format!(
-                        "{}>{}: agents '{}' and '{}' exchange no messages: only a parent and \
-                         its child do",
-                        names[a], names[b], names[a], names[b]
+                        "{a}>{b}: agents '{a}' and '{b}' exchange no messages: only a parent \
+                         and its child do"
                     )));
                 }
             }

@@ -45,7 +45,8 @@ struct Cli {
     #[arg(long, default_value_t = 10_000)]
     world_timeout_ms: u64,
     /// Inject these message faults into what this agent sends (the `uplan launch
-    /// --faults` language; process faults in it are the coordinator's and ignored here).
+    /// --faults` language, names escaped as there; process faults in it are the
+    /// coordinator's and ignored here).
     #[arg(long, value_name = "SPEC")]
     faults: Option<String>,
     /// Seeds the fault stream (mixed with the agent's index).

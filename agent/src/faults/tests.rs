@@ -199,3 +199,116 @@ fn the_same_seed_replays_the_same_faults() {
     let mean = (0..10_000).map(|_| r.unit()).sum::<f64>() / 10_000.0;
     assert!((mean - 0.5).abs() < 0.02);
 }
+
+/// Agents whose names hold the spec's separators, and a backslash.
+fn odd_names() -> Vec<String> {
+    ["a,b", "x@y", "p>q", "k=v", r"back\slash", "c:d<e"]
+        .map(String::from)
+        .to_vec()
+}
+
+#[test]
+fn escaped_names_hold_separators_and_backslashes() {
+    let s = Spec::parse(
+        r"kill=a\,b@2, restart=x\@y@4, stop=back\\slash@3..5, stop=k\=v@1..2,
+          drop=0.5:p\>q>a\,b@1..3, dup=1:k\=v<>c\:d\<e, delay=2ms:back\\slash<>x\@y",
+    )
+    .unwrap();
+    let agents: Vec<&str> = s
+        .processes
+        .iter()
+        .map(|p| match p {
+            ProcessFault::Kill { agent, .. }
+            | ProcessFault::Restart { agent, .. }
+            | ProcessFault::Stop { agent, .. } => agent.as_str(),
+            ProcessFault::RouterRestart { .. } => "",
+        })
+        .collect();
+    assert_eq!(agents, ["a,b", "x@y", r"back\slash", "k=v"]);
+    assert_eq!(
+        s.processes[2],
+        ProcessFault::Stop {
+            agent: r"back\slash".into(),
+            from: 3,
+            to: 5
+        }
+    );
+    let links: Vec<(&str, &str, bool)> = s
+        .messages
+        .iter()
+        .map(|m| {
+            let l = m.link.as_ref().unwrap();
+            (l.from.as_str(), l.to.as_str(), l.both)
+        })
+        .collect();
+    assert_eq!(
+        links,
+        [
+            ("p>q", "a,b", false),
+            ("k=v", "c:d<e", true),
+            (r"back\slash", "x@y", true)
+        ]
+    );
+    assert_eq!(
+        s.messages[0].ticks,
+        Ticks {
+            from: 1,
+            to: Some(3)
+        }
+    );
+    let r = s.resolve(&odd_names()).unwrap();
+    assert_eq!(r.processes[0], ProcessFault::Kill { agent: 0, at: 2 });
+    assert_eq!(r.messages[0].link.as_ref().unwrap().from, 2);
+    // Escapes in keywords and numbers read as the characters they escape.
+    assert_eq!(
+        Spec::parse(r"kil\l=r1@\3, router\-restart@9").unwrap(),
+        Spec::parse("kill=r1@3, router-restart@9").unwrap()
+    );
+}
+
+#[test]
+fn unescaped_separators_and_lone_backslashes_are_refused() {
+    for (spec, needle) in [
+        // The comma separates: `kill=a` is an item of its own.
+        ("kill=a,b@2", "'kill=a': kill needs a tick"),
+        ("kill=k=v@2", r"'k=v' is not an agent name: write it 'k\=v'"),
+        ("stop=c:d@1..2", r"write it 'c\:d'"),
+        (
+            "drop=1:p>q>r1",
+            r"'q>r1' is not an agent name: write it 'q\>r1'",
+        ),
+        ("drop=1:a<b>r1", r"write it 'a\<b'"),
+        (
+            r"kill=back\slash\",
+            r"a lone '\' at character 16 escapes nothing",
+        ),
+        ("kill=@2", "an agent name is missing"),
+    ] {
+        let e = Spec::parse(spec).unwrap_err().to_string();
+        assert!(e.starts_with("--faults: "), "{spec}: {e}");
+        assert!(e.contains(needle), "{spec}: {e}");
+    }
+}
+
+#[test]
+fn messages_quote_names_as_they_are_typed() {
+    let names = odd_names();
+    let e = Spec::parse(r"kill=a\,c@1")
+        .unwrap()
+        .resolve(&names)
+        .unwrap_err();
+    assert_eq!(
+        e.0,
+        r"no agent 'a\,c' in this domain (agents: a\,b, x\@y, p\>q, k\=v, back\\slash, c\:d\<e)"
+    );
+    // a,b and x@y are both children of p>q.
+    let parents = [Some(2), Some(2), None, Some(2), Some(2), Some(2)];
+    let s = Spec::parse(r"drop=1:a\,b>x\@y")
+        .unwrap()
+        .resolve(&names)
+        .unwrap();
+    assert_eq!(
+        s.check_links(&parents, &names).unwrap_err().0,
+        r"a\,b>x\@y: agents 'a\,b' and 'x\@y' exchange no messages: only a parent and its child do"
+    );
+}

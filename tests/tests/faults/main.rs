@@ -422,7 +422,10 @@ router-restart@T               close the Zenoh router and open it again at tick 
 
 `LINK` is `A>B` (what A sends B) or `A<>B`, between a parent and its child; `TICKS` is \
 `T`, `T1..T2` (inclusive) or `T1..`; without them a fault acts on every link, all run long. \
-A bad spec is refused with exit status 2 before anything starts. Each agent draws its \
+Agents are named as in the domain; a backslash takes the next character literally, so \
+a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash before it \
+(`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
+`\\` at the end — is refused with exit status 2 before anything starts. Each agent draws its \
 message faults from its own stream, seeded by `--seed` and its index, so a run replays. \
 `--lease-ms` (default: Zenoh's, 10 s) is the Zenoh link lease of the router and the \
 agents: how long a hung agent goes unnoticed.
