@@ -36,7 +36,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 use uplan_compiler::domain::{Domain, OpId, ValueId};
-use uplan_compiler::query::{apply, Query, INFINITE};
+use uplan_compiler::names;
+use uplan_compiler::query::{apply, parse_assignments, Query, INFINITE};
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::{Error, Result};
 
@@ -45,10 +46,12 @@ use uplan_compiler::{Error, Result};
 pub struct RunArgs {
     #[command(flatten)]
     pub source: SourceArgs,
-    /// The subgoal sequence, cycled: goals separated by ';', each V=C,V=C,...
+    /// The subgoal sequence, cycled: goals separated by ';', each V=C,V=C,... (in a name,
+    /// `\,` is a comma, `\;` a semicolon and `\\` a backslash).
     #[arg(long, value_name = "V=C,...;V=C,...")]
     pub goals: String,
-    /// The initial state, every variable as V=C,... (default: each variable's first value).
+    /// The initial state, every variable as V=C,... (default: each variable's first value;
+    /// escaped as --goals).
     #[arg(long, value_name = "V=C,...")]
     pub state: Option<String>,
     /// How many ticks to run.
@@ -218,7 +221,9 @@ pub fn simulate(plan: &UniversalPlan, s: &Scenario, mut on_tick: impl FnMut(&Tic
     out
 }
 
-/// Parse `V=C,...;V=C,...` into goals. Empty goals (`;;`) are refused: they always hold.
+/// Parse `V=C,...;V=C,...` into goals, with the backslash escape of `--state`
+/// ([`parse_assignments`]; `\;` is a `;` that separates no goals). Empty goals (`;;`) are
+/// refused: they always hold.
 pub fn parse_goals(domain: &Domain, text: &str) -> Result<Vec<Vec<Option<ValueId>>>> {
     let state = first_values(domain);
     let state_names: Vec<(&str, &str)> = state
@@ -229,7 +234,8 @@ pub fn parse_goals(domain: &Domain, text: &str) -> Result<Vec<Vec<Option<ValueId
             (var.name.as_str(), var.values[c as usize].as_str())
         })
         .collect();
-    let parts: Vec<&str> = text.split(';').map(str::trim).collect();
+    let parts = names::split(text, ';').map_err(|e| Error::Query(format!("--goals: {e}")))?;
+    let parts: Vec<&str> = parts.into_iter().map(names::trim).collect();
     let mut goals = Vec::new();
     for (i, part) in parts.iter().enumerate() {
         if part.is_empty() {
@@ -241,21 +247,14 @@ pub fn parse_goals(domain: &Domain, text: &str) -> Result<Vec<Vec<Option<ValueId
                 i + 1
             )));
         }
-        let pairs: Vec<(&str, &str)> = part
-            .split(',')
-            .map(str::trim)
-            .filter(|t| !t.is_empty())
-            .map(|t| {
-                t.split_once('=').ok_or_else(|| {
-                    Error::Query(format!("--goals: goal {}: '{t}' is not V=C", i + 1))
-                })
-            })
-            .collect::<Result<_>>()?;
-        let q = Query::from_names(domain, state_names.iter().copied(), pairs).map_err(|e| {
-            let e = e.to_string();
-            let e = e.strip_prefix("goal: ").unwrap_or(&e);
-            Error::Query(format!("--goals: goal {}: {e}", i + 1))
-        })?;
+        let pairs = parse_assignments(&format!("--goals: goal {}", i + 1), part)?;
+        let pairs = pairs.iter().map(|(v, c)| (v.as_str(), c.as_str()));
+        let q =
+            Query::from_list_names(domain, state_names.iter().copied(), pairs).map_err(|e| {
+                let e = e.to_string();
+                let e = e.strip_prefix("goal: ").unwrap_or(&e);
+                Error::Query(format!("--goals: goal {}: {e}", i + 1))
+            })?;
         goals.push(q.goal);
     }
     Ok(goals)
@@ -266,18 +265,12 @@ pub fn first_values(domain: &Domain) -> Vec<ValueId> {
     vec![0; domain.variables.len()]
 }
 
-/// Render a partial assignment as `V=C,...`.
+/// Render a partial assignment as `V=C,...`, escaped as `--goals` reads it.
 pub fn show_goal(domain: &Domain, goal: &[Option<ValueId>]) -> String {
-    goal.iter()
-        .enumerate()
-        .filter_map(|(v, c)| {
-            c.map(|c| {
-                let var = &domain.variables[v];
-                format!("{}={}", var.name, var.values[c as usize])
-            })
-        })
-        .collect::<Vec<_>>()
-        .join(",")
+    names::assignments(goal.iter().enumerate().filter_map(|(v, c)| {
+        let var = &domain.variables[v];
+        c.map(|c| (var.name.as_str(), var.values[c as usize].as_str()))
+    }))
 }
 
 fn show_state(domain: &Domain, state: &[ValueId]) -> Value {
@@ -624,5 +617,29 @@ mod tests {
         assert!(e("at").contains("not V=C"));
         assert!(check_probability(1.5).is_err());
         assert_eq!(show_goal(d, &parse_goals(d, "at=b").unwrap()[0]), "at=b");
+    }
+
+    #[test]
+    fn goals_name_values_with_separators_escaped() {
+        let d = parse_domain(
+            "t.dom",
+            r"(make-var :name at :values (a a,b c\e))(make-var :name lit :values (f t))",
+        )
+        .unwrap();
+        let goals = parse_goals(&d, r"at=a\,b,lit=t; at=c\\e").unwrap();
+        assert_eq!(goals, [vec![Some(1), Some(1)], vec![Some(2), None]]);
+        assert_eq!(show_goal(&d, &goals[0]), r"at=a\,b,lit=t");
+        assert_eq!(
+            parse_goals(&d, &show_goal(&d, &goals[1])).unwrap()[0],
+            goals[1]
+        );
+        let e = |g| parse_goals(&d, g).unwrap_err().to_string();
+        assert_eq!(e("at=a,b"), "--goals: goal 1: 'b' is not V=C");
+        // No symbol holds `;` (it starts a comment), but `\;` splits no goals.
+        assert_eq!(
+            e(r"lit=t;at=a\;b"),
+            r"--goals: goal 2: unknown value 'a\;b' for variable 'at' (values: a a\,b c\\e)"
+        );
+        assert!(e(r"at=a\").starts_with(r"--goals: a lone '\' at character 5"));
     }
 }

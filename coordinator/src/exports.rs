@@ -35,9 +35,10 @@ pub enum ExportCommand {
         #[command(flatten)]
         common: Common,
         /// The query whose evaluation to draw: the current state, every variable as V=C,...
+        /// (`\,` is a comma in a name, `\\` a backslash).
         #[arg(long, requires = "goal")]
         state: Option<String>,
-        /// The query's goal, as V=C,...
+        /// The query's goal, as V=C,... (escaped as --state).
         #[arg(long, requires = "state")]
         goal: Option<String>,
     },

@@ -70,10 +70,11 @@ enum Command {
     Plan {
         #[command(flatten)]
         source: SourceArgs,
-        /// The current state: every variable, as V=C,V=C,...
+        /// The current state: every variable, as V=C,V=C,... (in a name, `\,` is a comma
+        /// and `\\` a backslash: a backslash takes the next character literally).
         #[arg(long, requires = "goal", conflicts_with = "queries")]
         state: Option<String>,
-        /// The goal: any variables, as V=C,...
+        /// The goal: any variables, as V=C,... (escaped as --state).
         #[arg(long, requires = "state")]
         goal: Option<String>,
         /// Read JSON-lines queries from FILE, or from standard input with '-'.

@@ -86,7 +86,8 @@ pub struct CoverageArgs {
     /// Domain files (default: the bundled robot, coffee, wkshop and 3blocks).
     pub domains: Vec<PathBuf>,
     /// One goal cycle per DOMAIN, in the same order: goals separated by ';', each V=C,...
-    /// (may be left out for the bundled domains, which have built-in goals).
+    /// (may be left out for the bundled domains, which have built-in goals), escaped as
+    /// `uplan run --goals`.
     #[arg(long, value_name = "V=C,...;V=C,...")]
     pub goals: Vec<String>,
     /// Where the bundled domains are, when no DOMAIN is given.

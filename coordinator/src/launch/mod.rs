@@ -52,6 +52,7 @@ use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::Domain;
 use uplan_compiler::dtree::GroupSplit;
+use uplan_compiler::names;
 use uplan_compiler::planfile;
 use uplan_compiler::query::Query;
 use uplan_compiler::{Error, Result};
@@ -69,10 +70,11 @@ pub struct LaunchArgs {
     /// forall (default) or sequential.
     #[arg(long, value_name = "forall|sequential")]
     pub semantics: Option<String>,
-    /// The initial true state, every variable, as V=C,... (default: random, from --seed).
+    /// The initial true state, every variable, as V=C,... (default: random, from --seed);
+    /// in a name, `\,` is a comma and `\\` a backslash.
     #[arg(long)]
     pub state: Option<String>,
-    /// The goal, any variables, as V=C,...
+    /// The goal, any variables, as V=C,... (escaped as --state).
     #[arg(long)]
     pub goal: String,
     /// How many ticks to run; 0 runs until interrupted (SIGINT or SIGTERM), for a run that
@@ -115,7 +117,9 @@ pub struct LaunchArgs {
     pub agent_tree: GroupSplit,
     /// Inject faults, e.g. 'drop=0.3', 'delay=20ms:r1>r2@5..9', 'dup=0.1', 'reorder=0.1',
     /// 'kill=r1@3', 'restart=r1@6', 'stop=r2@4..6', 'router-restart@8', several joined
-    /// by commas. Random ones are seeded by --seed. See docs/faults.md.
+    /// by commas. In an agent's name, a backslash goes before each , = : @ < > and \
+    /// ('kill=a\,b@3' kills agent a,b). Random ones are seeded by --seed. See
+    /// docs/faults.md.
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<String>,
     /// The Zenoh link lease in ms, for the router and the agents: a hung agent is noticed
@@ -260,12 +264,10 @@ fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query
         Some(s) => s,
         None => {
             let mut rng = StdRng::seed_from_u64(seed);
-            random = d
-                .variables
-                .iter()
-                .map(|v| format!("{}={}", v.name, v.values[rng.gen_range(0..v.values.len())]))
-                .collect::<Vec<_>>()
-                .join(",");
+            random = names::assignments(d.variables.iter().map(|v| {
+                let c = &v.values[rng.gen_range(0..v.values.len())];
+                (v.name.as_str(), c.as_str())
+            }));
             &random
         }
     };
@@ -579,7 +581,8 @@ impl Ctx<'_> {
         agents: &mut Agents,
     ) -> std::result::Result<Net, String> {
         for action in self.schedule.actions(t) {
-            let name = |i: usize| self.dist.parts[i].name.as_str();
+            // Named as `--faults` names them.
+            let name = |i: usize| uplan_agent::faults::show(&self.dist.parts[i].name);
             let what = match action {
                 Action::Kill(i) => {
                     agents.kill(i);

@@ -17,6 +17,7 @@ use uplan_compiler::compile::CompileOptions;
 use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::{Domain, Semantics};
 use uplan_compiler::dtree::{DtreeOptions, GroupSplit};
+use uplan_compiler::names;
 use uplan_compiler::query::{apply, Query};
 use uplan_compiler::{Error, Result};
 
@@ -173,22 +174,20 @@ pub fn walk(d: &Domain, levels: u32, seed: u64) -> (String, String) {
         }
         apply(d, &mut s, chosen.iter().copied());
     }
-    let show = |v: usize, x: u16| {
-        format!(
-            "{}={}",
-            d.variables[v].name, d.variables[v].values[x as usize]
-        )
+    let pair = |v: usize, x: u16| {
+        let var = &d.variables[v];
+        (var.name.as_str(), var.values[x as usize].as_str())
     };
-    let state: Vec<String> = s0.iter().enumerate().map(|(v, &x)| show(v, x)).collect();
-    let mut goal: Vec<String> = (0..s.len())
+    let mut goal: Vec<(&str, &str)> = (0..s.len())
         .filter(|&v| s[v] != s0[v])
-        .map(|v| show(v, s[v]))
+        .map(|v| pair(v, s[v]))
         .collect();
     if goal.is_empty() {
         // Nothing was applicable: the goal that already holds.
-        goal.push(show(0, s0[0]));
+        goal.push(pair(0, s0[0]));
     }
-    (state.join(","), goal.join(","))
+    let state = s0.iter().enumerate().map(|(v, &x)| pair(v, x));
+    (names::assignments(state), names::assignments(goal))
 }
 
 /// Resident (VmRSS) or peak resident (VmHWM) memory of a process, KiB.
