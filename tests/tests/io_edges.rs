@@ -1,7 +1,8 @@
 //! The edges of what `uplan` reads and writes: a standard output that fails, output paths
 //! that are inputs, FIFOs or links, count options of 0, options that do not apply — each a
 //! clear message and the documented exit status (SPEC §3), never a panic, and nothing a
-//! user gave lost or half-written.
+//! user gave lost or half-written. Names that hold a list's separators are written with a
+//! backslash escape, in `--state` and in `--faults`.
 
 use std::fs::File;
 use std::io::{BufRead, BufReader};
@@ -611,4 +612,84 @@ fn zenoh_configurations_unreadable_or_bad() {
     for err in [unreadable, text(&o).1] {
         assert!(!err.contains(".rs:"), "a source location: {err}");
     }
+}
+
+/// Two agents whose names hold a list's separators: `a,b` and `r\1`.
+const ODD_AGENTS: &str = r"(make-var :name p :values (f t) :agent a,b)
+(make-var :name q :values (f t) :agent r\1)
+(make-op :name set-p :prec (p=f) :post (p=t))
+(make-op :name set-q :prec (q=f) :post (q=t))
+";
+
+#[test]
+fn a_value_with_a_comma_is_named_with_a_backslash() {
+    let s = Scratch::new("names-plan");
+    let dom = s.file(
+        "comma.dom",
+        r"(make-var :name x :values (a,b c\d))
+          (make-op :name go[a,b->c\d] :prec (x=a,b) :post (x=c\d))",
+    );
+    let plan = |state: &str, goal: &str| {
+        let args = [
+            "plan", &dom, "-n", "1", "--state", state, "--goal", goal, "--json",
+        ];
+        uplan(&args, "")
+    };
+    let o = plan(r"x=a\,b", r"x=c\\d");
+    status(&o, 0, &[]);
+    let answer: serde_json::Value = serde_json::from_str(&text(&o).0).expect("a JSON answer");
+    assert_eq!(
+        answer,
+        serde_json::json!({"status": "plan", "cost": 1, "levels": [[r"go[a,b->c\d]"]]})
+    );
+    // Unescaped, the comma separates; a message shows a name as it is typed.
+    status(&plan("x=a,b", r"x=c\\d"), 2, &["state: 'b' is not V=C"]);
+    status(
+        &plan(r"x=a\,b", r"x=a\,c"),
+        2,
+        &[r"goal: unknown value 'a\,c' for variable 'x' (values: a\,b c\\d)"],
+    );
+    status(
+        &plan(r"x=a\,b", r"x=c\"),
+        2,
+        &[r"goal: a lone '\' at character 4 escapes nothing"],
+    );
+}
+
+#[test]
+fn a_fault_names_an_agent_with_a_comma_escaped() {
+    let s = Scratch::new("names-faults");
+    let dom = s.file("odd.dom", ODD_AGENTS);
+    let args = |faults: &'static str| {
+        let mut a = vec![dom.as_str(), "-n", "1", "--ticks", "3", "--tick-ms", "100"];
+        a.extend([
+            "--state", "p=f,q=f", "--goal", "p=t,q=t", "--faults", faults,
+        ]);
+        a
+    };
+    // Refused before anything starts: the unescaped comma ends the item, and `r1` is no
+    // agent (the message names the agents as a spec writes them).
+    let refused = |faults, needle| {
+        let mut a = vec!["launch"];
+        a.extend(args(faults));
+        status(&uplan(&a, ""), 2, &[needle]);
+    };
+    refused("kill=a,b@2", "'kill=a': kill needs a tick");
+    refused(
+        r"kill=r1@2",
+        r"no agent 'r1' in this domain (agents: a\,b, r\\1)",
+    );
+    let mut l = uplan_tests::launch::Launch::start("names-launch", &args(r"kill=a\,b@2"), &[]);
+    let st = l.wait(std::time::Duration::from_secs(60));
+    assert!(st.success(), "{st}\n{}", l.stderr());
+    let summary = l.summary();
+    assert_eq!(summary["agents"], serde_json::json!(["a,b", r"r\1"]));
+    // Agent a,b was killed at the start of the last tick, and down in it.
+    assert_eq!(summary["down"], 1, "{summary}");
+    assert!(
+        l.stderr().contains(r"fault at tick 2: killed agent 'a\,b'"),
+        "{}",
+        l.stderr()
+    );
+    l.assert_nothing_left();
 }
