@@ -88,7 +88,8 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Write what `fill` writes (into a buffer, flushed here) to a temporary file beside
 /// `path`, sync it, then rename it into place: a reader never sees half a file, and a
 /// failed write — `fill`'s own error, a full disk, a panic — leaves what was there alone
-/// and no temporary file behind.
+/// and no temporary file behind. A file that was there keeps its permissions, as it would
+/// have if it had been written in place.
 pub fn write_atomically_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
@@ -115,7 +116,12 @@ pub fn write_atomically_with(
     );
     fill(&mut w)
         .and_then(|()| w.into_inner().map_err(std::io::IntoInnerError::into_error))
-        .and_then(|f| f.sync_all())
+        .and_then(|f| {
+            if let Ok(old) = std::fs::metadata(path) {
+                f.set_permissions(old.permissions())?;
+            }
+            f.sync_all()
+        })
         .and_then(|()| std::fs::rename(&tmp.path, path))
         .map_err(|e| Error::io(&shown, e))?;
     tmp.renamed = true;

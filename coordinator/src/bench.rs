@@ -491,11 +491,6 @@ const TABLE1_NOTES: &str = "## Reading the numbers
   constants; ours does. Node merging (the unique table) makes every literal a single node.
 ";
 
-/// Write a report to `path` ([`crate::sink::write`]: atomically, through links).
-pub fn write_atomically(path: &Path, text: &str) -> Result<()> {
-    crate::sink::write(path, text.as_bytes())
-}
-
 /// Refuse an `--out` that is one of the domain files `dir/names` a report reads.
 fn refuse_overwriting<'a>(
     out: &Option<PathBuf>,
@@ -511,7 +506,7 @@ fn refuse_overwriting<'a>(
 /// Write a report to `out`, or to standard output.
 fn emit(out: Option<PathBuf>, text: &str) -> Result<()> {
     match out {
-        Some(path) => write_atomically(&path, text),
+        Some(path) => crate::sink::write(&path, text.as_bytes()),
         None => crate::sink::print(text),
     }
 }

@@ -451,7 +451,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let r = summary(&plan, &s, &outcome);
     if let Some(dir) = &args.out {
         let path = dir.join("run.json");
-        crate::bench::write_atomically(&path, &format!("{r:#}\n"))?;
+        crate::sink::write(&path, format!("{r:#}\n").as_bytes())?;
     }
     if args.json {
         crate::sink::println(r)?;

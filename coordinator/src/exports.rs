@@ -96,10 +96,13 @@ pub fn run(cmd: &ExportCommand) -> Result<()> {
         },
     };
     if let Some(path) = labels {
-        crate::bench::write_atomically(path, &export::labels_json(&plan.domain, &plan.encoding))?;
+        crate::sink::write(
+            path,
+            export::labels_json(&plan.domain, &plan.encoding).as_bytes(),
+        )?;
     }
     match output {
-        Some(path) => crate::bench::write_atomically(path, &text),
+        Some(path) => crate::sink::write(path, text.as_bytes()),
         None => crate::sink::print(text),
     }
 }

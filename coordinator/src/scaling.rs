@@ -623,7 +623,7 @@ fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let figures = figures::draw_all(&img, s)?;
     let text = report::markdown(s, &figures);
-    crate::bench::write_atomically(&dir.join("scaling.md"), &text)
+    crate::sink::write(&dir.join("scaling.md"), text.as_bytes())
 }
 
 #[cfg(test)]

@@ -259,6 +259,19 @@ mod tests {
     }
 
     #[test]
+    fn a_replaced_file_keeps_its_permissions() {
+        use std::os::unix::fs::PermissionsExt;
+        let d = Dir::new("mode");
+        let kept = d.0.join("plan.unp");
+        std::fs::write(&kept, "old").unwrap();
+        std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o640)).unwrap();
+        write(&kept, b"new").unwrap();
+        assert_eq!(std::fs::read(&kept).unwrap(), b"new");
+        let mode = std::fs::metadata(&kept).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o640);
+    }
+
+    #[test]
     fn a_link_is_written_through_and_kept() {
         let d = Dir::new("link");
         let target = d.0.join("target.unp");

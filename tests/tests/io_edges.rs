@@ -691,5 +691,12 @@ fn a_fault_names_an_agent_with_a_comma_escaped() {
         "{}",
         l.stderr()
     );
+    // The header and the tick lines name agents as a spec writes them, too.
+    let out = l.stdout();
+    assert!(
+        out.contains(r"2 agents [a\,b (root), r\\1 < a\,b]"),
+        "{out}"
+    );
+    assert!(out.contains(r"  a\,b: "), "{out}");
     l.assert_nothing_left();
 }

@@ -20,7 +20,6 @@
 
 use super::report::{markdown, to_json};
 use super::{parse_goals, show_goal, simulate, Outcome, Scenario};
-use crate::bench::write_atomically;
 use crate::input::read_domain;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -391,7 +390,7 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     }
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let report = markdown(args, &series);
-    write_atomically(&md, &report)?;
+    crate::sink::write(&md, report.as_bytes())?;
     eprintln!("coverage: wrote {}", md.display());
     for path in pictures {
         super::plot::draw(&path, &series, args)?;

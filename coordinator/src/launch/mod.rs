@@ -674,13 +674,12 @@ impl Ctx<'_> {
     }
 
     fn header(&self, endpoint: &str) -> String {
-        let tree: Vec<String> = self
-            .dist
-            .parts
-            .iter()
-            .map(|p| match p.parent {
-                None => format!("{} (root)", p.name),
-                Some(up) => format!("{} < {}", p.name, self.dist.parts[up].name),
+        // Names as `--faults` writes them, so that `,` and `<` in one read unambiguously.
+        let name = |i: usize| uplan_agent::faults::show(&self.dist.parts[i].name);
+        let tree: Vec<String> = (0..self.dist.parts.len())
+            .map(|i| match self.dist.parts[i].parent {
+                None => format!("{} (root)", name(i)),
+                Some(up) => format!("{} < {}", name(i), name(up)),
             })
             .collect();
         format!(

@@ -343,7 +343,8 @@ fn tick_line(w: &World, r: &TickReport, central: Option<u64>) -> String {
         } else {
             ops.join(" ")
         };
-        s += &format!("  {}{tag}: {ops}", d.agents[a]);
+        // As `--faults` writes the name: a `:` in it is not the one that ends it.
+        s += &format!("  {}{tag}: {ops}", uplan_agent::faults::show(&d.agents[a]));
     }
     if !r.disturbed.is_empty() {
         let dist: Vec<String> = r
