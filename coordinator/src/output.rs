@@ -96,7 +96,8 @@ pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
             .map(|(k, v)| match v {
                 Value::String(s) => Ok((k, s)),
                 _ => Err(Error::Query(format!(
-                    "{field}: the value of '{k}' must be a string"
+                    "{field}: the value of '{}' must be a string",
+                    uplan_compiler::error::escape_controls(&k)
                 ))),
             })
             .collect()
@@ -278,6 +279,10 @@ mod tests {
             (
                 r#"{"state": {"x": 1, "y": "a"}, "goal": {}}"#,
                 "the value of 'x' must be a string",
+            ),
+            (
+                r#"{"state": {"x\u001b[2J": 1}, "goal": {}}"#,
+                r"the value of 'x\u{1b}[2J' must be a string",
             ),
             (
                 r#"{"state": {"x": "a", "y": "a"}, "goal": {}, "why": 1}"#,

@@ -73,8 +73,10 @@ pub fn assignment(d: &Domain, payload: &[u8]) -> Result<Vec<(VarId, u16)>, Strin
         .map_err(|e| format!("the payload is not a JSON object of variable names: {e}"))?
         .0;
     let mut out: Vec<(VarId, u16)> = Vec::with_capacity(pairs.len());
-    for (name, value) in pairs {
-        let Some(v) = d.var_by_name(&name) else {
+    for (raw, value) in pairs {
+        // Quoted back as every message quotes input: control characters escaped.
+        let name = uplan_compiler::error::escape_controls(&raw);
+        let Some(v) = d.var_by_name(&raw) else {
             let known: Vec<&str> = d.variables.iter().map(|v| v.name.as_str()).collect();
             return Err(format!(
                 "unknown variable '{name}' (the domain has: {})",
@@ -90,7 +92,8 @@ pub fn assignment(d: &Domain, payload: &[u8]) -> Result<Vec<(VarId, u16)>, Strin
         };
         let Some(x) = var.values.iter().position(|x| x == c) else {
             return Err(format!(
-                "'{name}' has no value '{c}' (its values: {})",
+                "'{name}' has no value '{}' (its values: {})",
+                uplan_compiler::error::escape_controls(c),
                 var.values.join(", ")
             ));
         };
@@ -231,6 +234,11 @@ mod tests {
             "{e}"
         );
         assert!(err(Kind::Goal, r#"{"pos-r1": 3}"#).contains("must be a string"));
+        // Input quoted back has its control characters escaped.
+        let e = err(Kind::Goal, r#"{"x\u001b[2J": "t"}"#);
+        assert!(e.contains(r"unknown variable 'x\u{1b}[2J'"), "{e}");
+        let e = err(Kind::Goal, r#"{"pos-r1": "\u0007"}"#);
+        assert!(e.contains(r"has no value '\u{7}'"), "{e}");
         assert!(err(Kind::Goal, "pos-r1=base").contains("not a JSON object"));
         assert!(err(Kind::Goal, "[1]").contains("not a JSON object"));
         assert!(err(Kind::Goal, r#"{"pos-r1": "base", "pos-r1": "ridge"}"#).contains("twice"));
