@@ -415,13 +415,14 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
             ));
         }
     }
-    let name = part.name.clone();
-    if std::env::var(ENV_FAIL_AT_START).is_ok_and(|v| v == name) {
+    // For messages: the name as `--faults` writes it, as launch's own messages name agents.
+    let name = crate::faults::show(&part.name).into_owned();
+    if std::env::var(ENV_FAIL_AT_START).is_ok_and(|v| v == part.name) {
         return Err(format!(
             "{name}: failing at start, as {ENV_FAIL_AT_START} asks"
         ));
     }
-    if std::env::var(ENV_NEVER_JOIN).is_ok_and(|v| v == name) {
+    if std::env::var(ENV_NEVER_JOIN).is_ok_and(|v| v == part.name) {
         warn!("{name}: never joining, as {ENV_NEVER_JOIN} asks");
         loop {
             tokio::time::sleep(Duration::from_secs(3600)).await;

@@ -125,6 +125,11 @@ pub fn write_atomically_with(
         .and_then(|()| std::fs::rename(&tmp.path, path))
         .map_err(|e| Error::io(&shown, e))?;
     tmp.renamed = true;
+    // The rename is durable once the directory is: sync it too. Best effort, since not
+    // every file system lets a directory be opened and synced, and the file is whole.
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
     Ok(())
 }
 

@@ -698,5 +698,12 @@ fn a_fault_names_an_agent_with_a_comma_escaped() {
         "{out}"
     );
     assert!(out.contains(r"  a\,b: "), "{out}");
+    // And so do the agents' own logs.
+    let logs: String = std::fs::read_dir(l.out.join("logs"))
+        .unwrap()
+        .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap_or_default())
+        .collect();
+    assert!(logs.contains(r"a\,b: joined run"), "{logs}");
+    assert!(logs.contains(r"r\\1: joined run"), "{logs}");
     l.assert_nothing_left();
 }
