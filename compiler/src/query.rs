@@ -175,7 +175,8 @@ pub const INFINITE: u64 = u64::MAX;
 const BOUND: u128 = INFINITE as u128 / 2;
 
 /// The most that `operators` operators may cost together: more, and no number of levels
-/// fits (even one level's worst plan, every operator once, would reach [`BOUND`]).
+/// fits (even one level's worst plan, every operator once, would reach the bound that
+/// every combined cost stays below, 2^63 − 1).
 pub const fn max_cost_sum(operators: usize) -> u64 {
     // With n = 1, scale = operators + 1 and the worst plan is (sum + 1) · scale.
     let scale = operators as u128 + 1;

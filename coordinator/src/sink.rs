@@ -8,7 +8,7 @@
 //! * An output path is written atomically (a temporary file beside it, then a rename) when
 //!   it is a regular file or does not exist yet; through a symbolic link, atomically to what
 //!   it points at (the link stays); into a FIFO or a device directly, as a shell's `>` does.
-//!   Every output a user asks for goes through [`write`] or [`write_with`] (reports, pages,
+//!   Every output a user asks for goes through [`write`](fn@write) or [`write_with`] (reports, pages,
 //!   figures, traces, summaries): an interrupted or failed run leaves the old file or the
 //!   whole new one, never half of one. Files that record a live run as it goes (`uplan
 //!   launch`'s `world.jsonl`, the agents' logs) are appended to in place instead, whole

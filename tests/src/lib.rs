@@ -40,19 +40,24 @@ static BUILD: Once = Once::new();
 /// as the tests so it is never stale.
 pub fn bin(name: &str) -> PathBuf {
     BUILD.call_once(|| {
-        let dir = profile_dir();
-        let release = dir.file_name().is_some_and(|n| n == "release");
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.current_dir(root())
-            .args(["build", "--bins", "--workspace"]);
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.status().expect("run cargo build");
+        let status = cargo(&["build", "--bins", "--workspace"])
+            .status()
+            .expect("run cargo build");
         assert!(status.success(), "cargo build of the binaries failed");
     });
     profile_dir().join(name)
+}
+
+/// `cargo ARGS` in the workspace, in the profile this test binary was built in, so that it
+/// reuses that build.
+pub fn cargo(args: &[&str]) -> Command {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(root()).args(args);
+    if profile_dir().file_name().is_some_and(|n| n == "release") {
+        cmd.arg("--release");
+    }
+    cmd
 }
 
 /// Run `uplan` with `args` and standard input `stdin`.
