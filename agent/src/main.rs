@@ -2,6 +2,7 @@
 //! can also be started by hand against a running coordinator.
 
 use clap::Parser;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -110,14 +111,21 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("uplan-agent: cannot start the runtime: {e}");
+            let _ = writeln!(
+                std::io::stderr(),
+                "uplan-agent: cannot start the runtime: {e}"
+            );
             return ExitCode::from(1);
         }
     };
     match rt.block_on(run(opts)) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("uplan-agent: {}", uplan_agent::without_source_locations(&e));
+            let _ = writeln!(
+                std::io::stderr(),
+                "uplan-agent: {}",
+                uplan_agent::without_source_locations(&e)
+            );
             ExitCode::from(1)
         }
     }

@@ -184,10 +184,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             // Zenoh's errors end in where in Zenoh they were made; a user needs none of it.
-            eprintln!(
+            crate::sink::eprintln(format_args!(
                 "uplan: {}",
                 uplan_agent::without_source_locations(&e.to_string())
-            );
+            ));
             if e.is_invalid_input() {
                 ExitCode::from(2)
             } else {
@@ -348,7 +348,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                     Ok(q) => output::answer_json(&plan, &answer(&q)),
                     Err(e) => {
                         bad += 1;
-                        eprintln!("uplan: {path}:{line}: {e}");
+                        crate::sink::eprintln(format_args!("uplan: {path}:{line}: {e}"));
                         output::error_json(&e)
                     }
                 };

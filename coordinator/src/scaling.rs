@@ -572,7 +572,7 @@ pub const RUN_PINGS: usize = 60;
 
 /// Progress on standard error (standard output is the result).
 fn say(line: &str) {
-    eprintln!("uplan: scaling: {line}");
+    crate::sink::eprintln(format_args!("uplan: scaling: {line}"));
 }
 
 fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {

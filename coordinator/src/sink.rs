@@ -35,6 +35,14 @@ pub fn println(line: impl Display) -> Result<()> {
     print(format!("{line}\n"))
 }
 
+/// Write `line` and a newline to standard error. A standard error that cannot be written
+/// has nowhere left to report to, so its failure is ignored: not a panic, as `eprintln!`
+/// makes it (exit status 101 for `uplan ... 2>/dev/full`), and not a change of the exit
+/// status that the command's own outcome sets.
+pub fn eprintln(line: impl Display) {
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
 /// Symbolic links followed at most, as Linux's `open` does (ELOOP beyond).
 const MAX_LINKS: usize = 40;
 

@@ -134,6 +134,51 @@ fn a_failed_write_to_standard_output_is_exit_status_1() {
     }
 }
 
+/// A standard error that cannot be written does not turn an error into a panic (exit
+/// status 101): the status is still the one the error sets, and a command that succeeds
+/// still succeeds, its warnings lost.
+#[test]
+fn a_full_standard_error_keeps_the_exit_status() {
+    let Ok(full) = File::options().write(true).open("/dev/full") else {
+        return;
+    };
+    let run = |args: &[&str]| {
+        Command::new(bin("uplan"))
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(full.try_clone().unwrap())
+            .status()
+            .expect("run uplan")
+            .code()
+    };
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    // Invalid input: exit 2, its message lost.
+    let bad = [
+        "plan", paper, "-n", "2", "--state", "at=zz", "--goal", "at=b",
+    ];
+    assert_eq!(run(&bad), Some(2));
+    // A batch with a bad line: each bad line is reported on standard error, then exit 2.
+    let s = Scratch::new("full-stderr");
+    let queries = s.file("q.jsonl", "{\"state\": {\"at\": \"zz\"}, \"goal\": {}}\n");
+    assert_eq!(
+        run(&["plan", paper, "-n", "2", "--queries", &queries]),
+        Some(2)
+    );
+    // An unreadable file: exit 1.
+    assert_eq!(run(&["stats", "/nonexistent/x.unp"]), Some(1));
+    // Success, with progress on standard error: exit 0.
+    let out = s.path("coverage");
+    let coverage = [
+        "bench", "coverage", paper, "--goals", "at=b", "--max-n", "1",
+    ];
+    let mut args = coverage.to_vec();
+    args.extend(["--ticks", "1", "--out", out.to_str().unwrap()]);
+    assert_eq!(run(&args), Some(0));
+    assert!(out.join("coverage.md").exists());
+}
+
 /// `uplan launch`'s line per tick fails as any write to standard output does: the run
 /// stops in order (every agent stopped, `summary.json` written and saying why), exit
 /// status 1. At the header (`> /dev/full`), and mid-run (`| head -1`).

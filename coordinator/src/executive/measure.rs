@@ -251,11 +251,11 @@ pub fn measure(
             seed: args.disturb_seed,
         };
         let run = simulate(&plan, &scenario, |_| {});
-        eprintln!(
+        crate::sink::eprintln(format_args!(
             "coverage: {name} n={n}: {:.1}% covered, {:.1} failure signals per 1000 ticks",
             100.0 * covered.iter().sum::<u64>() as f64 / (covered.len() as u64 * states) as f64,
             run.failures_per_1000()
-        );
+        ));
         series.rows.push(Row {
             n,
             nodes: plan.stats.nodes,
@@ -391,10 +391,10 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let report = markdown(args, &series);
     crate::sink::write(&md, report.as_bytes())?;
-    eprintln!("coverage: wrote {}", md.display());
+    crate::sink::eprintln(format_args!("coverage: wrote {}", md.display()));
     for path in pictures {
         super::plot::draw(&path, &series, args)?;
-        eprintln!("coverage: wrote {}", path.display());
+        crate::sink::eprintln(format_args!("coverage: wrote {}", path.display()));
     }
     if args.json {
         crate::sink::println(to_json(args, &series))?;

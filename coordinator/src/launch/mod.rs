@@ -613,7 +613,7 @@ impl Ctx<'_> {
                     "restarted the Zenoh router".to_string()
                 }
             };
-            eprintln!("uplan: launch: fault at tick {t}: {what}");
+            crate::sink::eprintln(format_args!("uplan: launch: fault at tick {t}: {what}"));
         }
         Ok(net)
     }
@@ -639,10 +639,10 @@ impl Ctx<'_> {
                         Some(q) => client::reply(q, Err(
                             "the run has not started: the agents are still joining; try again".into(),
                         )),
-                        None => eprintln!(
+                        None => crate::sink::eprintln(format_args!(
                             "uplan: launch: ignored a client's {} sent before the run started",
                             r.kind.key()
-                        ),
+                        )),
                     },
                     Some(_) => {}
                     None => return Err("the event channel closed".into()),

@@ -390,7 +390,7 @@ impl<'a> World<'a> {
             Some(q) => client::reply(q, answer),
             None => {
                 if let Err(e) = answer {
-                    eprintln!("uplan: launch: refused a client's {e}");
+                    crate::sink::eprintln(format_args!("uplan: launch: refused a client's {e}"));
                     self.rejected.push((r.kind.key(), e));
                 }
             }
@@ -423,7 +423,9 @@ impl<'a> World<'a> {
                     self.up_since[a] = up.then_some(t);
                     let name = &self.dist.parts[a].name;
                     let what = if up { "joined" } else { "left the run" };
-                    eprintln!("uplan: launch: agent '{name}' {what} (tick {t})");
+                    crate::sink::eprintln(format_args!(
+                        "uplan: launch: agent '{name}' {what} (tick {t})"
+                    ));
                 }
             }
         }
@@ -524,10 +526,10 @@ impl<'a> World<'a> {
 /// Say once on stderr when an agent process ends during the run; the run goes on.
 pub fn report_exits(agents: &mut Agents, t: u64) {
     for (i, name, status) in agents.newly_exited() {
-        eprintln!(
+        crate::sink::eprintln(format_args!(
             "uplan: launch: agent '{name}' exited ({status}) during tick {t}: {}",
             agents.last_words(i)
-        );
+        ));
     }
 }
 
