@@ -125,9 +125,7 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
                 crate::sink::print(eval_text(&r))?;
             }
             if r["mismatches"].as_u64() != Some(0) {
-                crate::sink::eprintln(format_args!(
-                    "uplan: the engines disagree on some queries; this is a bug"
-                ));
+                crate::sink::eprintln("uplan: the engines disagree on some queries; this is a bug");
                 return Ok(ExitCode::from(1));
             }
             Ok(ExitCode::SUCCESS)

@@ -8,9 +8,9 @@
 //! * An output path is written atomically (a temporary file beside it, then a rename) when
 //!   it is a regular file or does not exist yet; through a symbolic link, atomically to what
 //!   it points at (the link stays); into a FIFO or a device directly, as a shell's `>` does.
-//!   Every output a user asks for goes through [`write`](fn@write) or [`write_with`] (reports, pages,
-//!   figures, traces, summaries): an interrupted or failed run leaves the old file or the
-//!   whole new one, never half of one. Files that record a live run as it goes (`uplan
+//!   Every output a user asks for goes through [`write`](fn@write) or [`write_with`]
+//!   (reports, pages, figures, traces, summaries): an interrupted or failed run leaves the
+//!   old file or the whole new one, never half of one. Files that record a live run as it goes (`uplan
 //!   launch`'s `world.jsonl`, the agents' logs) are appended to in place instead, whole
 //!   lines at a time, so that what happened before an interruption is kept.
 
@@ -272,11 +272,12 @@ mod tests {
         let d = Dir::new("mode");
         let kept = d.0.join("plan.unp");
         std::fs::write(&kept, "old").unwrap();
-        std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o640)).unwrap();
+        // A mode no umask gives a new file, so the check cannot pass by default.
+        std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o604)).unwrap();
         write(&kept, b"new").unwrap();
         assert_eq!(std::fs::read(&kept).unwrap(), b"new");
         let mode = std::fs::metadata(&kept).unwrap().permissions().mode();
-        assert_eq!(mode & 0o777, 0o640);
+        assert_eq!(mode & 0o777, 0o604);
     }
 
     #[test]

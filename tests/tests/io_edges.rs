@@ -724,8 +724,8 @@ fn a_fault_names_an_agent_with_a_comma_escaped() {
         r"kill=r1@2",
         r"no agent 'r1' in this domain (agents: a\,b, r\\1)",
     );
-    let mut l = uplan_tests::launch::Launch::start("names-launch", &args(r"kill=a\,b@2"), &[]);
-    let st = l.wait(std::time::Duration::from_secs(60));
+    let mut l = Launch::start("names-launch", &args(r"kill=a\,b@2"), &[]);
+    let st = l.wait(Duration::from_secs(60));
     assert!(st.success(), "{st}\n{}", l.stderr());
     let summary = l.summary();
     assert_eq!(summary["agents"], serde_json::json!(["a,b", r"r\1"]));

@@ -650,14 +650,15 @@ impl Ctx<'_> {
                 _ = poll.tick() => {
                     if let Some((i, name, st)) = agents.newly_exited().into_iter().next() {
                         return Err(format!(
-                            "agent '{name}' exited ({st}) before joining the run: {}",
+                            "agent '{}' exited ({st}) before joining the run: {}",
+                            uplan_agent::faults::show(&name),
                             agents.last_words(i)
                         ));
                     }
                 }
                 _ = tokio::time::sleep_until(until) => {
                     let missing: Vec<usize> = (0..n).filter(|&i| !joined[i]).collect();
-                    let names: Vec<String> = missing.iter().map(|&i| format!("'{}'", self.dist.parts[i].name)).collect();
+                    let names: Vec<String> = missing.iter().map(|&i| format!("'{}'", uplan_agent::faults::show(&self.dist.parts[i].name))).collect();
                     return Err(format!(
                         "agent {} did not join within {} ms (log: {})",
                         names.join(", "),

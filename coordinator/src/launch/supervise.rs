@@ -83,6 +83,7 @@ fn start(
             } else {
                 ""
             };
+            let name = uplan_agent::faults::show(name);
             format!("cannot start agent '{name}' ({}): {e}{hint}", bin.display())
         })?;
     let stdin = child.stdin.take();

@@ -421,7 +421,7 @@ impl<'a> World<'a> {
                 if a < self.alive.len() && self.alive[a] != up {
                     self.alive[a] = up;
                     self.up_since[a] = up.then_some(t);
-                    let name = &self.dist.parts[a].name;
+                    let name = uplan_agent::faults::show(&self.dist.parts[a].name);
                     let what = if up { "joined" } else { "left the run" };
                     crate::sink::eprintln(format_args!(
                         "uplan: launch: agent '{name}' {what} (tick {t})"
@@ -527,7 +527,8 @@ impl<'a> World<'a> {
 pub fn report_exits(agents: &mut Agents, t: u64) {
     for (i, name, status) in agents.newly_exited() {
         crate::sink::eprintln(format_args!(
-            "uplan: launch: agent '{name}' exited ({status}) during tick {t}: {}",
+            "uplan: launch: agent '{}' exited ({status}) during tick {t}: {}",
+            uplan_agent::faults::show(&name),
             agents.last_words(i)
         ));
     }

@@ -315,25 +315,31 @@ fn direct_links(s: &Scaling) -> bool {
 /// How many ticks each run took, in the header's words: the undelayed runs' count, and the
 /// delayed runs' where a merged page holds a sweep of another length (`--from-json a,b`).
 fn ticks_per_run(all: &Scaling) -> String {
-    let counts = |delayed: bool| -> Vec<String> {
-        let set: std::collections::BTreeSet<u64> = all
-            .runs
+    let counts = |delayed: bool| -> std::collections::BTreeSet<u64> {
+        all.runs
             .iter()
             .filter(|r| (r.config.link_delay_us > 0) == delayed)
             .filter_map(|r| Some(r.run.as_ref()?.ticks))
-            .collect();
-        set.iter().map(u64::to_string).collect()
+            .collect()
+    };
+    let words = |set: &std::collections::BTreeSet<u64>| {
+        set.iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(" or ")
     };
     let (plain, slow) = (counts(false), counts(true));
-    let plain = match plain.is_empty() {
-        true => all.ticks.to_string(),
-        false => plain.join(" or "),
-    };
-    match slow.is_empty() || slow == [plain.clone()] {
-        true => format!("{plain} ticks per run"),
+    // A page of delayed runs alone reads as one sweep; so does one where no run ran.
+    let head = if plain.is_empty() { &slow } else { &plain };
+    if head.is_empty() {
+        return format!("{} ticks per run", all.ticks);
+    }
+    match slow.is_empty() || slow == *head {
+        true => format!("{} ticks per run", words(head)),
         false => format!(
-            "{plain} ticks per run, {} with a link delay",
-            slow.join(" or ")
+            "{} ticks per run, {} with a link delay",
+            words(head),
+            words(&slow)
         ),
     }
 }
