@@ -172,13 +172,13 @@ const SYNTAX: &str = "expected drop=P, dup=P, reorder=P, delay=D (each optionall
                       stop=A@T1..T2 or router-restart@T";
 
 fn err<T>(item: &str, why: impl fmt::Display) -> Result<T, SpecError> {
-    Err(SpecError(format!("'{item}': {why}")))
+    Err(SpecError(format!("'{}': {why}", names::quote(item))))
 }
 
 fn tick(item: &str, s: &str) -> Result<u64, SpecError> {
     names::unescape(names::trim(s))
         .parse::<u64>()
-        .or_else(|_| err(item, format!("'{s}' is not a tick number")))
+        .or_else(|_| err(item, format!("'{}' is not a tick number", names::quote(s))))
 }
 
 fn ticks(item: &str, s: &str) -> Result<Ticks, SpecError> {
@@ -208,7 +208,10 @@ fn ticks(item: &str, s: &str) -> Result<Ticks, SpecError> {
 fn probability(item: &str, s: &str) -> Result<f64, SpecError> {
     match names::unescape(names::trim(s)).parse::<f64>() {
         Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
-        _ => err(item, format!("'{s}' is not a probability in [0, 1]")),
+        _ => err(
+            item,
+            format!("'{}' is not a probability in [0, 1]", names::quote(s)),
+        ),
     }
 }
 
@@ -223,7 +226,8 @@ pub fn duration(s: &str) -> Result<Duration, String> {
         (n, 1.0)
     } else {
         return Err(format!(
-            "'{s}' needs a unit: ms, s or us (for example 20ms)"
+            "'{}' needs a unit: ms, s or us (for example 20ms)",
+            names::quote(s)
         ));
     };
     match num.trim().parse::<f64>() {
@@ -231,7 +235,10 @@ pub fn duration(s: &str) -> Result<Duration, String> {
         Ok(x) if x.is_finite() && (0.0..=3600.0).contains(&(x * scale)) => {
             Ok(Duration::from_secs_f64(x * scale))
         }
-        _ => Err(format!("'{s}' is not a duration between 0 and 1 hour")),
+        _ => Err(format!(
+            "'{}' is not a duration between 0 and 1 hour",
+            names::quote(s)
+        )),
     }
 }
 
@@ -247,8 +254,9 @@ fn agent_name(item: &str, s: &str) -> Result<String, SpecError> {
         return err(
             item,
             format!(
-                "'{s}' is not an agent name: write it '{}' (a backslash before each , = : @ \
+                "'{}' is not an agent name: write it '{}' (a backslash before each , = : @ \
                  < > and \\ of a name)",
+                names::quote(s),
                 show(&names::unescape(s))
             ),
         );
@@ -262,7 +270,10 @@ fn link(item: &str, s: &str) -> Result<Link<String>, SpecError> {
     } else if let Some((a, b)) = names::split_once(s, ">") {
         (a, b, false)
     } else {
-        return err(item, format!("'{s}' is not a link: write A>B or A<>B"));
+        return err(
+            item,
+            format!("'{}' is not a link: write A>B or A<>B", names::quote(s)),
+        );
     };
     let (from, to) = (agent_name(item, a)?, agent_name(item, b)?);
     if from == to {
@@ -342,7 +353,10 @@ impl Spec<String> {
         for item in names::split(text, ',').map_err(SpecError)? {
             let item = names::trim(item);
             if item.is_empty() {
-                return Err(SpecError(format!("an empty item in '{text}'")));
+                return Err(SpecError(format!(
+                    "an empty item in '{}'",
+                    names::quote(text)
+                )));
             }
             // Keywords and numbers are read unescaped too: the escape means the same
             // everywhere in the spec, though only a name needs it.
@@ -370,7 +384,12 @@ impl Spec<String> {
                 (None, k @ ("kill" | "restart" | "stop")) => {
                     spec.processes.push(process(item, k, rest)?)
                 }
-                (None, k) => return err(item, format!("unknown fault '{k}'; {SYNTAX}")),
+                (None, k) => {
+                    return err(
+                        item,
+                        format!("unknown fault '{}'; {SYNTAX}", names::quote(k)),
+                    )
+                }
             }
         }
         Ok(spec)

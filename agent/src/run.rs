@@ -403,7 +403,10 @@ impl Core {
 /// Run an agent until the run ends. Errors are for the log and the exit status.
 pub async fn run(opts: Options) -> Result<Exit, String> {
     if !keys::valid_run_id(&opts.run) {
-        return Err(format!("'{}' is not a valid run id", opts.run));
+        return Err(format!(
+            "'{}' is not a valid run id",
+            uplan_compiler::names::quote(&opts.run)
+        ));
     }
     let part = Part::read(&opts.part).map_err(|e| e.to_string())?;
     if let Some(fp) = &opts.fingerprint {

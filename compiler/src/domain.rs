@@ -108,7 +108,8 @@ impl std::str::FromStr for Semantics {
             "forall" => Ok(Semantics::Forall),
             "sequential" => Ok(Semantics::Sequential),
             _ => Err(format!(
-                "unknown semantics '{s}' (expected forall or sequential)"
+                "unknown semantics '{}' (expected forall or sequential)",
+                crate::names::quote(s)
             )),
         }
     }

@@ -108,7 +108,8 @@ impl std::str::FromStr for GroupSplit {
             "balanced" => Ok(GroupSplit::Balanced),
             "flat" => Ok(GroupSplit::Flat),
             _ => Err(format!(
-                "unknown agent tree '{s}' (expected balanced or flat)"
+                "unknown agent tree '{}' (expected balanced or flat)",
+                crate::names::quote(s)
             )),
         }
     }

@@ -18,7 +18,9 @@
 //! A message quotes a name back as the user would type it: [`show`] escapes the backslash
 //! and the list's separators, and also the control characters that every message escapes
 //! ([`escape_controls`](crate::error::escape_controls)). [`escape`], the exact inverse of
-//! [`unescape`], writes a list that is to be read again ([`assignments`]).
+//! [`unescape`], writes a list that is to be read again ([`assignments`]). Text quoted
+//! as the user typed it, a whole fault item say, goes through [`quote`]: left as typed
+//! unless it holds a control character.
 
 use std::borrow::Cow;
 
@@ -166,6 +168,18 @@ pub fn show<'a>(text: &'a str, specials: &[char]) -> Cow<'a, str> {
     })
 }
 
+/// `text`, something the user typed, as a message quotes it back: as typed when it holds
+/// no control character, so that `kill=a\,b` reads as it was written; [`show`] with no
+/// separators when it does, which doubles the backslashes too, so that an escape the
+/// message writes cannot be mistaken for one the user typed.
+pub fn quote(typed: &str) -> Cow<'_, str> {
+    if typed.chars().any(control) {
+        show(typed, &[])
+    } else {
+        Cow::Borrowed(typed)
+    }
+}
+
 /// `V=C,V=C,...` of `pairs`, escaped so that the command line reads the same names back.
 pub fn assignments<'a>(pairs: impl IntoIterator<Item = (&'a str, &'a str)>) -> String {
     pairs
@@ -235,6 +249,16 @@ mod tests {
         assert_eq!(escape("a,b=c", ASSIGNMENTS), r"a\,b\=c");
         assert_eq!(escape(r"a\b", &[]), r"a\\b");
         assert_eq!(assignments([("x", "a,b"), (r"y\", "c")]), r"x=a\,b,y\\=c");
+    }
+
+    #[test]
+    fn typed_text_is_quoted_as_typed_unless_it_holds_a_control() {
+        assert_eq!(quote(r"kill=a\,b@2"), r"kill=a\,b@2");
+        assert!(matches!(quote("drop=0.5"), Cow::Borrowed(_)));
+        assert_eq!(quote("drop=\u{1b}[2J"), r"drop=\u{1b}[2J");
+        // With a control present, a typed `\u{1b}` must not read as the ESC beside it.
+        assert_eq!(quote("\\u{1b}\u{1b}"), r"\\u{1b}\u{1b}");
+        assert_eq!(quote("a\tb\n"), r"a\tb\n");
     }
 
     #[test]

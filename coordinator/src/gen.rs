@@ -95,7 +95,8 @@ impl std::str::FromStr for Coupling {
             "chain" => Ok(Coupling::Chain),
             "star" => Ok(Coupling::Star),
             _ => Err(format!(
-                "unknown coupling '{s}' (expected none, chain or star)"
+                "unknown coupling '{}' (expected none, chain or star)",
+                uplan_compiler::names::quote(s)
             )),
         }
     }
@@ -123,7 +124,8 @@ pub fn generate(
         .find(|f| f.name == name)
         .ok_or_else(|| {
             format!(
-                "unknown domain family '{name}' (expected one of: {})",
+                "unknown domain family '{}' (expected one of: {})",
+                uplan_compiler::names::quote(name),
                 FAMILIES.join(", ")
             )
         })?;

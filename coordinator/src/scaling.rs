@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 use uplan_compiler::dtree::GroupSplit;
-use uplan_compiler::{Error, Result};
+use uplan_compiler::{names, Error, Result};
 
 pub use probe::{compile_probe, CompileArgs};
 pub use rtt::{rtt_echo, RttEchoArgs};
@@ -167,7 +167,8 @@ fn parse_link_delay(s: &str) -> std::result::Result<u64, String> {
         return Ok(0);
     }
     let d = uplan_agent::faults::duration(s).map_err(|e| format!("--link-delay: {e}"))?;
-    u64::try_from(d.as_micros()).map_err(|_| format!("--link-delay: '{s}' is too long"))
+    u64::try_from(d.as_micros())
+        .map_err(|_| format!("--link-delay: '{}' is too long", names::quote(s)))
 }
 
 /// A delay as `--link-delay` and `--faults` write it: `2ms`, `500us`.
@@ -249,7 +250,12 @@ pub struct Scaling {
 
 /// Parse `-n`: `2`, `1,3` or `1..3`.
 pub fn parse_levels(s: &str) -> std::result::Result<Vec<u32>, String> {
-    let bad = || format!("-n '{s}': expected N, N,M,... or A..B with levels of at least 1");
+    let bad = || {
+        format!(
+            "-n '{}': expected N, N,M,... or A..B with levels of at least 1",
+            names::quote(s)
+        )
+    };
     let mut out = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         if let Some((a, b)) = part.split_once("..") {
@@ -384,7 +390,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     if !crate::gen::FAMILIES.contains(&a.family.as_str()) {
         return Err(Error::Invalid(format!(
             "unknown domain family '{}' (expected one of: {})",
-            a.family,
+            names::quote(&a.family),
             crate::gen::FAMILIES.join(", ")
         )));
     }

@@ -312,3 +312,45 @@ fn messages_quote_names_as_they_are_typed() {
         r"a\,b>x\@y: agents 'a\,b' and 'x\@y' exchange no messages: only a parent and its child do"
     );
 }
+
+/// A spec's items are quoted as typed, but a control character in one is escaped: an
+/// ESC in `--faults` must not reach a terminal from the error message.
+#[test]
+fn control_characters_in_an_item_are_escaped() {
+    for (spec, message) in [
+        (
+            "kill=a\u{1b}[2J",
+            r"--faults: 'kill=a\u{1b}[2J': kill needs a tick: kill=AGENT@TICK",
+        ),
+        (
+            "drop=\u{7}",
+            r"--faults: 'drop=\u{7}': '\u{7}' is not a probability in [0, 1]",
+        ),
+        (
+            "delay=\u{1b}ms",
+            r"--faults: 'delay=\u{1b}ms': '\u{1b}ms' is not a duration between 0 and 1 hour",
+        ),
+        (
+            "drop=1:a\u{9b}b",
+            r"--faults: 'drop=1:a\u{9b}b': 'a\u{9b}b' is not a link: write A>B or A<>B",
+        ),
+        (
+            "x\u{202e}=1",
+            r"--faults: 'x\u{202e}=1': unknown fault 'x\u{202e}'",
+        ),
+        // Typed text that only looks like an escape stays as typed; beside a real
+        // control, a typed backslash is doubled, so it cannot pass for an escape.
+        (
+            r"kill=a\,b\u{1b}",
+            r"--faults: 'kill=a\,b\u{1b}': kill needs a tick",
+        ),
+        (
+            "kill=a\\,b\u{1b}",
+            r"--faults: 'kill=a\\,b\u{1b}': kill needs a tick",
+        ),
+    ] {
+        let e = Spec::parse(spec).unwrap_err().to_string();
+        assert!(e.starts_with(message), "{spec:?}: {e}");
+        assert!(!e.chars().any(char::is_control), "{spec:?}: {e:?}");
+    }
+}
