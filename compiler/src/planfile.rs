@@ -94,6 +94,17 @@ pub fn write_atomically_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
+    stage_with(path, fill)?.commit()
+}
+
+/// The first half of [`write_atomically_with`]: the temporary file written in full and
+/// synced, not yet renamed. Several files staged before any is committed are replaced
+/// together or not at all when one of them cannot be written, so that a set of outputs
+/// (a page and its figures) is never half old and half new.
+pub fn stage_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<Staged> {
     let shown = path.display().to_string();
     let dir = path
         .parent()
@@ -103,7 +114,7 @@ pub fn write_atomically_with(
         .file_name()
         .ok_or_else(|| Error::Invalid(format!("{shown}: not a file name")))?;
     // Beside the target, so that the rename stays on one file system and is atomic.
-    let mut tmp = Temporary {
+    let tmp = Temporary {
         path: dir.join(format!(
             ".{}.tmp{}",
             name.to_string_lossy(),
@@ -122,15 +133,37 @@ pub fn write_atomically_with(
             }
             f.sync_all()
         })
-        .and_then(|()| std::fs::rename(&tmp.path, path))
         .map_err(|e| Error::io(&shown, e))?;
-    tmp.renamed = true;
-    // The rename is durable once the directory is: sync it too. Best effort, since not
-    // every file system lets a directory be opened and synced, and the file is whole.
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
+    Ok(Staged {
+        tmp,
+        path: path.to_path_buf(),
+        dir: dir.to_path_buf(),
+    })
+}
+
+/// A file written in full beside its target ([`stage_with`]), which [`Staged::commit`]
+/// renames into place; dropped uncommitted, it is removed and the target left alone.
+#[must_use = "a staged file is removed unless it is committed"]
+pub struct Staged {
+    tmp: Temporary,
+    path: std::path::PathBuf,
+    dir: std::path::PathBuf,
+}
+
+impl Staged {
+    /// Rename the staged file into place.
+    pub fn commit(mut self) -> Result<()> {
+        std::fs::rename(&self.tmp.path, &self.path)
+            .map_err(|e| Error::io(self.path.display().to_string(), e))?;
+        self.tmp.renamed = true;
+        // The rename is durable once the directory is: sync it too. Best effort, since
+        // not every file system lets a directory be opened and synced, and the file is
+        // whole.
+        if let Ok(d) = std::fs::File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// A temporary file, removed when dropped unless it was renamed into place: after a

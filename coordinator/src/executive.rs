@@ -415,14 +415,15 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     let plan = load(&args.source)?;
     let s = scenario(&plan, args)?;
+    // The trace and its summary are replaced together, once both are complete.
+    let mut batch = crate::sink::Batch::default();
     let outcome = match &args.out {
         None => simulate(&plan, &s, |_| {}),
         Some(dir) => {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir.display().to_string(), e))?;
-            // The whole trace goes to a temporary file, renamed into place once complete.
             let mut outcome = None;
             let domain = &plan.domain;
-            crate::sink::write_with(&dir.join("trace.jsonl"), |w| {
+            batch.write_with(&dir.join("trace.jsonl"), |w| {
                 let mut failed: Option<std::io::Error> = None;
                 outcome = Some(simulate(&plan, &s, |t| {
                     if failed.is_some() {
@@ -450,9 +451,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     };
     let r = summary(&plan, &s, &outcome);
     if let Some(dir) = &args.out {
-        let path = dir.join("run.json");
-        crate::sink::write(&path, format!("{r:#}\n").as_bytes())?;
+        batch.write(&dir.join("run.json"), format!("{r:#}\n").as_bytes())?;
     }
+    batch.commit()?;
     if args.json {
         crate::sink::println(r)?;
     } else {

@@ -6,6 +6,7 @@
 //! fonts-dejavu-core provides the first one). Nothing about fonts is needed to build; a
 //! machine without any font gets an error that says what to install.
 
+use crate::sink::Batch;
 use image::ImageEncoder;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -76,24 +77,23 @@ pub fn font() -> Result<()> {
         .map_err(|e| Error::Invalid(e.clone()))
 }
 
-/// Draw `fig` into `path`: SVG for a `.svg` name, PNG otherwise.
-pub fn save(fig: &impl Figure, path: &Path, size: (u32, u32)) -> Result<()> {
+/// Draw `fig` for `path` into `batch`: SVG for a `.svg` name, PNG otherwise. The file is
+/// replaced when the batch is committed, with the page that shows it.
+pub fn save(fig: &impl Figure, path: &Path, size: (u32, u32), batch: &mut Batch) -> Result<()> {
     let bytes = render(fig, path, size)?;
-    crate::sink::write(path, &bytes)
+    batch.write(path, &bytes)
 }
 
-/// Draw `fig` as `stem.svg` and `stem.png`. Both are drawn before either is written, so
-/// that a figure that cannot be drawn leaves the old pair as it was.
-pub fn save_both(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<()> {
-    let paths = ["svg", "png"].map(|ext| stem.with_extension(ext));
-    let drawn = paths
-        .iter()
-        .map(|p| render(fig, p, size))
-        .collect::<Result<Vec<_>>>()?;
-    for (path, bytes) in paths.iter().zip(drawn) {
-        crate::sink::write(path, &bytes)?;
-    }
-    Ok(())
+/// Draw `fig` for `stem.svg` and `stem.png` into `batch`.
+pub fn save_both(
+    fig: &impl Figure,
+    stem: &Path,
+    size: (u32, u32),
+    batch: &mut Batch,
+) -> Result<()> {
+    ["svg", "png"]
+        .into_iter()
+        .try_for_each(|ext| save(fig, &stem.with_extension(ext), size, batch))
 }
 
 /// The bytes of `fig` as the file `path` (SVG or PNG by its name) should hold. Drawn in

@@ -623,13 +623,15 @@ impl Scaling {
     }
 }
 
-/// Write `dir/scaling.md` and the figures into `dir/img/`.
+/// Write `dir/scaling.md` and the figures into `dir/img/`, all replaced together.
 fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     let img = dir.join("img");
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
-    let figures = figures::draw_all(&img, s)?;
+    let mut batch = crate::sink::Batch::default();
+    let figures = figures::draw_all(&img, s, &mut batch)?;
     let text = report::markdown(s, &figures);
-    crate::sink::write(&dir.join("scaling.md"), text.as_bytes())
+    batch.write(&dir.join("scaling.md"), text.as_bytes())?;
+    batch.commit()
 }
 
 #[cfg(test)]

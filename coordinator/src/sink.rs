@@ -10,13 +10,16 @@
 //!   it points at (the link stays); into a FIFO or a device directly, as a shell's `>` does.
 //!   Every output a user asks for goes through [`write`](fn@write) or [`write_with`]
 //!   (reports, pages, figures, traces, summaries): an interrupted or failed run leaves the
-//!   old file or the whole new one, never half of one. Files that record a live run as it goes (`uplan
+//!   old file or the whole new one, never half of one. Outputs that belong together (a
+//!   page and its figures, a trace and its summary) go through one [`Batch`], which
+//!   replaces all of them or, when one cannot be written, none. Files that record a live run as it goes (`uplan
 //!   launch`'s `world.jsonl`, the agents' logs) are appended to in place instead, whole
 //!   lines at a time, so that what happened before an interruption is kept.
 
 use std::fmt::Display;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use uplan_compiler::planfile::Staged;
 use uplan_compiler::{Error, Result};
 
 /// What errors say for standard output.
@@ -90,6 +93,18 @@ pub fn write_with(
     path: &Path,
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
+    match stage_with(path, fill)? {
+        Some(staged) => staged.commit(),
+        None => Ok(()),
+    }
+}
+
+/// A regular file's new content staged beside it, or `None` for a stream (a FIFO, a
+/// device), which is written at once: it has nothing to keep and nothing to rename.
+fn stage_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<Option<Staged>> {
     let target = resolve(path)?;
     if is_stream(&target) {
         let result = std::fs::OpenOptions::new()
@@ -100,9 +115,44 @@ pub fn write_with(
                 fill(&mut w)?;
                 w.flush()
             });
-        return result.map_err(|e| Error::io(shown(path), e));
+        return result.map(|()| None).map_err(|e| Error::io(shown(path), e));
     }
-    uplan_compiler::planfile::write_atomically_with(&target, fill)
+    uplan_compiler::planfile::stage_with(&target, fill).map(Some)
+}
+
+/// Outputs that belong together — a page and its figures, a trace and its summary —
+/// replaced together: each is written in full beside its file first ([`Batch::write`],
+/// [`Batch::write_with`]), and only [`Batch::commit`] renames them into place. An output
+/// that cannot be written, or a batch dropped before its commit, leaves every file as it
+/// was, so the set is never half old and half new. (A stream among them is written at
+/// once, as [`write_with`] writes it.)
+#[derive(Default)]
+#[must_use = "nothing is replaced unless the batch is committed"]
+pub struct Batch {
+    staged: Vec<Staged>,
+}
+
+impl Batch {
+    /// Stage `bytes` for `path`.
+    pub fn write(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
+        self.write_with(path, |w| w.write_all(bytes))
+    }
+
+    /// Stage what `fill` writes for `path`.
+    pub fn write_with(
+        &mut self,
+        path: &Path,
+        fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+    ) -> Result<()> {
+        self.staged.extend(stage_with(path, fill)?);
+        Ok(())
+    }
+
+    /// Rename every staged file into place, in the order staged. Only a rename within
+    /// one directory can fail here, which leaves the files before it replaced.
+    pub fn commit(self) -> Result<()> {
+        self.staged.into_iter().try_for_each(Staged::commit)
+    }
 }
 
 /// What a file is, for telling two paths of one file apart from two files.
@@ -264,6 +314,49 @@ mod tests {
         write_with(&link, |w| w.write_all(b"new")).unwrap();
         assert_eq!(std::fs::read(&old).unwrap(), b"new");
         assert_eq!(names(&d.0), ["link.md", "report.md"]);
+    }
+
+    /// A page and its figure: when the figure cannot be written, or the batch is never
+    /// committed, both files keep what they held; committed, both are new.
+    #[test]
+    fn a_batch_replaces_all_of_its_files_or_none() {
+        let d = Dir::new("batch");
+        let (page, figure) = (d.0.join("page.md"), d.0.join("figure.svg"));
+        std::fs::write(&page, "old page").unwrap();
+        std::fs::write(&figure, "old figure").unwrap();
+        let olds = || {
+            assert_eq!(std::fs::read(&page).unwrap(), b"old page");
+            assert_eq!(std::fs::read(&figure).unwrap(), b"old figure");
+            assert_eq!(names(&d.0), ["figure.svg", "page.md"]);
+        };
+
+        let mut batch = Batch::default();
+        batch.write(&page, b"new page").unwrap();
+        let e = batch
+            .write_with(&figure, |_| Err(std::io::Error::other("no font")))
+            .unwrap_err();
+        assert!(e.to_string().contains("figure.svg"), "{e}");
+        // The page is written in full beside its file, and not yet in place.
+        assert_eq!(names(&d.0).len(), 3);
+        drop(batch);
+        olds();
+
+        let mut batch = Batch::default();
+        batch.write(&page, b"new page").unwrap();
+        batch.write(&figure, b"new figure").unwrap();
+        drop(batch);
+        olds();
+
+        let mut batch = Batch::default();
+        batch.write(&page, b"new page").unwrap();
+        batch.write(&d.0.join("new.png"), b"png").unwrap();
+        batch.write(&figure, b"new figure").unwrap();
+        assert_eq!(std::fs::read(&page).unwrap(), b"old page");
+        assert!(!d.0.join("new.png").exists());
+        batch.commit().unwrap();
+        assert_eq!(std::fs::read(&page).unwrap(), b"new page");
+        assert_eq!(std::fs::read(&figure).unwrap(), b"new figure");
+        assert_eq!(names(&d.0), ["figure.svg", "new.png", "page.md"]);
     }
 
     #[test]

@@ -390,10 +390,14 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     }
     std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let report = markdown(args, &series);
-    crate::sink::write(&md, report.as_bytes())?;
-    crate::sink::eprintln(format_args!("coverage: wrote {}", md.display()));
-    for path in pictures {
-        super::plot::draw(&path, &series, args)?;
+    // The page and its pictures are replaced together, or, if one cannot be drawn, none.
+    let mut batch = crate::sink::Batch::default();
+    batch.write(&md, report.as_bytes())?;
+    for path in &pictures {
+        super::plot::draw(path, &series, args, &mut batch)?;
+    }
+    batch.commit()?;
+    for path in std::iter::once(&md).chain(&pictures) {
         crate::sink::eprintln(format_args!("coverage: wrote {}", path.display()));
     }
     if args.json {
@@ -543,8 +547,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         for ext in ["svg", "png"] {
             let p = dir.join(format!("c.{ext}"));
-            match super::super::plot::draw(&p, &s, &a) {
-                Ok(()) => assert!(std::fs::metadata(&p).unwrap().len() > 1000),
+            let mut batch = crate::sink::Batch::default();
+            match super::super::plot::draw(&p, &s, &a, &mut batch) {
+                Ok(()) => {
+                    batch.commit().unwrap();
+                    assert!(std::fs::metadata(&p).unwrap().len() > 1000)
+                }
                 // A machine without any font: the error says what to install.
                 Err(e) => assert!(e.to_string().contains("UPLAN_FONT"), "{e}"),
             }

@@ -21,9 +21,14 @@ impl Figure for Coverage<'_> {
     }
 }
 
-/// Draw the two panels into `path` (.svg or .png).
-pub fn draw(path: &Path, series: &[Series], args: &CoverageArgs) -> Result<()> {
-    crate::plot::save(&Coverage { series, args }, path, SIZE)
+/// Draw the two panels for `path` (.svg or .png) into `batch`.
+pub fn draw(
+    path: &Path,
+    series: &[Series],
+    args: &CoverageArgs,
+    batch: &mut crate::sink::Batch,
+) -> Result<()> {
+    crate::plot::save(&Coverage { series, args }, path, SIZE, batch)
 }
 
 fn render<DB: DrawingBackend>(

@@ -4,6 +4,7 @@
 
 use super::{Record, Scaling};
 use crate::plot::{save_both, DrawResult, Figure, COLOURS};
+use crate::sink::Batch;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -28,32 +29,33 @@ fn colour_of(coupling: &str) -> RGBColor {
 pub fn draw_all(
     img: &Path,
     all: &Scaling,
+    batch: &mut Batch,
 ) -> Result<std::result::Result<Vec<(String, String)>, String>> {
-    type Draw<'a> = Box<dyn Fn(&Path) -> Result<()> + 'a>;
+    type Draw<'a> = Box<dyn Fn(&Path, &mut Batch) -> Result<()> + 'a>;
     let plain = &all.undelayed();
     let s = &plain.balanced();
     let mut figs: Vec<(&str, &str, Draw)> = vec![
         (
             "scaling-nodes",
             "DNNF nodes of independent agents (coupling none) against K, with the least-squares line; nodes per agent",
-            Box::new(|p| save_both(&Nodes(s), p, SIZE)),
+            Box::new(|p, b| save_both(&Nodes(s), p, SIZE, b)),
         ),
         (
             "scaling-latency",
             "Tick latency against K with the 3 × depth × RTT bound, and against the depth of the agent tree",
-            Box::new(|p| save_both(&Latency(s), p, SIZE)),
+            Box::new(|p, b| save_both(&Latency(s), p, SIZE, b)),
         ),
         (
             "scaling-bytes",
             "Bytes per tick against the DPOP lower bound",
-            Box::new(|p| save_both(&Bytes(s), p, SIZE)),
+            Box::new(|p, b| save_both(&Bytes(s), p, SIZE, b)),
         ),
     ];
     if !super::report::trees::pairs(plain).is_empty() {
         figs.push((
             "scaling-trees",
             "A flat agent tree (depth 2) against the balanced one at the same K: tick latency and DNNF nodes",
-            Box::new(|p| save_both(&trees::Trees(plain), p, SIZE)),
+            Box::new(|p, b| save_both(&trees::Trees(plain), p, SIZE, b)),
         ));
     }
     if let Err(e) = crate::plot::font() {
@@ -61,7 +63,7 @@ pub fn draw_all(
     }
     let mut out = Vec::new();
     for (stem, caption, draw) in figs {
-        draw(&img.join(stem))?;
+        draw(&img.join(stem), batch)?;
         out.push((stem.to_string(), caption.to_string()));
     }
     Ok(Ok(out))
