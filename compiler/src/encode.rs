@@ -547,23 +547,10 @@ impl WriteTrees {
     /// A balanced tree over the agents' blocks, each block a balanced tree of its own:
     /// every agent's writers hang below one node.
     fn over_blocks(&mut self, v: VarId, blocks: &[Vec<OpId>]) -> TreeChild {
-        if let [block] = blocks {
-            return self.over_writers(v, block);
-        }
-        let (left, right) = blocks.split_at(blocks.len() / 2);
-        let l = self.over_blocks(v, left);
-        let r = self.over_blocks(v, right);
-        self.join(v, l, r)
-    }
-
-    fn over_writers(&mut self, v: VarId, writers: &[OpId]) -> TreeChild {
-        if let [o] = writers {
-            return TreeChild::Op(*o);
-        }
-        let (left, right) = writers.split_at(writers.len() / 2);
-        let l = self.over_writers(v, left);
-        let r = self.over_writers(v, right);
-        self.join(v, l, r)
+        let join = |t: &mut Self, l, r| t.join(v, l, r);
+        let writers =
+            |t: &mut Self, block: &Vec<OpId>| balanced(t, block, &|_, &o| TreeChild::Op(o), &join);
+        balanced(self, blocks, &writers, &join)
     }
 
     fn join(&mut self, var: VarId, l: TreeChild, r: TreeChild) -> TreeChild {
@@ -584,6 +571,26 @@ impl WriteTrees {
         self.children.push([l, r]);
         TreeChild::Node(self.nodes.len() as u32 - 1)
     }
+}
+
+/// `items` folded into a balanced binary tree: split at the middle down to single items,
+/// each made a leaf by `leaf`, and the halves put together by `join`, bottom up. Both
+/// trees of the encoding are built so (the write trees above and the acting tree), since
+/// a balanced tree keeps the auxiliary variables between an operator and the root to
+/// about log₂ of the operators.
+fn balanced<C, T, N>(
+    cx: &mut C,
+    items: &[T],
+    leaf: &impl Fn(&mut C, &T) -> N,
+    join: &impl Fn(&mut C, N, N) -> N,
+) -> N {
+    if let [item] = items {
+        return leaf(cx, item);
+    }
+    let (left, right) = items.split_at(items.len() / 2);
+    let l = balanced(cx, left, leaf, join);
+    let r = balanced(cx, right, leaf, join);
+    join(cx, l, r)
 }
 
 /// Does a write tree keep `a` and `b` off one level? It does when one writes a variable

@@ -31,7 +31,7 @@
 //! (`crate::encode`, *Write trees*). Under `forall` semantics, with fewer agents, or with
 //! none, nothing changes: the paper's Table 1 is encoded as before.
 
-use super::{blocks_by_agent, TreeChild};
+use super::{balanced, blocks_by_agent, TreeChild};
 use crate::domain::{Domain, OpId, Semantics};
 use serde::{Deserialize, Serialize};
 
@@ -113,7 +113,8 @@ impl ActingTree {
             })
             .collect();
         let (left, right) = children.split_at(children.len() / 2);
-        tree.top = Some([tree.over(left), tree.over(right)]);
+        let over = |t: &mut ActingTree, half| balanced(t, half, &|_, &c| c, &ActingTree::join);
+        tree.top = Some([over(&mut tree, left), over(&mut tree, right)]);
         tree
     }
 
@@ -123,14 +124,8 @@ impl ActingTree {
         !self.block.is_empty() && self.block[a] != self.block[b]
     }
 
-    /// A balanced tree of joins over `children`, its root returned.
-    fn over(&mut self, children: &[TreeChild]) -> TreeChild {
-        if let [c] = children {
-            return *c;
-        }
-        let (left, right) = children.split_at(children.len() / 2);
-        let l = self.over(left);
-        let r = self.over(right);
+    /// A join node over `l` and `r`, for the balanced tree over the blocks.
+    fn join(&mut self, l: TreeChild, r: TreeChild) -> TreeChild {
         let span = |c: TreeChild, nodes: &[ActingNode]| match c {
             TreeChild::Op(o) => (o, o, 1),
             TreeChild::Node(j) => {
