@@ -148,24 +148,7 @@ fn pair_rows(pairs: &[Pair]) -> String {
          round trip per level |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for p in pairs {
-        let (b, f) = (&p.balanced, &p.flat);
-        let c = &b.record.config;
-        let (pb, pf) = (b.p50(), f.p50());
-        writeln!(
-            t,
-            "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | {:.0} |",
-            c.coupling,
-            c.levels,
-            c.agents,
-            b.sizes.depth,
-            f.sizes.depth,
-            pf / pb,
-            b.run.tick_latency_us_p99,
-            f.run.tick_latency_us_p99,
-            pb - pf,
-            p.saving_by_depth()
-        )
-        .unwrap();
+        writeln!(t, "{} |", p.latency_cells()).unwrap();
     }
     t
 }

@@ -62,6 +62,28 @@ impl Pair<'_> {
             .saturating_sub(self.flat.sizes.depth);
         removed as f64 * self.balanced.derived.rtt_us
     }
+
+    /// The cells that both tables of pairs begin with, from `| coupling` to the saving by
+    /// depth, without the closing bar: the configuration, the depths, and the latencies
+    /// of both trees with what the flat one saved.
+    pub(super) fn latency_cells(&self) -> String {
+        let (b, f) = (&self.balanced, &self.flat);
+        let c = &b.record.config;
+        let (pb, pf) = (b.p50(), f.p50());
+        format!(
+            "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | {:.0}",
+            c.coupling,
+            c.levels,
+            c.agents,
+            b.sizes.depth,
+            f.sizes.depth,
+            pf / pb,
+            b.run.tick_latency_us_p99,
+            f.run.tick_latency_us_p99,
+            pb - pf,
+            self.saving_by_depth()
+        )
+    }
 }
 
 /// The balanced run of `flat`'s configuration, if there was one.
@@ -176,22 +198,10 @@ pub(super) fn comparison(s: &Scaling) -> String {
     t.push('\n');
     for p in &pairs {
         let (b, f) = (&p.balanced, &p.flat);
-        let c = &b.record.config;
-        let (pb, pf) = (b.p50(), f.p50());
         writeln!(
             t,
-            "| {} | {} | {} | {}, {} | {pb:.0}, {pf:.0} | {:.2} | {:.0}, {:.0} | {:.0} | \
-             {:.0} | {}, {} | {}, {} | {:.0}, {:.0} | {:.0}, {:.0} |",
-            c.coupling,
-            c.levels,
-            c.agents,
-            b.sizes.depth,
-            f.sizes.depth,
-            pf / pb,
-            b.run.tick_latency_us_p99,
-            f.run.tick_latency_us_p99,
-            pb - pf,
-            p.saving_by_depth(),
+            "{} | {}, {} | {}, {} | {:.0}, {:.0} | {:.0}, {:.0} |",
+            p.latency_cells(),
             b.sizes.total_nodes,
             f.sizes.total_nodes,
             b.sizes.max_separator,
