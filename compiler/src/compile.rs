@@ -214,6 +214,11 @@ pub(crate) struct Conditioner<'a> {
     /// level-0 actions: instances that differ there get different entries ([`Entries`]).
     /// Empty: instances are told apart by their DNNF alone.
     pub(crate) entry_own_actions: Vec<Vec<usize>>,
+    /// For each part, the positions in its top node's context that hold the part's own
+    /// level-0 actions, whatever `entry_own_actions` keeps apart: an instance that sets
+    /// one of them needs an entry even where the part's DNNF is `true`, or the part would
+    /// never hear that its parent chose it to act.
+    pub(crate) own_level0_actions: Vec<Vec<usize>>,
     /// Set when a part needs more entries than a literal value can name.
     pub(crate) overflow: bool,
     /// Scratch for wide cache keys, so a lookup allocates only on a miss.
@@ -274,6 +279,7 @@ impl<'a> Conditioner<'a> {
             part_top,
             entries,
             entry_own_actions: Vec::new(),
+            own_level0_actions: Vec::new(),
             overflow: false,
             key: Vec::new(),
             leaf_kids: Vec::new(),
@@ -437,10 +443,19 @@ impl<'a> Conditioner<'a> {
         let Some(p) = self.part_top.get(c).copied().flatten() else {
             return r;
         };
-        if r == DnnfBuilder::FALSE || r == DnnfBuilder::TRUE {
+        let context = &self.dtree.nodes[c].context;
+        // A part that is `false` here is never chosen, and one that is `true` has nothing
+        // to decide — unless the instance makes it act: its own level-0 action, fixed
+        // true by the parent, is still its to execute, and only an entry tells it so.
+        let acts = || {
+            self.own_level0_actions.get(p as usize).is_some_and(|at| {
+                at.iter()
+                    .any(|&i| self.alpha[context[i] as usize] == crate::encode::TRUE)
+            })
+        };
+        if r == DnnfBuilder::FALSE || (r == DnnfBuilder::TRUE && !acts()) {
             return r;
         }
-        let context = &self.dtree.nodes[c].context;
         let e = &mut self.entries[p as usize];
         let k = match e.entry_at.find(context, &self.alpha, &mut self.key) {
             Ok(k) => k,

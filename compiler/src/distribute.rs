@@ -615,16 +615,18 @@ fn compile_parts(
     );
     // A part executes its own level-0 actions that the parent fixed: which instance the
     // parent chose must stay visible there (see `Entries`).
-    c.entry_own_actions = (0..agents)
+    c.own_level0_actions = (0..agents)
         .map(|a| {
             tops[a].map_or_else(Vec::new, |t| {
-                let context = &dtree.nodes[t].context;
-                if merge_entries {
-                    own_level0_positions(domain, enc, context, a)
-                } else {
-                    (0..context.len()).collect()
-                }
+                own_level0_positions(domain, enc, &dtree.nodes[t].context, a)
             })
+        })
+        .collect();
+    c.entry_own_actions = (0..agents)
+        .map(|a| match tops[a] {
+            Some(_) if merge_entries => c.own_level0_actions[a].clone(),
+            Some(t) => (0..dtree.nodes[t].context.len()).collect(),
+            None => Vec::new(),
         })
         .collect();
     let root_node = if dtree.is_empty() {

@@ -11,8 +11,9 @@
 //!   before the tick, none interferes with another of the same tick, and a shared one
 //!   comes from a coordinated decision of that tick. The world's next state is exactly
 //!   the executed operators' effects plus the recorded disturbances.
-//! - **Free when nothing fails:** before the first fault, every tick is coordinated and
-//!   costs what the centralized evaluation does.
+//! - **Free when nothing fails:** before the first fault, every tick is coordinated,
+//!   costs what the centralized evaluation does, and executes its joint plan's first
+//!   level whole.
 //! - **Recovers:** within 2 ticks after every heal point, a tick is fully coordinated.
 
 use serde_json::Value;
@@ -181,6 +182,17 @@ pub fn check(d: &Domain, world: &[Value], decisions: &[Value], summary: &Value, 
                 w["cost"], w["centralized_cost"],
                 "tick {t} before any fault: {w}"
             );
+            // What was executed is the joint plan's first level, every operator of it:
+            // each by its own agent, none left to an agent that never heard of it.
+            if let Some(first) = w["plan"].get(0) {
+                let (mut planned, mut done) = (ops(d, first), done);
+                planned.sort_unstable();
+                done.sort_unstable();
+                assert_eq!(
+                    done, planned,
+                    "tick {t}: executed is not the plan's level 0: {w}"
+                );
+            }
         }
     }
     for &h in &e.heal {

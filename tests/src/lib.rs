@@ -3,6 +3,7 @@
 
 pub mod invariants;
 pub mod launch;
+pub mod random_domain;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -1,8 +1,10 @@
 //! The split is exact (SPEC §5): a universal(n) plan cut into one part per agent and
 //! evaluated DPOP-style — tables up, choices down — answers every query with the cost and
 //! tie-break of the monolithic plan, and the union of the agents' decisions is one valid
-//! joint plan. Checked on the bundled multi-agent domains and on `uplan gen` families.
+//! joint plan. Checked on the bundled multi-agent domains, on `uplan gen` families and on
+//! random small domains (proptest).
 
+use proptest::prelude::*;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use uplan_compiler::compile::CompileOptions;
@@ -11,6 +13,7 @@ use uplan_compiler::domain::{Domain, OpId, Semantics};
 use uplan_compiler::parse::parse_domain;
 use uplan_compiler::query::{apply, Answer, Query, INFINITE};
 use uplan_compiler::universal::UniversalPlan;
+use uplan_tests::random_domain::{config, gen_domain, GenDomain};
 use uplan_tests::{domain, generated_domain, joint_plan, own_level0};
 
 /// Random queries over `d`, seeded.
@@ -112,5 +115,44 @@ fn generated_families_split_exactly() {
                 }
             }
         }
+    }
+}
+
+/// An agent that owns none of the variables its operators touch, the audit's domain: its
+/// part compiles to `true` under the instance that makes it act, and it must still be
+/// told to act. (Before, no entry stood for such an instance, the agent stayed idle and
+/// `go`, in the joint plan, was executed by no one.)
+#[test]
+fn an_agent_that_owns_no_variable_still_acts() {
+    let d = parse_domain(
+        "owned-elsewhere.dom",
+        "(make-var :name x :values (a b) :agent a1)\n\
+         (make-op :name go :prec (x=a) :post (x=b) :agent a2)\n\
+         (make-op :name back :prec (x=b) :post (x=a) :agent a1)\n",
+    )
+    .unwrap();
+    for semantics in [Semantics::Forall, Semantics::Sequential] {
+        for n in 1..=3 {
+            check_exact("owned elsewhere", d.clone(), n, semantics, 40);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    /// Random small domains of up to three agents, some variables owned by an agent other
+    /// than their writers': the split is exact and every agent executes its own share.
+    #[test]
+    fn random_multi_agent_domains_split_exactly(
+        g in gen_domain().prop_map(|g| GenDomain { agents: true, ..g }),
+        n in 1u32..=3,
+        sequential in any::<bool>(),
+    ) {
+        let text = g.text();
+        let d = parse_domain("random.dom", &text)
+            .map_err(|e| TestCaseError::fail(format!("does not parse: {e}\n{text}")))?;
+        let semantics = if sequential { Semantics::Sequential } else { Semantics::Forall };
+        check_exact(&format!("random n={n} {semantics:?}\n{text}"), d, n, semantics, 40);
     }
 }

@@ -704,8 +704,17 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
         }
         None => "goal not reached".into(),
     };
+    // Never expected, so said only when it happened.
+    let mismatches = match (s["cost_mismatches"].as_u64(), s["plan_mismatches"].as_u64()) {
+        (Some(0), Some(0)) => String::new(),
+        _ => format!(
+            ", {} costing other than centralized, {} not executed as planned",
+            g("cost_mismatches"),
+            g("plan_mismatches")
+        ),
+    };
     format!(
-        "{}: {} ticks x {agents} agents: {} coordinated, {} fallback, {} missing, {} unsafe; {reached}; \
+        "{}: {} ticks x {agents} agents: {} coordinated, {} fallback, {} missing, {} unsafe{mismatches}; {reached}; \
          decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
         if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
         g("ticks"),

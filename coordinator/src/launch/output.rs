@@ -88,6 +88,9 @@ pub struct Stats {
     pub tick_latencies: Vec<u64>,
     /// Coordinated ticks whose joint cost differs from the centralized evaluation.
     pub cost_mismatches: u64,
+    /// Coordinated ticks whose executed operators are not their joint plan's first
+    /// level: some agent left out an operator of its own that the joint plan takes now.
+    pub plan_mismatches: u64,
     pub goal_reached_at: Option<u64>,
 }
 
@@ -129,6 +132,18 @@ impl Stats {
         if r.coordinated && r.cost != central {
             self.cost_mismatches += 1;
         }
+        if let Some(first) = r
+            .plan
+            .as_ref()
+            .and_then(|p| p.first())
+            .filter(|_| r.coordinated)
+        {
+            let mut executed = r.executed.clone();
+            executed.sort_unstable();
+            if &executed != first {
+                self.plan_mismatches += 1;
+            }
+        }
     }
 
     /// `summary.json`. Counts are of *agent-ticks* (one agent in one tick) unless named
@@ -145,6 +160,9 @@ impl Stats {
     ///   tables; `recovery` lists, for every tick at which a fault ended with none other
     ///   active, the first such tick after it.
     /// - `unsafe_actions`: operators refused by the world's check (see `world`).
+    /// - `cost_mismatches`, `plan_mismatches`: coordinated ticks whose joint cost is not
+    ///   the centralized evaluation's, and whose executed operators are not the joint
+    ///   plan's first level. Both are 0 in a run without faults (SPEC §5).
     /// - `messages_sent`, `bytes_sent`: every protocol message, by every process;
     ///   `tick_*`, `table_*` (with `table_payload_bytes`, the cost arrays alone, and
     ///   `table_digest`, see `wire::table_digest`), `choice_*`, `decision_*`: the same by
@@ -211,6 +229,8 @@ impl Stats {
             "final_state": state_value(d, &w.state),
             "goal": goal_value(d, &w.goal),
         });
+        // Beside the rest, since one more key would pass `json!`'s recursion limit.
+        v["plan_mismatches"] = self.plan_mismatches.into();
         v.as_object_mut().unwrap().extend(extra);
         v
     }
