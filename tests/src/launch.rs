@@ -119,6 +119,15 @@ impl Launch {
         }
     }
 
+    /// Wait for the end, at most `limit`, and check that the exit status is `code`; the
+    /// run's standard error.
+    pub fn wait_code(&mut self, code: i32, limit: Duration) -> String {
+        let st = self.wait(limit);
+        let err = self.stderr();
+        assert_eq!(st.code(), Some(code), "{err}");
+        err
+    }
+
     /// Poll `ready` every 20 ms until it gives a value; fail if the run ends first or
     /// `limit` passes.
     pub fn wait_for<T>(
@@ -179,8 +188,7 @@ impl Launch {
     /// behind.
     pub fn stop_by_signal(&mut self, sig: &str, code: i32, limit: Duration) {
         kill(self.child.id(), sig);
-        let st = self.wait(limit);
-        assert_eq!(st.code(), Some(code), "{}", self.stderr());
+        self.wait_code(code, limit);
         self.assert_nothing_left();
     }
 

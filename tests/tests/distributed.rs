@@ -5,7 +5,7 @@
 //! started (see `uplan_tests::launch`), so a failing test leaves nothing behind.
 
 use serde_json::Value;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 use uplan_tests::launch::{agent_pids, alive, kill, Launch};
@@ -141,19 +141,17 @@ fn workshop2_without_faults() {
     reaches_goal(&l, 4);
 }
 
+/// Levels, state and goal of the three satellites' runs: s2 sends its image while s1 and
+/// s3 take theirs.
+const SATELLITES: &[&str] = &[
+    "-n", "3",
+    "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
+    "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
+];
+
 #[test]
 fn satellites_without_faults() {
-    let l = fault_free(
-        "satellites",
-        "satellites.dom",
-        &[
-            "-n", "3",
-            "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
-            "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
-        ],
-        4,
-        3,
-    );
+    let l = fault_free("satellites", "satellites.dom", SATELLITES, 4, 3);
     reaches_goal(&l, 3);
 }
 
@@ -161,18 +159,8 @@ fn satellites_without_faults() {
 /// router rather than on the default direct links.
 #[test]
 fn satellites_through_the_router_without_faults() {
-    let l = fault_free(
-        "satellites-router",
-        "satellites.dom",
-        &[
-            "-n", "3",
-            "--state", "downlink=idle,point-s1=target,image-s1=none,point-s2=earth,image-s2=taken,point-s3=target,image-s3=none",
-            "--goal", "image-s2=sent,image-s1=taken,image-s3=taken",
-            "--links", "router",
-        ],
-        4,
-        3,
-    );
+    let args = [SATELLITES, &["--links", "router"]].concat();
+    let l = fault_free("satellites-router", "satellites.dom", &args, 4, 3);
     reaches_goal(&l, 3);
 }
 
@@ -274,34 +262,34 @@ fn port_of(endpoint: &str) -> u16 {
 
 /// `uplan gen rovers` with four agents in a chain: a1 the root, a2 the parent of a3 — a
 /// tree of depth 3 (checked where it matters, from the launch header).
-fn chain4(tag: &str) -> (Scratch, std::path::PathBuf) {
+fn chain4(tag: &str) -> (Scratch, PathBuf) {
     let s = Scratch::new(tag);
     let dom = uplan_tests::generated(&s.path("chain4.dom"), "rovers", 4, "chain");
     (s, dom)
 }
 
-/// A long run (1000 ticks of 100 ms) of `dom` at `levels`, once its second tick is in; end
-/// it with `stop_by_signal("-INT", 130, ...)`.
-fn long_run(
+/// `uplan launch DOM -n LEVELS --goal GOAL`, then `rest`, started with `env`.
+fn launch(
     tag: &str,
-    dom: &std::path::Path,
+    dom: &Path,
     levels: &str,
-    extra: &[&str],
+    goal: &str,
+    rest: &[&str],
     env: &[(&str, &str)],
 ) -> Launch {
-    let mut args = vec![
-        dom.to_str().unwrap(),
-        "-n",
-        levels,
-        "--goal",
-        "pos-a0=crater",
-        "--ticks",
-        "1000",
-        "--tick-ms",
-        "100",
-    ];
-    args.extend_from_slice(extra);
-    let mut l = Launch::start(tag, &args, env);
+    let mut args = vec![dom.to_str().unwrap(), "-n", levels, "--goal", goal];
+    args.extend_from_slice(rest);
+    Launch::start(tag, &args, env)
+}
+
+/// The ticks of a run that the test ends long before they are up: 1000 of 100 ms.
+const LONG: &[&str] = &["--ticks", "1000", "--tick-ms", "100"];
+
+/// A [`LONG`] run of `dom` at `levels`, once its second tick is in; end it with
+/// `stop_by_signal("-INT", 130, ...)`.
+fn long_run(tag: &str, dom: &Path, levels: &str, extra: &[&str], env: &[(&str, &str)]) -> Launch {
+    let rest = [LONG, extra].concat();
+    let mut l = launch(tag, dom, levels, "pos-a0=crater", &rest, env);
     l.wait_ticks(2, Duration::from_secs(30));
     l
 }
@@ -461,22 +449,7 @@ fn disturbed_random_states_still_match() {
 
 #[test]
 fn sigint_mid_run_stops_every_agent() {
-    let d = domain("rovers.dom");
-    let mut l = Launch::start(
-        "sigint",
-        &[
-            d.to_str().unwrap(),
-            "-n",
-            "3",
-            "--goal",
-            "sent-r1=t",
-            "--ticks",
-            "1000",
-            "--tick-ms",
-            "100",
-        ],
-        &[],
-    );
+    let mut l = launch("sigint", &domain("rovers.dom"), "3", "sent-r1=t", LONG, &[]);
     // Wait for two ticks, so the agents are surely up and working.
     l.wait_ticks(2, Duration::from_secs(30));
     let pids = agent_pids(&l.out);
@@ -490,22 +463,8 @@ fn sigint_mid_run_stops_every_agent() {
 
 #[test]
 fn sigterm_mid_run_stops_every_agent() {
-    let d = domain("workshop2.dom");
-    let mut l = Launch::start(
-        "sigterm",
-        &[
-            d.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "part-robot1=machined",
-            "--ticks",
-            "1000",
-            "--tick-ms",
-            "100",
-        ],
-        &[],
-    );
+    let dom = domain("workshop2.dom");
+    let mut l = launch("sigterm", &dom, "2", "part-robot1=machined", LONG, &[]);
     l.wait_ticks(1, Duration::from_secs(30));
     l.stop_by_signal("-TERM", 143, Duration::from_secs(15));
 }
@@ -514,22 +473,8 @@ fn sigterm_mid_run_stops_every_agent() {
 /// each sees its standard input close, and the coordinator's liveliness token go.
 #[test]
 fn agents_leave_when_the_coordinator_is_killed() {
-    let d = domain("rovers.dom");
-    let mut l = Launch::start(
-        "sigkill",
-        &[
-            d.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "sent-r2=t",
-            "--ticks",
-            "1000",
-            "--tick-ms",
-            "100",
-        ],
-        &[],
-    );
+    let dom = domain("rovers.dom");
+    let mut l = launch("sigkill", &dom, "2", "sent-r2=t", LONG, &[]);
     l.wait_ticks(1, Duration::from_secs(30));
     kill(l.child.id(), "-KILL");
     l.wait(Duration::from_secs(5));
@@ -545,23 +490,15 @@ fn agents_leave_when_the_coordinator_is_killed() {
 
 #[test]
 fn an_agent_that_fails_at_start_ends_the_run() {
-    let d = domain("rovers.dom");
-    let mut l = Launch::start(
+    let mut l = launch(
         "failstart",
-        &[
-            d.to_str().unwrap(),
-            "-n",
-            "3",
-            "--goal",
-            "sent-r1=t",
-            "--ticks",
-            "5",
-        ],
+        &domain("rovers.dom"),
+        "3",
+        "sent-r1=t",
+        &["--ticks", "5"],
         &[("UPLAN_AGENT_FAIL_AT_START", "r2")],
     );
-    let st = l.wait(Duration::from_secs(30));
-    let err = l.stderr();
-    assert_eq!(st.code(), Some(1), "{err}");
+    let err = l.wait_code(1, Duration::from_secs(30));
     assert!(
         err.contains("agent 'r2' exited") && err.contains("before joining"),
         "{err}"
@@ -576,24 +513,16 @@ fn an_agent_that_fails_at_start_ends_the_run() {
 
 #[test]
 fn an_agent_that_never_joins_ends_the_run() {
-    let d = domain("satellites.dom");
-    let mut l = Launch::start(
+    let mut l = launch(
         "neverjoin",
-        &[
-            d.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "image-s1=taken",
-            "--join-timeout-ms",
-            "2000",
-        ],
+        &domain("satellites.dom"),
+        "2",
+        "image-s1=taken",
+        &["--join-timeout-ms", "2000"],
         &[("UPLAN_AGENT_NEVER_JOIN", "s3")],
     );
     let started = Instant::now();
-    let st = l.wait(Duration::from_secs(30));
-    let err = l.stderr();
-    assert_eq!(st.code(), Some(1), "{err}");
+    let err = l.wait_code(1, Duration::from_secs(30));
     assert!(
         err.contains("agent 's3' did not join within 2000 ms"),
         "{err}"
@@ -608,24 +537,15 @@ fn an_agent_that_never_joins_ends_the_run() {
 #[test]
 fn a_parent_that_never_joins_on_direct_links_is_named_alone() {
     let (_s, dom) = chain4("neverjoin-direct-dom");
-    let mut l = Launch::start(
+    let mut l = launch(
         "neverjoin-direct",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "2",
-            "--goal",
-            "pos-a0=crater",
-            "--join-timeout-ms",
-            "2000",
-            "--links",
-            "direct",
-        ],
+        &dom,
+        "2",
+        "pos-a0=crater",
+        &["--join-timeout-ms", "2000", "--links", "direct"],
         &[("UPLAN_AGENT_NEVER_JOIN", "a2")],
     );
-    let st = l.wait(Duration::from_secs(30));
-    let err = l.stderr();
-    assert_eq!(st.code(), Some(1), "{err}");
+    let err = l.wait_code(1, Duration::from_secs(30));
     // a2 must be a parent for the test to say anything.
     let said = format!("{}{err}", l.stdout());
     assert!(said.contains("a3 < a2"), "a2 is a3's parent: {said}");

@@ -197,9 +197,7 @@ fn launch_stops_in_order_when_standard_output_fails() {
         "100",
     ];
     let check = |l: &mut Launch, what: &str| {
-        let st = l.wait(Duration::from_secs(30));
-        let err = l.stderr();
-        assert_eq!(st.code(), Some(1), "{err}");
+        let err = l.wait_code(1, Duration::from_secs(30));
         assert!(err.contains("uplan: launch: standard output: "), "{err}");
         assert!(
             err.contains(what) && err.contains("stopped the run"),
