@@ -260,6 +260,28 @@ fn pct(part: &Value, whole: &Value) -> String {
     format!("{:.0}", 100.0 * p / w.max(1.0))
 }
 
+/// The columns *ticks* to *unsafe* of a run's row, from its summary.
+fn counts(v: &Value) -> String {
+    [
+        v["ticks"].to_string(),
+        pct(&v["coordinated"], &v["agent_ticks"]),
+        pct(&v["fallback"], &v["agent_ticks"]),
+        pct(&v["down"], &v["agent_ticks"]),
+        pct(&v["coordinated_ticks"], &v["ticks"]),
+        v["deadline_misses"].to_string(),
+        v["unsafe_actions"].to_string(),
+    ]
+    .join(" | ")
+}
+
+/// The column *dropped m/f/s* of a run's row.
+fn dropped(v: &Value) -> String {
+    format!(
+        "{}/{}/{}",
+        v["dropped_malformed"], v["dropped_foreign"], v["dropped_stale"]
+    )
+}
+
 /// Writes docs/faults.md: every scenario once, and the overhead.
 #[test]
 #[ignore = "by hand: writes docs/faults.md"]
@@ -282,21 +304,13 @@ fn faults_doc() {
         let faults = if s.faults.is_empty() { "–" } else { s.faults };
         let _ = writeln!(
             doc,
-            "| {} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{}/{} | {}/{}/{}/{} |",
+            "| {} | `{}` | {} | {} | {} | {} | {}/{}/{}/{} |",
             s.name,
             faults.replace(',', ", "),
             s.about,
-            v["ticks"],
-            pct(&v["coordinated"], &v["agent_ticks"]),
-            pct(&v["fallback"], &v["agent_ticks"]),
-            pct(&v["down"], &v["agent_ticks"]),
-            pct(&v["coordinated_ticks"], &v["ticks"]),
-            v["deadline_misses"],
-            v["unsafe_actions"],
+            counts(v),
             rec,
-            v["dropped_malformed"],
-            v["dropped_foreign"],
-            v["dropped_stale"],
+            dropped(v),
             v["injected_dropped"],
             v["injected_duplicated"],
             v["injected_delayed"],
@@ -307,18 +321,10 @@ fn faults_doc() {
     let _ = writeln!(
         doc,
         "| hostile | a foreign Zenoh client | garbage, other runs and plans, stale and \
-         far-future ticks, oversized messages and tables, a flood of 20 000 | {} | {} | {} | \
-         {} | {} | {} | {} | – | {}/{}/{} | 0/0/0/0 |",
-        v["ticks"],
-        pct(&v["coordinated"], &v["agent_ticks"]),
-        pct(&v["fallback"], &v["agent_ticks"]),
-        pct(&v["down"], &v["agent_ticks"]),
-        pct(&v["coordinated_ticks"], &v["ticks"]),
-        v["deadline_misses"],
-        v["unsafe_actions"],
-        v["dropped_malformed"],
-        v["dropped_foreign"],
-        v["dropped_stale"],
+         far-future ticks, oversized messages and tables, a flood of 20 000 | {} | – | {} | \
+         0/0/0/0 |",
+        counts(&v),
+        dropped(&v),
     );
     let o = overhead(5);
     let (a, b) = (p50(&o.off), p50(&o.on));
