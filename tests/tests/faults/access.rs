@@ -15,13 +15,14 @@
 //! every parent-to-child link with downsampling to 0 Hz.
 
 use crate::hostile::{client, free_port, run_id, wait_ticks};
-use crate::scenarios::TICK_MS;
+use crate::scenarios::{check, Dom, TICK_MS};
 use crate::serial;
 use std::time::Duration;
 use uplan_agent::keys;
 use uplan_agent::wire::{encode, Body, Envelope, Peer, Tag, PROTOCOL};
 use uplan_compiler::distribute::Part;
 use uplan_tests::domain;
+use uplan_tests::invariants::Expect;
 use uplan_tests::launch::Launch;
 use zenoh::qos::CongestionControl;
 
@@ -155,42 +156,22 @@ fn zenoh_downsampling_to_zero_is_a_lost_link() {
              rules: [{ key_expr: "uplan/*/choice/*", freq: 0.0 }] }] }"#,
     );
     let dom = domain("satellites.dom");
-    let mut l = Launch::start(
-        "downsampling",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "3",
-            "--goal",
-            "image-s1=sent,image-s2=sent,image-s3=taken",
-            "--disturb",
-            "0.5",
-            "--ticks",
-            "8",
-            "--tick-ms",
-            TICK_MS,
-            "--zenoh-config",
-            &config,
-        ],
-        &[],
-    );
+    // The satellites scenarios' problem.
+    let mut args = vec![dom.to_str().unwrap()];
+    args.extend_from_slice(Dom::Satellites.problem());
+    args.extend(["--ticks", "8", "--tick-ms", TICK_MS]);
+    args.extend(["--zenoh-config", &config]);
+    let mut l = Launch::start("downsampling", &args, &[]);
     let st = l.wait(Duration::from_secs(30));
     assert!(st.success(), "{}", l.stderr());
-    let text = std::fs::read_to_string(&dom).unwrap();
-    let d = uplan_compiler::parse::parse_domain(dom.to_str().unwrap(), &text).unwrap();
+    let expect = Expect {
+        ticks: 8,
+        may_be_down: vec![],
+        clean_until: 0,
+        heal: vec![],
+    };
+    check(&l, dom.to_str().unwrap(), &expect);
     let s = l.summary();
-    uplan_tests::invariants::check(
-        &d,
-        &l.jsonl("world.jsonl"),
-        &l.jsonl("decisions.jsonl"),
-        &s,
-        &uplan_tests::invariants::Expect {
-            ticks: 8,
-            may_be_down: vec![],
-            clean_until: 0,
-            heal: vec![],
-        },
-    );
     // The root, whichever agent the compiler made it, needs no choice from anyone.
     let root = s["root"].as_str().expect("summary.json names the root");
     for x in l.jsonl("decisions.jsonl") {

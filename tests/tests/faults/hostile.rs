@@ -9,7 +9,7 @@
 //! does not send is a well-formed message for the current tick: that is indistinguishable
 //! from an honest one without authentication, which is what `access` is for.
 
-use crate::scenarios::TICK_MS;
+use crate::scenarios::{check, Dom, TICK_MS};
 use crate::serial;
 use serde_json::Value;
 use std::time::{Duration, Instant};
@@ -17,7 +17,7 @@ use uplan_agent::keys;
 use uplan_agent::wire::{encode, Body, Envelope, Peer, Tag, MAX_MESSAGE, PROTOCOL};
 use uplan_compiler::distribute::Part;
 use uplan_tests::domain;
-use uplan_tests::invariants::{self, Expect};
+use uplan_tests::invariants::Expect;
 use uplan_tests::launch::Launch;
 use zenoh::qos::CongestionControl;
 
@@ -81,27 +81,12 @@ pub fn foreign_client_run() -> Value {
     let port = free_port();
     let port_s = port.to_string();
     let dom = domain("rovers.dom");
-    let mut l = Launch::start(
-        "hostile",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "4",
-            "--goal",
-            "sent-r1=t,sent-r2=t",
-            "--disturb",
-            "0.5",
-            "--seed",
-            "11",
-            "--ticks",
-            "24",
-            "--tick-ms",
-            TICK_MS,
-            "--port",
-            &port_s,
-        ],
-        &[],
-    );
+    // The rovers scenarios' problem.
+    let mut args = vec![dom.to_str().unwrap()];
+    args.extend_from_slice(Dom::Rovers.problem());
+    args.extend(["--seed", "11", "--ticks", "24", "--tick-ms", TICK_MS]);
+    args.extend(["--port", &port_s]);
+    let mut l = Launch::start("hostile", &args, &[]);
     wait_ticks(&mut l, 3);
     let run = run_id(&l);
     let part = Part::read(&l.out.join("parts/0.part")).unwrap();
@@ -194,22 +179,15 @@ pub fn foreign_client_run() -> Value {
     eprintln!("{}\n{}", l.stdout(), l.stderr());
     let s = l.summary();
     eprintln!("sent {sent}: {s}");
-    let text = std::fs::read_to_string(&dom).unwrap();
-    let d = uplan_compiler::parse::parse_domain(dom.to_str().unwrap(), &text).unwrap();
     // No deadline misses, nothing unsafe, and — since nothing well-formed was forged —
     // every tick coordinated at the centralized cost.
-    invariants::check(
-        &d,
-        &l.jsonl("world.jsonl"),
-        &l.jsonl("decisions.jsonl"),
-        &s,
-        &Expect {
-            ticks: 24,
-            may_be_down: vec![],
-            clean_until: 24,
-            heal: vec![],
-        },
-    );
+    let expect = Expect {
+        ticks: 24,
+        may_be_down: vec![],
+        clean_until: 24,
+        heal: vec![],
+    };
+    check(&l, dom.to_str().unwrap(), &expect);
     // Counted: the careful messages reach both agents (tick key), one agent (table,
     // choice) or the world (decision): at least 6 + 3 + 3 + 3 malformed; 4 + 2 + 2 + 2,
     // then 2 (far-future tick) + 1 (far-future table) + 2 (Stop from an agent) + 1

@@ -21,45 +21,43 @@ pub enum Dom {
 }
 
 impl Dom {
-    /// The domain file and the launch arguments that pose its problem.
-    fn args(self, dir: &Path) -> (String, Vec<&'static str>) {
+    /// The domain file (`uplan gen`'s is written into `dir`).
+    pub fn file(self, dir: &Path) -> String {
+        let f = match self {
+            Dom::Rovers => domain("rovers.dom"),
+            Dom::Satellites => domain("satellites.dom"),
+            Dom::Chain4 => uplan_tests::generated(&dir.join("chain4.dom"), "rovers", 4, "chain"),
+        };
+        f.display().to_string()
+    }
+
+    /// The launch arguments that pose its problem: levels, goal and disturbances.
+    pub fn problem(self) -> &'static [&'static str] {
         match self {
-            Dom::Rovers => (
-                domain("rovers.dom").display().to_string(),
-                vec![
-                    "-n",
-                    "4",
-                    "--goal",
-                    "sent-r1=t,sent-r2=t",
-                    "--disturb",
-                    "0.5",
-                ],
-            ),
-            Dom::Satellites => (
-                domain("satellites.dom").display().to_string(),
-                vec![
-                    "-n",
-                    "3",
-                    "--goal",
-                    "image-s1=sent,image-s2=sent,image-s3=taken",
-                    "--disturb",
-                    "0.5",
-                ],
-            ),
-            Dom::Chain4 => {
-                let f = uplan_tests::generated(&dir.join("chain4.dom"), "rovers", 4, "chain");
-                (
-                    f.display().to_string(),
-                    vec![
-                        "-n",
-                        "2",
-                        "--goal",
-                        "sample-a0=sent,sample-a1=sent,sample-a2=sent,sample-a3=sent",
-                        "--disturb",
-                        "0.3",
-                    ],
-                )
-            }
+            Dom::Rovers => &[
+                "-n",
+                "4",
+                "--goal",
+                "sent-r1=t,sent-r2=t",
+                "--disturb",
+                "0.5",
+            ],
+            Dom::Satellites => &[
+                "-n",
+                "3",
+                "--goal",
+                "image-s1=sent,image-s2=sent,image-s3=taken",
+                "--disturb",
+                "0.5",
+            ],
+            Dom::Chain4 => &[
+                "-n",
+                "2",
+                "--goal",
+                "sample-a0=sent,sample-a1=sent,sample-a2=sent,sample-a3=sent",
+                "--disturb",
+                "0.3",
+            ],
         }
     }
 }
@@ -82,6 +80,21 @@ pub struct Scenario {
 /// The tick period of every scenario, and each agent's deadline (half of it).
 pub const TICK_MS: &str = "100";
 
+/// What a scenario has unless it says otherwise: Zenoh's own lease, no agent kept down, no
+/// promise of its own. Every scenario names the other fields itself (`..PLAIN` fills in
+/// only these three).
+const PLAIN: Scenario = Scenario {
+    name: "",
+    about: "",
+    dom: Dom::Rovers,
+    faults: "",
+    ticks: 0,
+    lease_ms: None,
+    heal: &[],
+    down: &[],
+    extra: None,
+};
+
 pub const ALL: &[Scenario] = &[
     Scenario {
         name: "none",
@@ -89,10 +102,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Rovers,
         faults: "",
         ticks: 16,
-        lease_ms: None,
         heal: &[],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "drop-all",
@@ -100,10 +111,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Rovers,
         faults: "drop=1@5..9",
         ticks: 16,
-        lease_ms: None,
         heal: &[10],
-        down: &[],
         extra: Some(all_fallback_in_5_to_9),
+        ..PLAIN
     },
     Scenario {
         name: "drop-30",
@@ -111,10 +121,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Satellites,
         faults: "drop=0.3@4..13",
         ticks: 18,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "delay-15ms",
@@ -122,10 +130,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Satellites,
         faults: "delay=15ms@4..13",
         ticks: 18,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "delay-60ms",
@@ -133,10 +139,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Satellites,
         faults: "delay=60ms@4..13",
         ticks: 18,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "jitter",
@@ -144,10 +148,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Chain4,
         faults: "delay=1ms..30ms@4..13",
         ticks: 18,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "dup",
@@ -155,10 +157,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Rovers,
         faults: "dup=0.5@4..13",
         ticks: 16,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
         extra: Some(dup_is_harmless),
+        ..PLAIN
     },
     Scenario {
         name: "reorder",
@@ -166,10 +167,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Satellites,
         faults: "reorder=0.3@4..13",
         ticks: 18,
-        lease_ms: None,
         heal: &[14],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "one-link",
@@ -177,10 +176,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Satellites,
         faults: "drop=1:s1>s2@4..9",
         ticks: 14,
-        lease_ms: None,
         heal: &[10],
-        down: &[],
         extra: Some(only_s2_falls_back),
+        ..PLAIN
     },
     Scenario {
         name: "link-both-ways",
@@ -188,10 +186,8 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Chain4,
         faults: "drop=0.5:a2<>a3@4..9",
         ticks: 14,
-        lease_ms: None,
         heal: &[10],
-        down: &[],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "kill-restart",
@@ -199,10 +195,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Chain4,
         faults: "kill=a2@5,restart=a2@9",
         ticks: 14,
-        lease_ms: None,
         heal: &[9],
         down: &[("a2", 5)],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "crash-root",
@@ -210,10 +205,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Chain4,
         faults: "restart=a1@6",
         ticks: 12,
-        lease_ms: None,
         heal: &[6],
         down: &[("a1", 6)],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "kill-leaf",
@@ -221,10 +215,10 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Chain4,
         faults: "kill=a3@6",
         ticks: 12,
-        lease_ms: None,
         heal: &[],
         down: &[("a3", 6)],
         extra: Some(parent_stops_waiting_for_a3),
+        ..PLAIN
     },
     Scenario {
         name: "stop",
@@ -243,10 +237,9 @@ pub const ALL: &[Scenario] = &[
         dom: Dom::Rovers,
         faults: "router-restart@8",
         ticks: 14,
-        lease_ms: None,
         heal: &[8],
         down: &[("r1", 8), ("r2", 8)],
-        extra: None,
+        ..PLAIN
     },
     Scenario {
         name: "mix",
@@ -265,7 +258,7 @@ pub const ALL: &[Scenario] = &[
             ("a2", 19),
             ("a3", 19),
         ],
-        extra: None,
+        ..PLAIN
     },
 ];
 
@@ -291,12 +284,12 @@ fn first_fault(s: &Scenario) -> u64 {
 
 pub fn run(s: &Scenario, seed: u64, extra_args: &[&str]) -> Outcome {
     let scratch = uplan_tests::Scratch::new(&format!("faults-dom-{}", s.name));
-    let (dom_file, mut args) = s.dom.args(&scratch.0);
+    let dom_file = s.dom.file(&scratch.0);
     let ticks = s.ticks.to_string();
     let seed = seed.to_string();
     let lease = s.lease_ms.map(|l| l.to_string());
     let mut all = vec![dom_file.as_str()];
-    all.append(&mut args);
+    all.extend_from_slice(s.dom.problem());
     all.extend(["--ticks", &ticks, "--tick-ms", TICK_MS, "--seed", &seed]);
     if !s.faults.is_empty() {
         all.extend(["--faults", s.faults]);
@@ -309,29 +302,38 @@ pub fn run(s: &Scenario, seed: u64, extra_args: &[&str]) -> Outcome {
     // Bounded: the ticks, plus compile, join and a margin for a slow machine.
     let st = l.wait(Duration::from_millis(s.ticks * 100 + 30_000));
     assert!(st.success(), "{}: {st}\n{}", s.name, l.stderr());
-    let text = std::fs::read_to_string(&dom_file).unwrap();
-    let d = uplan_compiler::parse::parse_domain(&dom_file, &text).unwrap();
     // Shown only if a check below fails; the run directory is kept then too.
     eprintln!("--- {} ---\n{}\n{}", s.name, l.stdout(), l.stderr());
-    let summary = l.summary();
     let expect = Expect {
         ticks: s.ticks,
         may_be_down: s.down.to_vec(),
         clean_until: first_fault(s),
         heal: s.heal.to_vec(),
     };
-    let row = invariants::check(
-        &d,
-        &l.jsonl("world.jsonl"),
-        &l.jsonl("decisions.jsonl"),
-        &summary,
-        &expect,
-    );
+    let (d, row) = check(&l, &dom_file, &expect);
     if let Some(f) = s.extra {
         f(&l, &d);
     }
     l.assert_nothing_left();
-    Outcome { row, summary }
+    Outcome {
+        row,
+        summary: l.summary(),
+    }
+}
+
+/// The record of the ended run `l` of `dom_file` checked by `uplan_tests::invariants`
+/// against `expect`: the domain it ran, and its row.
+pub fn check(l: &Launch, dom_file: &str, expect: &Expect) -> (Domain, Row) {
+    let text = std::fs::read_to_string(dom_file).unwrap();
+    let d = uplan_compiler::parse::parse_domain(dom_file, &text).unwrap();
+    let row = invariants::check(
+        &d,
+        &l.jsonl("world.jsonl"),
+        &l.jsonl("decisions.jsonl"),
+        &l.summary(),
+        expect,
+    );
+    (d, row)
 }
 
 fn lines_of<'a>(ds: &'a [Value], agent: &'a str) -> impl Iterator<Item = &'a Value> {
