@@ -8,6 +8,13 @@ use std::process::Command;
 use uplan_compiler::parse::parse_domain;
 use uplan_tests::{domain, python_env, root, uplan, Scratch};
 
+/// The standard output of `uplan ARGS`, which must succeed.
+fn output(args: &[&str]) -> String {
+    let o = uplan(args, "");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
 /// Random JSON-lines queries for a domain file.
 fn queries(dom: &std::path::Path, count: usize, seed: u64) -> String {
     let d = parse_domain("q", &std::fs::read_to_string(dom).unwrap()).unwrap();
@@ -64,8 +71,7 @@ fn nnf_export_passes_the_nnf_package() {
         if keep {
             args.push("--keep-zero-leaves");
         }
-        let o = uplan(&args, "");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        output(&args);
         let qs = queries(&dom, 40, 7);
         let qfile = s.file("q.jsonl", &qs);
         let mut args = vec![
@@ -81,9 +87,7 @@ fn nnf_export_passes_the_nnf_package() {
         if keep {
             args.push("--keep-zero-leaves");
         }
-        let o = uplan(&args, "");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let afile = s.file("a.jsonl", &o.stdout);
+        let afile = s.file("a.jsonl", output(&args));
         let out = Command::new(&python)
             .arg(root().join("tests/python/check_nnf.py"))
             .args([
@@ -106,18 +110,8 @@ fn nnf_export_passes_the_nnf_package() {
 
 #[test]
 fn dimacs_export_is_well_formed() {
-    let o = uplan(
-        &[
-            "export",
-            "cnf",
-            domain("3blocks.dom").to_str().unwrap(),
-            "-n",
-            "2",
-        ],
-        "",
-    );
-    assert!(o.status.success());
-    let text = String::from_utf8(o.stdout).unwrap();
+    let dom = domain("3blocks.dom");
+    let text = output(&["export", "cnf", dom.to_str().unwrap(), "-n", "2"]);
     let header: Vec<usize> = text
         .lines()
         .find(|l| l.starts_with("p cnf "))
@@ -144,22 +138,18 @@ fn dimacs_export_is_well_formed() {
 
 #[test]
 fn dot_export_draws_the_chosen_branch() {
-    let o = uplan(
-        &[
-            "export",
-            "dot",
-            domain("paper.dom").to_str().unwrap(),
-            "-n",
-            "2",
-            "--state",
-            "at=a",
-            "--goal",
-            "at=b",
-        ],
-        "",
-    );
-    assert!(o.status.success());
-    let text = String::from_utf8(o.stdout).unwrap();
+    let dom = domain("paper.dom");
+    let text = output(&[
+        "export",
+        "dot",
+        dom.to_str().unwrap(),
+        "-n",
+        "2",
+        "--state",
+        "at=a",
+        "--goal",
+        "at=b",
+    ]);
     assert!(text.starts_with("digraph"));
     // The taken action is on the bold path with cost 1 (+ tie-break 1 for level 0).
     assert!(
