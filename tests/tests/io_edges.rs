@@ -30,6 +30,11 @@ fn status(o: &Output, code: i32, needles: &[&str]) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
+/// The type of the file at `p` itself, not of what a link points at.
+fn file_type(p: &Path) -> std::fs::FileType {
+    std::fs::symlink_metadata(p).unwrap().file_type()
+}
+
 /// The write end of a pipe whose read end is closed already: every write is EPIPE.
 fn closed_pipe() -> Stdio {
     let mut reader = Command::new("true")
@@ -386,10 +391,7 @@ fn outputs_go_into_fifos_and_through_links() {
     status(&o, 0, &[]);
     // Checked before reading: a FIFO replaced by a file would leave `cat` waiting for
     // ever (dropping the reader ends it).
-    assert!(std::fs::symlink_metadata(&fifo)
-        .unwrap()
-        .file_type()
-        .is_fifo());
+    assert!(file_type(&fifo).is_fifo());
     let bytes = reader.finish();
     let got = s.file("got.unp", &bytes);
     status(&uplan(&["stats", &got], ""), 0, &[]);
@@ -414,10 +416,7 @@ fn outputs_go_into_fifos_and_through_links() {
     );
     drop(gone);
     status(&o, 1, &["ff: Broken pipe"]);
-    assert!(std::fs::symlink_metadata(&fifo)
-        .unwrap()
-        .file_type()
-        .is_fifo());
+    assert!(file_type(&fifo).is_fifo());
 
     // A symbolic link: what it points at is written (atomically), the link stays.
     let target = s.path("target.unp");
@@ -444,10 +443,7 @@ fn outputs_go_into_fifos_and_through_links() {
         "",
     );
     status(&o, 0, &[]);
-    assert!(std::fs::symlink_metadata(&link)
-        .unwrap()
-        .file_type()
-        .is_symlink());
+    assert!(file_type(&link).is_symlink());
     let o = uplan(&["stats", target.to_str().unwrap()], "");
     assert!(text(&o).0.contains("robot"), "{:?}", text(&o));
 
