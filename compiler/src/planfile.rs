@@ -378,22 +378,7 @@ mod tests {
     fn every_single_bit_flip_is_refused() {
         let bytes = to_bytes(&compiled(PAPER));
         assert!(from_bytes(&bytes).is_ok());
-        let (mut by_checksum, mut flips) = (0, 0);
-        for at in 0..bytes.len() {
-            for bit in 0..8 {
-                let mut b = bytes.clone();
-                b[at] ^= 1 << bit;
-                let e = refused(&b, &format!("byte {at} bit {bit}"));
-                flips += 1;
-                if e.contains("checksum mismatch") {
-                    by_checksum += 1;
-                } else {
-                    let in_tag = at < 1 + 6 + 1 + MAGIC.len();
-                    let in_trailer = at >= bytes.len() - 14 && at < bytes.len() - 4;
-                    assert!(in_tag || in_trailer, "byte {at} bit {bit}: {e}");
-                }
-            }
-        }
+        let (by_checksum, flips) = frame::flip_every_bit(&bytes, &FORMAT, refused);
         assert_eq!(flips, 8 * bytes.len());
         assert!(
             by_checksum >= flips - 8 * (31 + 10),

@@ -155,22 +155,8 @@ fn refused(bytes: &[u8], what: &str) -> String {
 fn every_single_bit_flip_of_a_part_is_refused() {
     let (part, bytes) = small_part();
     assert_eq!(Part::from_bytes(&bytes).unwrap().dnnf, part.dnnf);
-    let mut by_checksum = 0;
-    for at in 0..bytes.len() {
-        for bit in 0..8 {
-            let mut b = bytes.clone();
-            b[at] ^= 1 << bit;
-            let e = refused(&b, &format!("byte {at} bit {bit}"));
-            if e.contains("checksum mismatch") {
-                by_checksum += 1;
-            } else {
-                let in_tag = at < 1 + 6 + 1 + MAGIC.len();
-                let in_trailer = at >= bytes.len() - 14 && at < bytes.len() - 4;
-                assert!(in_tag || in_trailer, "byte {at} bit {bit}: {e}");
-            }
-        }
-    }
-    let flips = 8 * bytes.len();
+    let (by_checksum, flips) = frame::flip_every_bit(&bytes, &FORMAT, refused);
+    assert_eq!(flips, 8 * bytes.len());
     assert!(
         by_checksum >= flips - 8 * (24 + 10),
         "{by_checksum} of {flips}"

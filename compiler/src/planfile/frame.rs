@@ -161,6 +161,35 @@ pub(crate) fn open(bytes: &[u8], f: &Format) -> Result<Opened, String> {
     Ok(Opened { value, version })
 }
 
+/// Flip every bit of `bytes`, a sealed file of format `f`, one at a time, and read each
+/// with `refused` (which fails if the reader accepts it or panics): all must be refused by
+/// the checksum, but for those in the magic tag and the map's head before it, and those in
+/// the checksum's own key. How many the checksum refused, and of how many flips.
+#[cfg(test)]
+pub(crate) fn flip_every_bit(
+    bytes: &[u8],
+    f: &Format,
+    refused: impl Fn(&[u8], &str) -> String,
+) -> (usize, usize) {
+    let (mut by_checksum, mut flips) = (0, 0);
+    for at in 0..bytes.len() {
+        for bit in 0..8 {
+            let mut b = bytes.to_vec();
+            b[at] ^= 1 << bit;
+            let e = refused(&b, &format!("byte {at} bit {bit}"));
+            flips += 1;
+            if e.contains("checksum mismatch") {
+                by_checksum += 1;
+            } else {
+                let in_tag = at < 1 + 6 + 1 + f.magic.len();
+                let in_trailer = at >= bytes.len() - TRAILER_LEN && at < bytes.len() - 4;
+                assert!(in_tag || in_trailer, "byte {at} bit {bit}: {e}");
+            }
+        }
+    }
+    (by_checksum, flips)
+}
+
 fn truncated() -> String {
     "truncated: the file ends inside its data".into()
 }
