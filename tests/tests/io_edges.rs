@@ -303,6 +303,49 @@ fn an_output_that_is_an_input_is_refused_before_any_work() {
     status(&o, 2, &["--out", same]);
     assert_eq!(std::fs::read(&input).unwrap(), original);
     assert!(!dir.join("trace.jsonl").exists());
+    // launch --out DIR writes its record, and each agent's part and log, into DIR: an
+    // input there is refused before any agent starts, the domain before it is compiled.
+    let (rovers_dom, rovers) = (
+        domain("rovers.dom"),
+        std::fs::read(domain("rovers.dom")).unwrap(),
+    );
+    let dir = s.path("launch");
+    std::fs::create_dir_all(dir.join("logs")).unwrap();
+    let out = dir.to_str().unwrap();
+    for (input, config) in [
+        ("world.jsonl", None),
+        ("logs/1.log", None),
+        ("summary.json", Some("summary.json")),
+    ] {
+        let at = dir.join(input);
+        std::fs::write(&at, &rovers).unwrap();
+        let given = at.to_str().unwrap();
+        let mut args = vec!["launch", "-n", "1", "--goal", "sent-r1=t", "--ticks", "1"];
+        match config {
+            None => args.extend([given, "--out", out]),
+            Some(_) => args.extend([
+                rovers_dom.to_str().unwrap(),
+                "--zenoh-config",
+                given,
+                "--out",
+                out,
+            ]),
+        }
+        let o = uplan(&args, "");
+        let other = if config.is_some() {
+            "--zenoh-config"
+        } else {
+            "the input"
+        };
+        status(
+            &o,
+            2,
+            &["--out", "is the same file as", other, "would lose an input"],
+        );
+        assert_eq!(std::fs::read(&at).unwrap(), rovers, "{input}");
+        assert!(!dir.join("parts").exists(), "{input}: nothing was written");
+        std::fs::remove_file(&at).unwrap();
+    }
     // A report's --out that is one of the domains it reads.
     let domains = s.path("domains");
     std::fs::create_dir(&domains).unwrap();

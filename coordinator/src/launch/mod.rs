@@ -257,6 +257,31 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     Distribution::compile(domain, levels, semantics, &opts)
 }
 
+/// Every file a run writes into its directory `dir`: the record of the run, and the part
+/// and log of each of `agents`.
+fn run_files(dir: &Path, agents: &[usize]) -> Vec<PathBuf> {
+    let record = [
+        "world.jsonl",
+        "decisions.jsonl",
+        "summary.json",
+        "agents.json",
+    ];
+    let mut files: Vec<PathBuf> = record.iter().map(|f| dir.join(f)).collect();
+    for a in agents {
+        files.push(dir.join("parts").join(format!("{a}.part")));
+        files.push(dir.join("logs").join(format!("{a}.log")));
+    }
+    files
+}
+
+/// Refuse a run whose `files` include one of its inputs (exit status 2).
+fn refuse_inputs_among(a: &LaunchArgs, files: &[PathBuf]) -> Result<()> {
+    let mut inputs = vec![("the input", a.input.as_path())];
+    inputs.extend(a.zenoh_config.as_deref().map(|p| ("--zenoh-config", p)));
+    let outputs: Vec<(&str, &Path)> = files.iter().map(|f| ("--out", f.as_path())).collect();
+    crate::sink::refuse_same_files(&inputs, &outputs)
+}
+
 /// The initial state and goal; a missing state is drawn at random from `seed`.
 fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query> {
     let random;
@@ -290,6 +315,12 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
             "--disturb must be a probability in [0, 1]".into(),
         ));
     }
+    // The run's record must not land on an input: what it always writes is checked before
+    // any work, each agent's part and log once the agents are known, before anything is
+    // written. (Without --out the directory is new, named by the run id.)
+    if let Some(out) = &a.out {
+        refuse_inputs_among(&a, &run_files(out, &[]))?;
+    }
     // Found before anything is started: a Zenoh configuration that cannot be read is an
     // environment problem (exit status 1, as for any input file), a bad one invalid input.
     if let Some(p) = &a.zenoh_config {
@@ -310,6 +341,8 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&run));
+    let agents: Vec<usize> = dist.parts.iter().map(|p| p.agent).collect();
+    refuse_inputs_among(&a, &run_files(&dir, &agents))?;
     for sub in ["parts", "logs"] {
         let p = dir.join(sub);
         std::fs::create_dir_all(&p).map_err(|e| Error::io(p.display().to_string(), e))?;
