@@ -34,6 +34,7 @@ use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 use uplan_compiler::domain::{Domain, OpId, ValueId};
 use uplan_compiler::names;
@@ -145,7 +146,18 @@ impl Outcome {
 }
 
 /// Run the executive loop of `plan` on `s`, calling `on_tick` after every tick.
-pub fn simulate(plan: &UniversalPlan, s: &Scenario, mut on_tick: impl FnMut(&Tick)) -> Outcome {
+pub fn simulate(plan: &UniversalPlan, s: &Scenario, on_tick: impl FnMut(&Tick)) -> Outcome {
+    simulate_until(plan, s, on_tick, || false)
+}
+
+/// [`simulate`], stopping before a tick when `stop` says so; the outcome then counts the
+/// ticks that ran.
+pub fn simulate_until(
+    plan: &UniversalPlan,
+    s: &Scenario,
+    mut on_tick: impl FnMut(&Tick),
+    stop: impl Fn() -> bool,
+) -> Outcome {
     let domain = &plan.domain;
     assert!(!s.goals.is_empty(), "a run needs at least one goal");
     let mut rng = StdRng::seed_from_u64(s.seed);
@@ -164,6 +176,10 @@ pub fn simulate(plan: &UniversalPlan, s: &Scenario, mut on_tick: impl FnMut(&Tic
     let mut since = 0u64;
     let mut level0: Vec<OpId> = Vec::new();
     for tick in 0..s.ticks {
+        if stop() {
+            out.ticks = tick;
+            break;
+        }
         let before = query.state.clone();
         // 1. evaluate
         let t = Instant::now();
@@ -355,6 +371,9 @@ fn summary_text(r: &Value) -> String {
     if r["release_build"] == false {
         s.push_str("note: a debug build; time with cargo run --release\n");
     }
+    if r["interrupted"] == true {
+        let _ = writeln!(s, "interrupted: stopped after {} ticks", r["ticks"]);
+    }
     let f = |k: &str| r[k].as_f64().unwrap_or(0.0);
     let _ = writeln!(
         s,
@@ -415,17 +434,24 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     let plan = load(&args.source)?;
     let s = scenario(&plan, args)?;
+    // An interrupt ends the run between two ticks, with its record whole: the trace of
+    // the ticks that ran and a summary that says so, as `launch` keeps its record. Killed
+    // mid-write instead, the temporary trace would stay behind.
+    let interrupt = crate::interrupt::catch()?;
+    let stop = || interrupt.load(Ordering::Relaxed) != 0;
     // The trace and its summary are replaced together, once both are complete.
     let mut batch = crate::sink::Batch::default();
-    let outcome = match &args.out {
-        None => simulate(&plan, &s, |_| {}),
-        Some(dir) => {
-            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir.display().to_string(), e))?;
-            let mut outcome = None;
-            let domain = &plan.domain;
-            batch.write_with(&dir.join("trace.jsonl"), |w| {
+    let outcome =
+        match &args.out {
+            None => simulate_until(&plan, &s, |_| {}, stop),
+            Some(dir) => {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| Error::io(dir.display().to_string(), e))?;
+                let mut outcome = None;
+                let domain = &plan.domain;
+                batch.write_with(&dir.join("trace.jsonl"), |w| {
                 let mut failed: Option<std::io::Error> = None;
-                outcome = Some(simulate(&plan, &s, |t| {
+                outcome = Some(simulate_until(&plan, &s, |t| {
                     if failed.is_some() {
                         return;
                     }
@@ -443,13 +469,15 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
                     if let Err(e) = writeln!(w, "{line}") {
                         failed = Some(e);
                     }
-                }));
+                }, stop));
                 failed.map_or(Ok(()), Err)
             })?;
-            outcome.expect("the trace was written")
-        }
-    };
-    let r = summary(&plan, &s, &outcome);
+                outcome.expect("the trace was written")
+            }
+        };
+    let mut r = summary(&plan, &s, &outcome);
+    let signal = interrupt.load(Ordering::Relaxed);
+    r["interrupted"] = (signal != 0).into();
     if let Some(dir) = &args.out {
         batch.write(&dir.join("run.json"), format!("{r:#}\n").as_bytes())?;
     }
@@ -459,7 +487,11 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     } else {
         crate::sink::print(summary_text(&r))?;
     }
-    Ok(ExitCode::SUCCESS)
+    // 128 + the signal, as a shell reports a process that the signal ended.
+    Ok(match signal {
+        0 => ExitCode::SUCCESS,
+        sig => ExitCode::from((128 + sig) as u8),
+    })
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ mod executive;
 mod exports;
 mod gen;
 mod input;
+mod interrupt;
 mod launch;
 mod output;
 mod plot;

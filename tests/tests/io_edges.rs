@@ -789,3 +789,76 @@ fn a_fault_names_an_agent_with_a_comma_escaped() {
     assert!(logs.contains(r"r\\1: joined run"), "{logs}");
     l.assert_nothing_left();
 }
+
+/// A `uplan run` in the background, killed and reaped if a check fails before it ends.
+struct Running(std::process::Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+/// `uplan run --out DIR`, interrupted by SIGINT or SIGTERM, stops between two ticks and
+/// keeps its record whole: the trace of the ticks that ran, a summary that says it was
+/// interrupted, and no temporary file (before, the half-written trace stayed behind as
+/// `.trace.jsonl.tmpPID`); exit status 128 + the signal.
+#[test]
+fn an_interrupted_run_keeps_its_record_whole() {
+    use std::time::Instant;
+    let robot = domain("robot.dom");
+    for (sig, code) in [("-INT", 130), ("-TERM", 143)] {
+        let s = Scratch::new("run-interrupted");
+        let dir = s.path("out");
+        let mut run = Running(
+            Command::new(bin("uplan"))
+                .args(["run", robot.to_str().unwrap(), "-n", "2"])
+                .args(["--goals", "loc=site;loc=dock", "--ticks", "100000000"])
+                .arg("--out")
+                .arg(&dir)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+        // Interrupted once the trace is being written, not before the run began.
+        let names = || -> Vec<String> {
+            let mut v: Vec<String> = std::fs::read_dir(&dir)
+                .map(|d| {
+                    d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                        .collect()
+                })
+                .unwrap_or_default();
+            v.sort();
+            v
+        };
+        let until = Instant::now() + Duration::from_secs(60);
+        while !names().iter().any(|n| n.starts_with(".trace.jsonl.tmp")) {
+            assert!(Instant::now() < until, "the trace never started");
+            assert!(run.0.try_wait().unwrap().is_none(), "the run ended early");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        uplan_tests::launch::kill(run.0.id(), sig);
+        let until = Instant::now() + Duration::from_secs(30);
+        let status = loop {
+            if let Some(st) = run.0.try_wait().unwrap() {
+                break st;
+            }
+            assert!(Instant::now() < until, "{sig}: the run did not stop");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(status.code(), Some(code), "{sig}");
+        assert_eq!(names(), ["run.json", "trace.jsonl"], "{sig}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+        assert_eq!(summary["interrupted"], true, "{sig}");
+        let trace = std::fs::read_to_string(dir.join("trace.jsonl")).unwrap();
+        assert!(trace.ends_with('\n'), "{sig}: the last line is whole");
+        let ticks = summary["ticks"].as_u64().unwrap();
+        assert!(ticks > 0, "{sig}");
+        assert_eq!(trace.lines().count() as u64, ticks, "{sig}");
+    }
+}
