@@ -862,3 +862,67 @@ fn an_interrupted_run_keeps_its_record_whole() {
         assert_eq!(trace.lines().count() as u64, ticks, "{sig}");
     }
 }
+
+/// A record that cannot grow — a full disk, here a cap on file size (RLIMIT_FSIZE, which
+/// fails a write past it the way ENOSPC does: what fits is written) — ends the launch
+/// with exit status 1 and leaves `world.jsonl` and `decisions.jsonl` in whole lines, every
+/// one of them a tick's JSON, the last tick that did not fit left out; no agent is left.
+/// (Before, `world.jsonl` ended in the half of a line that fitted.)
+#[test]
+fn a_record_that_cannot_grow_ends_in_whole_lines() {
+    use std::os::unix::process::CommandExt;
+    let s = Scratch::new("record-full");
+    let dir = s.path("run");
+    uplan_tests::bin("uplan-agent");
+    let mut cmd = Command::new(bin("uplan"));
+    cmd.args(["launch", domain("rovers.dom").to_str().unwrap(), "-n", "2"])
+        .args(["--goal", "sent-r1=t", "--ticks", "200", "--tick-ms", "20"])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(File::create(s.path("stderr")).unwrap());
+    // 16 KiB holds the parts (about 11 KiB each) and some 40 ticks of world.jsonl.
+    let cap = 16 * 1024;
+    unsafe {
+        cmd.pre_exec(move || {
+            // SAFETY: between fork and exec only async-signal-safe calls: setrlimit, signal.
+            let limit = libc::rlimit {
+                rlim_cur: cap,
+                rlim_max: cap,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // A write past the cap then fails with EFBIG instead of killing the writer.
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let mut run = Running(cmd.spawn().unwrap());
+    let until = std::time::Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(st) = run.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(std::time::Instant::now() < until, "the launch did not end");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let left = uplan_tests::launch::leftovers(&dir);
+    let err = std::fs::read_to_string(s.path("stderr")).unwrap();
+    assert!(left.is_empty(), "agents left running: {left:?}");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("world.jsonl"), "{err}");
+    for file in ["world.jsonl", "decisions.jsonl"] {
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(!text.is_empty() && text.ends_with('\n'), "{file}: {text:?}");
+        for line in text.lines() {
+            serde_json::from_str::<serde_json::Value>(line)
+                .unwrap_or_else(|e| panic!("{file}: {e}: {line}"));
+        }
+    }
+    let world = std::fs::read_to_string(dir.join("world.jsonl")).unwrap();
+    assert!(
+        world.len() < cap as usize && world.lines().count() < 200,
+        "{err}"
+    );
+}

@@ -19,22 +19,57 @@ use super::faults::Recovery;
 use super::world::{TickReport, World};
 use serde_json::{json, Map, Value};
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use uplan_agent::wire::Mode;
 use uplan_compiler::domain::{Domain, OpId};
 use uplan_compiler::query::{Answer, CostModel};
 
 pub struct Outputs {
-    pub dir: PathBuf,
-    world: BufWriter<File>,
-    decisions: BufWriter<File>,
+    world: Record,
+    decisions: Record,
 }
 
-fn create(path: &Path) -> Result<BufWriter<File>, String> {
-    File::create(path)
-        .map(BufWriter::new)
-        .map_err(|e| format!("{}: {e}", path.display()))
+/// A live record (`world.jsonl`, `decisions.jsonl`), appended to a tick at a time in
+/// whole lines: a write that fails part way — a full disk takes what fits — is cut back
+/// to the last whole tick, so that the record never ends in half a line.
+struct Record {
+    path: PathBuf,
+    file: File,
+    /// The bytes of the whole ticks written.
+    len: u64,
+}
+
+impl Record {
+    fn create(path: &Path) -> Result<Record, String> {
+        let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Record {
+            path: path.to_path_buf(),
+            file,
+            len: 0,
+        })
+    }
+
+    /// Append `lines` (each ending in a newline) whole, or not at all.
+    fn append(&mut self, lines: &str) -> Result<(), String> {
+        match self.file.write_all(lines.as_bytes()) {
+            Ok(()) => {
+                self.len += lines.len() as u64;
+                Ok(())
+            }
+            Err(e) => {
+                // Writes go on from the file's offset, so the cut must move it back too.
+                let cut = self.file.set_len(self.len).and_then(|()| {
+                    std::io::Seek::seek(&mut self.file, std::io::SeekFrom::Start(self.len))
+                });
+                let kept = match cut {
+                    Ok(_) => "its last tick left out".to_string(),
+                    Err(c) => format!("and could not be cut back to its last whole tick: {c}"),
+                };
+                Err(format!("{}: {e} ({kept})", self.path.display()))
+            }
+        }
+    }
 }
 
 pub fn assignment(d: &Domain, values: impl IntoIterator<Item = (usize, u16)>) -> Value {
@@ -239,9 +274,8 @@ impl Stats {
 impl Outputs {
     pub fn create(dir: &Path) -> Result<Outputs, String> {
         Ok(Outputs {
-            dir: dir.to_path_buf(),
-            world: create(&dir.join("world.jsonl"))?,
-            decisions: create(&dir.join("decisions.jsonl"))?,
+            world: Record::create(&dir.join("world.jsonl"))?,
+            decisions: Record::create(&dir.join("decisions.jsonl"))?,
         })
     }
 
@@ -301,9 +335,9 @@ impl Outputs {
             "disturbed": assignment(d, r.disturbed.iter().copied()),
             "latency_us": r.latency_us,
         });
-        let io = |e: std::io::Error| format!("{}: {e}", self.dir.display());
-        writeln!(self.world, "{line}").map_err(io)?;
+        self.world.append(&format!("{line}\n"))?;
         let mut lines = Vec::with_capacity(r.decisions.len());
+        let mut text = String::new();
         for (a, got) in r.decisions.iter().enumerate() {
             let line = match got {
                 Some(g) => json!({
@@ -322,11 +356,11 @@ impl Outputs {
                     "cost": null, "entry": null, "latency_us": null,
                 }),
             };
-            writeln!(self.decisions, "{line}").map_err(io)?;
+            text += &line.to_string();
+            text.push('\n');
             lines.push(line);
         }
-        self.world.flush().map_err(io)?;
-        self.decisions.flush().map_err(io)?;
+        self.decisions.append(&text)?;
         line["decisions"] = Value::Array(lines);
         Ok((line.to_string(), tick_line(w, r, central)))
     }
