@@ -470,6 +470,39 @@ impl Spec<usize> {
         Ok(())
     }
 
+    /// Every fault must strike within a run of `ticks` ticks (0 to `ticks` − 1): one
+    /// that starts after the last tick would be accepted and never happen.
+    pub fn check_ticks(&self, ticks: u64, names: &[String]) -> Result<(), SpecError> {
+        let last = ticks.saturating_sub(1);
+        let late = |what: String, at: u64| {
+            Err(SpecError(format!(
+                "{what}@{at} comes after the run's last tick, {last} (--ticks {ticks}): it \
+                 would never happen"
+            )))
+        };
+        for m in &self.messages {
+            if m.ticks.from > last {
+                return late(m.kind.name().to_string(), m.ticks.from);
+            }
+        }
+        for p in &self.processes {
+            let (what, at) = match p {
+                ProcessFault::Kill { agent, at } => (format!("kill={}", show(&names[*agent])), at),
+                ProcessFault::Restart { agent, at } => {
+                    (format!("restart={}", show(&names[*agent])), at)
+                }
+                ProcessFault::Stop { agent, from, .. } => {
+                    (format!("stop={}", show(&names[*agent])), from)
+                }
+                ProcessFault::RouterRestart { at } => ("router-restart".to_string(), at),
+            };
+            if *at > last {
+                return late(what, *at);
+            }
+        }
+        Ok(())
+    }
+
     /// Message faults that can touch what agent `me` sends.
     pub fn sent_by(&self, me: usize) -> Vec<MessageFault<usize>> {
         self.messages

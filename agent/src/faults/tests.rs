@@ -354,3 +354,38 @@ fn control_characters_in_an_item_are_escaped() {
         assert!(!e.chars().any(char::is_control), "{spec:?}: {e:?}");
     }
 }
+
+/// A fault that would strike after the run's last tick is refused, naming it; one that
+/// starts in the run and lasts beyond it is not.
+#[test]
+fn faults_after_the_last_tick_are_refused() {
+    let names = names();
+    let check = |spec: &str| {
+        Spec::parse(spec)
+            .unwrap()
+            .resolve(&names)
+            .unwrap()
+            .check_ticks(3, &names)
+    };
+    for (spec, message) in [
+        (
+            "kill=r1@3",
+            "--faults: kill=r1@3 comes after the run's last tick, 2 (--ticks 3)",
+        ),
+        ("restart=r2@50", "restart=r2@50 comes after"),
+        ("stop=r3@3..9", "stop=r3@3 comes after"),
+        ("router-restart@4", "router-restart@4 comes after"),
+        ("drop=0.5@3..", "drop@3 comes after"),
+        ("delay=1ms:r1>r2@7", "delay@7 comes after"),
+    ] {
+        let e = check(spec).unwrap_err().to_string();
+        assert!(
+            e.starts_with("--faults: ") && e.contains(message),
+            "{spec}: {e}"
+        );
+        assert!(e.ends_with("it would never happen"), "{spec}: {e}");
+    }
+    for spec in ["kill=r1@2", "stop=r3@2..9", "drop=0.5@1..", "dup=1", "none"] {
+        assert!(check(spec).is_ok(), "{spec}");
+    }
+}

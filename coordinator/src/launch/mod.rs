@@ -379,6 +379,11 @@ fn fault_schedule(a: &LaunchArgs, dist: &Distribution) -> Result<Schedule> {
     let spec = Spec::parse(text)
         .and_then(|s| s.resolve(names))
         .and_then(|s| s.check_links(&parents, names).map(|()| s))
+        // A run of --ticks 0 goes on until interrupted: any tick may come.
+        .and_then(|s| match a.ticks {
+            0 => Ok(s),
+            t => s.check_ticks(t, names).map(|()| s),
+        })
         .map_err(|e| Error::Invalid(e.to_string()))?;
     Ok(Schedule { spec })
 }
