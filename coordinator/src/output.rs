@@ -71,7 +71,8 @@ pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
     let fields = serde_json::from_str::<Members<&RawValue>>(line).map_err(bad)?;
     if let Some((k, _)) = fields.0.iter().find(|(k, _)| k != "state" && k != "goal") {
         return Err(Error::Query(format!(
-            "unknown field '{k}' (expected state and goal)"
+            "unknown field '{}' (expected state and goal)",
+            uplan_compiler::error::escape_controls(k)
         )));
     }
     let pairs = |field: &str| -> Result<Vec<(String, String)>, Error> {
@@ -287,6 +288,10 @@ mod tests {
             (
                 r#"{"state": {"x": "a", "y": "a"}, "goal": {}, "why": 1}"#,
                 "unknown field 'why'",
+            ),
+            (
+                r#"{"state": {"x": "a", "y": "a"}, "goal": {}, "w\u0007y": 1}"#,
+                r"unknown field 'w\u{7}y'",
             ),
             (
                 r#"{"state": {"x": "a", "y": "q"}, "goal": {}}"#,
