@@ -138,43 +138,90 @@ pub fn c2d_nnf(enc: &Encoding, dnnf: &Dnnf) -> String {
 /// array indexed by boolean variable − 1.
 pub fn labels_json(domain: &Domain, enc: &Encoding) -> String {
     let model = CostModel::new(domain, enc.levels).ok();
-    let mut items = Vec::new();
+    let mut vars = Vec::new();
     for x in 0..enc.num_vars() as u32 {
         for c in 0..enc.domain_sizes[x as usize] {
             let l = Lit { var: x, value: c };
-            let name = enc.lit_name(domain, l).replace('"', "\\\"");
-            items.push(match enc.kind(x) {
-                VarKind::State { var, level } => format!(
-                    "{{\"name\":\"{name}\",\"kind\":\"state\",\"var\":\"{}\",\"level\":{level},\"value\":\"{}\"}}",
-                    domain.variables[var].name.replace('"', "\\\""),
-                    domain.variables[var].values[c as usize].replace('"', "\\\"")
-                ),
-                VarKind::Action { op, level } => format!(
-                    "{{\"name\":\"{name}\",\"kind\":\"action\",\"op\":\"{}\",\"level\":{level},\"taken\":{},\"cost\":{}}}",
-                    domain.operators[op].name.replace('"', "\\\""),
-                    c == TRUE,
-                    if c == TRUE {
+            let what = match enc.kind(x) {
+                VarKind::State { var, level } => Meaning::State {
+                    var: &domain.variables[var].name,
+                    level,
+                    value: &domain.variables[var].values[c as usize],
+                },
+                VarKind::Action { op, level } => Meaning::Action {
+                    op: &domain.operators[op].name,
+                    level,
+                    taken: c == TRUE,
+                    cost: if c == TRUE {
                         model.map_or(0, |m| m.action(domain.operators[op].cost, level))
                     } else {
                         0
-                    }
-                ),
-                VarKind::Acting { level, .. } => format!(
-                    "{{\"name\":\"{name}\",\"kind\":\"acting\",\"level\":{level},\"cost\":0}}"
-                ),
-                VarKind::Write { var, level, .. } => format!(
-                    "{{\"name\":\"{name}\",\"kind\":\"write\",\"var\":\"{}\",\"level\":{level},\"cost\":0}}",
-                    domain.variables[var].name.replace('"', "\\\""),
-                ),
+                    },
+                },
+                VarKind::Acting { level, .. } => Meaning::Acting { level, cost: 0 },
+                VarKind::Write { var, level, .. } => Meaning::Write {
+                    var: &domain.variables[var].name,
+                    level,
+                    cost: 0,
+                },
+            };
+            vars.push(Label {
+                name: enc.lit_name(domain, l),
+                what,
             });
         }
     }
-    format!(
-        "{{\"levels\":{},\"scale\":{},\"vars\":[{}]}}\n",
-        enc.levels,
-        model.map_or(1, |m| m.scale),
-        items.join(",")
-    )
+    let labels = Labels {
+        levels: enc.levels,
+        scale: model.map_or(1, |m| m.scale),
+        vars,
+    };
+    // serde_json, not `format!`: a name may hold `"`, `\` or a control character, which
+    // JSON must escape.
+    let mut out = serde_json::to_string(&labels).expect("labels serialize");
+    out.push('\n');
+    out
+}
+
+/// The labels file: `{"levels":…,"scale":…,"vars":[…]}`, fields in this order.
+#[derive(serde::Serialize)]
+struct Labels<'a> {
+    levels: u32,
+    scale: u64,
+    vars: Vec<Label<'a>>,
+}
+
+/// One boolean variable: its name first, then `kind` and what that kind has.
+#[derive(serde::Serialize)]
+struct Label<'a> {
+    name: String,
+    #[serde(flatten)]
+    what: Meaning<'a>,
+}
+
+#[derive(serde::Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum Meaning<'a> {
+    State {
+        var: &'a str,
+        level: u32,
+        value: &'a str,
+    },
+    Action {
+        op: &'a str,
+        level: u32,
+        taken: bool,
+        cost: u64,
+    },
+    Acting {
+        level: u32,
+        cost: u64,
+    },
+    Write {
+        var: &'a str,
+        level: u32,
+        cost: u64,
+    },
 }
 
 /// One query's evaluation, for annotating a picture.
@@ -282,5 +329,23 @@ mod tests {
         assert_eq!(lines.len(), p.dnnf.node_count() + 1);
         // The last line is the root (c2d's convention).
         assert_eq!(p.dnnf.root as usize, p.dnnf.node_count() - 1);
+    }
+
+    #[test]
+    fn labels_are_json_whatever_the_names_hold() {
+        // A `"`, a `\` and an ESC in an operator name: each must be escaped, not written raw.
+        let d = parse_domain("odd", "(make-op :name a\"b\\c\x1b :prec (x=0) :post (x=1))").unwrap();
+        let p = UniversalPlan::compile(d, 1, Default::default(), &Default::default()).unwrap();
+        let text = labels_json(&p.domain, &p.encoding);
+        let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        let taken = &v["vars"][5];
+        assert_eq!(taken["op"], "a\"b\\c\x1b");
+        assert_eq!(taken["name"], "a\"b\\c\x1b@0=t");
+        assert_eq!(taken["kind"], "action");
+        assert_eq!(taken["taken"], true);
+        // Same fields, same order, as the format has always had.
+        assert!(text.starts_with(r#"{"levels":1,"scale":"#), "{text}");
+        assert!(text.contains(r#"{"name":"x@0=0","kind":"state","var":"x","level":0,"value":"0"}"#));
+        assert!(text.ends_with("}]}\n"));
     }
 }
