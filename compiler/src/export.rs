@@ -255,21 +255,15 @@ pub fn dot(domain: &Domain, enc: &Encoding, dnnf: &Dnnf, ann: Option<&Annotation
             Node::Or { .. } => ("OR".to_string(), "diamond"),
         };
         let mut attrs = format!("shape={shape}");
-        let label = match ann {
-            Some(a) => {
-                if a.chosen[i] {
-                    attrs.push_str(", penwidth=2.5, color=\"#c0392b\"");
-                }
-                format!("{label}\\n{}", show(a.costs[i], a.scale))
+        let mut label = dot_label(&label);
+        if let Some(a) = ann {
+            if a.chosen[i] {
+                attrs.push_str(", penwidth=2.5, color=\"#c0392b\"");
             }
-            None => label,
-        };
-        writeln!(
-            out,
-            "  n{i} [label=\"{}\", {attrs}];",
-            label.replace('"', "\\\"")
-        )
-        .unwrap();
+            // `\n`, Graphviz's line break: the cost goes under the name.
+            write!(label, "\\n{}", show(a.costs[i], a.scale)).unwrap();
+        }
+        writeln!(out, "  n{i} [label=\"{label}\", {attrs}];").unwrap();
     }
     for i in 0..dnnf.nodes.len() {
         for &k in dnnf.kids(i as u32) {
@@ -283,6 +277,22 @@ pub fn dot(domain: &Domain, enc: &Encoding, dnnf: &Dnnf, ann: Option<&Annotation
         }
     }
     out.push_str("}\n");
+    out
+}
+
+/// `text` as the inside of a DOT quoted label that shows it as typed: a control character
+/// (which has no DOT escape, and a line break in which would split the statement) written
+/// visibly as [`quote`](crate::names::quote) does, then `\` and `"` escaped. Graphviz
+/// reads `\"` as a quote and, in a label, `\\` as a backslash; a lone backslash would
+/// start an escape (`\n`, `\N`, …) or, last, swallow the closing quote.
+fn dot_label(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in crate::names::quote(text).chars() {
+        if matches!(c, '\\' | '"') {
+            out.push('\\');
+        }
+        out.push(c);
+    }
     out
 }
 
@@ -347,5 +357,26 @@ mod tests {
         assert!(text.starts_with(r#"{"levels":1,"scale":"#), "{text}");
         assert!(text.contains(r#"{"name":"x@0=0","kind":"state","var":"x","level":0,"value":"0"}"#));
         assert!(text.ends_with("}]}\n"));
+    }
+
+    #[test]
+    fn dot_labels_escape_backslashes_quotes_and_controls() {
+        assert_eq!(dot_label(r"x@1=a\"), r"x@1=a\\");
+        assert_eq!(dot_label(r#"a"b\nc"#), r#"a\"b\\nc"#);
+        // The ESC shows as `\u{1b}`, its backslashes escaped in turn.
+        assert_eq!(dot_label("a\x1bb"), r"a\\u{1b}b");
+        assert_eq!(dot_label("do[a->b] é"), "do[a->b] é");
+        let d = parse_domain("odd", "(make-op :name op\x1b :prec (x=0) :post (x=a\\))").unwrap();
+        let p = UniversalPlan::compile(d, 1, Default::default(), &Default::default()).unwrap();
+        let text = dot(&p.domain, &p.encoding, &p.dnnf, None);
+        assert!(text.contains(r#"[label="x@1=a\\", shape=box]"#), "{text}");
+        // One statement a line, and no raw control character.
+        assert!(!text.chars().any(|c| c.is_control() && c != '\n'));
+        for line in text.lines().filter(|l| l.contains("label=")) {
+            assert!(
+                line.ends_with(';') && line.matches("label=\"").count() == 1,
+                "{line}"
+            );
+        }
     }
 }

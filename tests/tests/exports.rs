@@ -161,3 +161,51 @@ fn dot_export_draws_the_chosen_branch() {
         .lines()
         .any(|l| l.contains("do[b->a]@0=t") && l.contains("penwidth")));
 }
+
+/// Names that end in a backslash or hold a quote or an ESC still give DOT that Graphviz
+/// reads, one statement a line, and that shows the names. Checked with `dot` itself where
+/// it is installed (the unit tests check the quoting everywhere).
+#[test]
+fn dot_export_of_odd_names_parses_in_graphviz() {
+    let s = Scratch::new("export-dot-odd");
+    let dom = s.file(
+        "odd.dom",
+        "(make-op :name o\"p\x1b :prec (x=0) :post (x=a\\))\n",
+    );
+    let o = uplan(
+        &[
+            "export", "dot", &dom, "-n", "1", "--state", "x=0", "--goal", r"x=a\\",
+        ],
+        "",
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.contains(r#"label="x@1=a\\\n0+0""#), "{text}");
+    assert!(text.contains(r#"label="o\"p\\u{1b}@0=t\n"#), "{text}");
+    assert!(!text.contains('\x1b'));
+    let Ok(mut dot) = Command::new("dot")
+        .arg("-Tplain")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+    else {
+        eprintln!("no Graphviz `dot`: checked the quoting only");
+        return;
+    };
+    use std::io::Write;
+    dot.stdin
+        .take()
+        .unwrap()
+        .write_all(text.as_bytes())
+        .unwrap();
+    let out = dot.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // `-Tplain` writes the labels back, quoted its own way: `x@1=a\` then the cost.
+    let plain = String::from_utf8_lossy(&out.stdout);
+    assert!(plain.contains(r#""x@1=a\\\n0+0""#), "{plain}");
+}
