@@ -175,8 +175,12 @@ pub fn agent_config(
     link_wait: Duration,
 ) -> Result<zenoh::Config, String> {
     let mut c = match base {
-        Some(p) => zenoh::Config::from_file(p)
-            .map_err(|e| format!("{}: bad Zenoh configuration: {e}", p.display()))?,
+        Some(p) => zenoh::Config::from_file(p).map_err(|e| {
+            format!(
+                "{}: bad Zenoh configuration: {e}",
+                uplan_compiler::error::path(p)
+            )
+        })?,
         None => zenoh::Config::default(),
     };
     let list = |eps: &mut dyn Iterator<Item = &String>| {
@@ -413,7 +417,7 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
         if &part.fingerprint != fp {
             return Err(format!(
                 "{}: the part is of plan {}, not of this run's plan {fp}",
-                opts.part.display(),
+                uplan_compiler::error::path(&opts.part),
                 part.fingerprint
             ));
         }

@@ -20,9 +20,10 @@ impl fmt::Display for Pos {
     }
 }
 
-/// Something wrong in a domain file, at `FILE:LINE:COLUMN`.
+/// Something wrong in a domain file, at `FILE:LINE:COLUMN`. The file is shown as
+/// [`path`] shows it, when displayed: it is stored as given.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("{file}:{pos}: {message}")]
+#[error("{}:{pos}: {message}", crate::names::quote(.file))]
 pub struct DomainError {
     pub file: String,
     pub pos: Pos,
@@ -51,14 +52,23 @@ pub fn escape_controls(text: &str) -> Cow<'_, str> {
     crate::names::show(text, &[])
 }
 
-/// Every error the library reports.
+/// A path as a message shows it: as typed unless it holds a control character, which is
+/// written as an escape ([`names::quote`](crate::names::quote)), so that a file name
+/// cannot send an ESC sequence to the terminal. Quoting twice changes nothing, so a path
+/// that reaches [`Error`] already shown is safe.
+pub fn path(path: &std::path::Path) -> String {
+    crate::names::quote(&path.to_string_lossy()).into_owned()
+}
+
+/// Every error the library reports. The paths it holds are stored as given and shown as
+/// [`path`] shows them.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("{0}")]
     Domain(#[from] DomainError),
     /// A plan (`.unp`) or part file that is foreign, truncated, damaged, newer or
     /// inconsistent.
-    #[error("{path}: {message}")]
+    #[error("{}: {message}", crate::names::quote(.path))]
     PlanFile { path: String, message: String },
     /// A state, goal or query that names an unknown variable or value, or leaves one out.
     #[error("{0}")]
@@ -66,7 +76,7 @@ pub enum Error {
     /// A request the library cannot honour (for example `-n 0`).
     #[error("{0}")]
     Invalid(String),
-    #[error("{path}: {source}")]
+    #[error("{}: {source}", crate::names::quote(.path))]
     Io {
         path: String,
         #[source]
@@ -104,5 +114,26 @@ mod tests {
             escape_controls("do[a->b] é ok"),
             Cow::Borrowed("do[a->b] é ok")
         ));
+    }
+
+    #[test]
+    fn paths_show_their_control_characters_escaped() {
+        let raw = "no\x1b[31mpe.dom";
+        let io = Error::io(raw, std::io::Error::from(std::io::ErrorKind::NotFound));
+        assert!(io.to_string().starts_with(r"no\u{1b}[31mpe.dom: "), "{io}");
+        let plan = Error::PlanFile {
+            path: "bad\x07.unp".into(),
+            message: "truncated".into(),
+        };
+        assert_eq!(plan.to_string(), r"bad\u{7}.unp: truncated");
+        let dom = DomainError::new("bad\x07.dom", Pos { line: 1, col: 1 }, "oops");
+        assert_eq!(dom.to_string(), r"bad\u{7}.dom:1:1: oops");
+        // A plain path, backslashes and all, is shown as typed, and once shown stays so.
+        assert_eq!(path(std::path::Path::new(r"dir\x.dom")), r"dir\x.dom");
+        let shown = path(std::path::Path::new(raw));
+        assert_eq!(
+            Error::io(shown, std::io::Error::other("x")).to_string(),
+            r"no\u{1b}[31mpe.dom: x"
+        );
     }
 }

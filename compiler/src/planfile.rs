@@ -112,7 +112,7 @@ pub fn stage_with(
         .unwrap_or(Path::new("."));
     let name = path
         .file_name()
-        .ok_or_else(|| Error::Invalid(format!("{shown}: not a file name")))?;
+        .ok_or_else(|| Error::Invalid(format!("{}: not a file name", crate::error::path(path))))?;
     // Beside the target, so that the rename stays on one file system and is atomic.
     let tmp = Temporary {
         path: dir.join(format!(

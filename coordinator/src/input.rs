@@ -113,7 +113,7 @@ fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
     match kind(&a.input) {
         Source::PlanFile => {
             let plan = planfile::read(&a.input)?;
-            let shown = a.input.display();
+            let shown = uplan_compiler::error::path(&a.input);
             if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
                 return Err(Error::Invalid(format!(
                     "{shown} was compiled for -n {}, not -n {n}",
@@ -133,11 +133,14 @@ fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
             let Some(n) = a.levels else {
                 return Err(Error::Invalid(format!(
                     "{}: a domain needs -n LEVELS",
-                    a.input.display()
+                    uplan_compiler::error::path(&a.input)
                 )));
             };
             let domain = read_domain(&a.input)?;
-            let _spinner = Spinner::start(format!("compiling {} for n = {n}", a.input.display()));
+            let _spinner = Spinner::start(format!(
+                "compiling {} for n = {n}",
+                uplan_compiler::error::path(&a.input)
+            ));
             UniversalPlan::compile(domain, n, sem.unwrap_or_default(), &compile_options(a))
         }
     }

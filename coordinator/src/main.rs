@@ -209,7 +209,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             if source_kind(&source) == Source::PlanFile {
                 return Err(Error::Invalid(format!(
                     "{}: compile needs a domain file, not a .unp (it is compiled already)",
-                    source.input.display()
+                    uplan_compiler::error::path(&source.input)
                 )));
             }
             let default_out = |n: u32| {

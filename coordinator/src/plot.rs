@@ -66,7 +66,7 @@ pub fn font() -> Result<()> {
              (Debian: apt-get install fonts-dejavu-core) or set UPLAN_FONT=FILE.ttf",
             candidates
                 .iter()
-                .map(|p| p.display().to_string())
+                .map(|p| uplan_compiler::error::path(p))
                 .collect::<Vec<_>>()
                 .join(", ")
         ))

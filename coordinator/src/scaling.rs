@@ -528,7 +528,7 @@ fn from_json(files: &[PathBuf], dir: &Path) -> Result<Scaling> {
     let mut result: Option<Scaling> = None;
     let (mut made, mut names) = (Vec::new(), Vec::new());
     for file in files {
-        let shown = file.display().to_string();
+        let shown = uplan_compiler::error::path(file);
         let bytes = std::fs::read(file).map_err(|e| Error::io(&shown, e))?;
         let part: Scaling = serde_json::from_slice(&bytes)
             .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
@@ -563,7 +563,7 @@ fn from_json(files: &[PathBuf], dir: &Path) -> Result<Scaling> {
             "{}` then `uplan bench scaling --from-json {} --out {}",
             made.join("` and `"),
             names.join(","),
-            dir.display()
+            uplan_compiler::error::path(dir)
         ),
     };
     Ok(result)

@@ -204,8 +204,8 @@ pub fn refuse_same_files(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) ->
         if let Some(((other_what, other), kind)) = clash {
             return Err(Error::Invalid(format!(
                 "{what} {} is the same file as {other_what} {}: writing it would lose {kind}",
-                path.display(),
-                other.display()
+                uplan_compiler::error::path(path),
+                uplan_compiler::error::path(other)
             )));
         }
     }

@@ -926,3 +926,90 @@ fn a_record_that_cannot_grow_ends_in_whole_lines() {
         "{err}"
     );
 }
+
+/// A path that holds a control character is named in a message with it escaped, so that
+/// an ESC in a file name cannot reach the terminal: an input that is missing or does not
+/// parse, and the -o, --queries, --out and --zenoh-config paths.
+#[test]
+fn paths_in_messages_show_their_control_characters_escaped() {
+    let s = Scratch::new("control-paths");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let missing = s.path("no\x1b[31mpe.dom");
+    let missing = missing.to_str().unwrap();
+    let bad = s.file("bad\x07.dom", "(\n");
+    let out = s.path("dir\x1b").join("x.cnf");
+    let queries = s.path("q\x1b.jsonl");
+    // Under a regular file: no directory can be made there.
+    let run_out = Path::new(&s.file("file", "")).join("out\x1b");
+    let zenoh = s.path("z\x1b.json5");
+    let query = ["--state", "at=a", "--goal", "at=b"];
+    for (args, code, needle) in [
+        (vec!["plan", missing, "-n", "1"], 1, r"no\u{1b}[31mpe.dom: "),
+        (vec!["plan", &bad, "-n", "1"], 2, r"bad\u{7}.dom:1:1: "),
+        (
+            vec![
+                "export",
+                "cnf",
+                paper,
+                "-n",
+                "1",
+                "-o",
+                out.to_str().unwrap(),
+            ],
+            1,
+            r"dir\u{1b}/x.cnf: ",
+        ),
+        (
+            vec![
+                "plan",
+                paper,
+                "-n",
+                "1",
+                "--queries",
+                queries.to_str().unwrap(),
+            ],
+            1,
+            r"q\u{1b}.jsonl: ",
+        ),
+        (
+            vec![
+                "run",
+                paper,
+                "-n",
+                "1",
+                "--goals",
+                "at=b",
+                "--out",
+                run_out.to_str().unwrap(),
+            ],
+            1,
+            r"file/out\u{1b}: ",
+        ),
+        (
+            vec![
+                "launch",
+                rovers,
+                "-n",
+                "2",
+                "--goal",
+                "sent-r1=t",
+                "--zenoh-config",
+                zenoh.to_str().unwrap(),
+            ],
+            1,
+            r"z\u{1b}.json5: ",
+        ),
+    ] {
+        let mut args = args;
+        if args[0] == "plan" && !args.contains(&"--queries") {
+            args.extend(query);
+        }
+        let o = uplan(&args, "");
+        status(&o, code, &[needle]);
+        let err = text(&o).1;
+        assert!(!err.contains(['\x1b', '\x07']), "{args:?}: {err}");
+    }
+}

@@ -301,7 +301,7 @@ fn jobs(args: &CoverageArgs) -> Result<Vec<(PathBuf, String, String)>> {
                 Some(b) => Ok((p.clone(), name(p), b.2.to_string())),
                 None => Err(Error::Invalid(format!(
                     "{}: no built-in goals for this domain; give --goals once per DOMAIN",
-                    p.display()
+                    uplan_compiler::error::path(p)
                 ))),
             })
             .collect();
@@ -398,7 +398,10 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     }
     batch.commit()?;
     for path in std::iter::once(&md).chain(&pictures) {
-        crate::sink::eprintln(format_args!("coverage: wrote {}", path.display()));
+        crate::sink::eprintln(format_args!(
+            "coverage: wrote {}",
+            uplan_compiler::error::path(path)
+        ));
     }
     if args.json {
         crate::sink::println(to_json(args, &series))?;

@@ -214,7 +214,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
                 return Err(Error::Invalid(format!(
                     "{} was compiled for -n {}, not -n {n}",
-                    a.input.display(),
+                    uplan_compiler::error::path(&a.input),
                     plan.levels()
                 )));
             }
@@ -231,7 +231,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             let Some(n) = a.levels else {
                 return Err(Error::Invalid(format!(
                     "{}: a domain needs -n LEVELS",
-                    a.input.display()
+                    uplan_compiler::error::path(&a.input)
                 )));
             };
             let opts = CompileOptions {
@@ -250,7 +250,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     if domain.agents.is_empty() {
         return Err(Error::Invalid(format!(
             "{}: launch needs a domain whose variables or operators have :agent owners",
-            a.input.display()
+            uplan_compiler::error::path(&a.input)
         )));
     }
     opts.dtree.group_split = a.agent_tree;
@@ -324,7 +324,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
     // Found before anything is started: a Zenoh configuration that cannot be read is an
     // environment problem (exit status 1, as for any input file), a bad one invalid input.
     if let Some(p) = &a.zenoh_config {
-        let shown = p.display().to_string();
+        let shown = uplan_compiler::error::path(p);
         std::fs::read(p).map_err(|e| Error::io(&shown, e))?;
         zenoh::Config::from_file(p).map_err(|e| {
             Error::Invalid(format!(
@@ -589,7 +589,7 @@ impl Ctx<'_> {
             };
             return Err(format!(
                 "{e}; {when}, its record is in {}",
-                self.dir.display()
+                uplan_compiler::error::path(&self.dir)
             ));
         }
         Ok(match interrupted {
@@ -701,7 +701,7 @@ impl Ctx<'_> {
                         "agent {} did not join within {} ms (log: {})",
                         names.join(", "),
                         self.a.join_timeout_ms,
-                        agents.log(missing[0]).display()
+                        uplan_compiler::error::path(agents.log(missing[0]))
                     ));
                 }
                 _ = shutdown.changed() => {
@@ -728,7 +728,7 @@ impl Ctx<'_> {
             tree.join(", "),
             self.dist.plan.levels(),
             self.a.goal,
-            self.dir.display()
+            uplan_compiler::error::path(&self.dir)
         )
     }
 }
@@ -764,7 +764,7 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
         g("latency_us_p99"),
         g("messages_sent"),
         g("bytes_sent"),
-        dir.display()
+        uplan_compiler::error::path(dir)
     )
 }
 

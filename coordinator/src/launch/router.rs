@@ -50,8 +50,12 @@ pub fn declare_tick_publisher(
 /// about half a second (ZENOH-NOTES).
 fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Config, String> {
     let mut c = match base {
-        Some(p) => Config::from_file(p)
-            .map_err(|e| format!("{}: bad Zenoh configuration: {e}", p.display()))?,
+        Some(p) => Config::from_file(p).map_err(|e| {
+            format!(
+                "{}: bad Zenoh configuration: {e}",
+                uplan_compiler::error::path(p)
+            )
+        })?,
         None => Config::default(),
     };
     for (k, v) in [

@@ -84,7 +84,10 @@ fn start(
                 ""
             };
             let name = uplan_agent::faults::show(name);
-            format!("cannot start agent '{name}' ({}): {e}{hint}", bin.display())
+            format!(
+                "cannot start agent '{name}' ({}): {e}{hint}",
+                uplan_compiler::error::path(bin)
+            )
         })?;
     let stdin = child.stdin.take();
     Ok((child, stdin))
@@ -115,7 +118,8 @@ impl Agents {
 
     /// Start one agent with `args` after its own. Its standard error goes to its log.
     pub fn spawn(&mut self, bin: &Path, s: Spawn, args: &[String]) -> Result<u32, String> {
-        let log = File::create(s.log).map_err(|e| format!("{}: {e}", s.log.display()))?;
+        let log = File::create(s.log)
+            .map_err(|e| format!("{}: {e}", uplan_compiler::error::path(s.log)))?;
         let (child, stdin) = start(bin, s.name, s.part, args, log)?;
         let pid = child.id();
         self.list.push(Supervised {
@@ -165,7 +169,7 @@ impl Agents {
         let mut log = File::options()
             .append(true)
             .open(&s.log)
-            .map_err(|e| format!("{}: {e}", s.log.display()))?;
+            .map_err(|e| format!("{}: {e}", uplan_compiler::error::path(&s.log)))?;
         use std::io::Write;
         let _ = writeln!(log, "--- uplan launch: {why} ---");
         let (child, stdin) = start(&s.bin, &s.name, &s.part, &s.args, log)?;
@@ -248,7 +252,7 @@ impl Agents {
         format!(
             "{} (log: {})",
             uplan_agent::without_source_locations(line.trim()),
-            log.display()
+            uplan_compiler::error::path(log)
         )
     }
 

@@ -216,7 +216,12 @@ pub async fn probe(
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|e| Failure::Error(format!("cannot start {}: {e}", exe.display())))?;
+        .map_err(|e| {
+            Failure::Error(format!(
+                "cannot start {}: {e}",
+                uplan_compiler::error::path(exe)
+            ))
+        })?;
     let pid = child.id();
     // Read both pipes on threads, so that a chatty child never blocks on a full pipe.
     let take = |r: Option<Box<dyn Read + Send>>| {

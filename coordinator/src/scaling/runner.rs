@@ -150,7 +150,7 @@ pub async fn configuration(
         return failed(
             config,
             "run-failed",
-            format!("{}: {e}", dir.display()),
+            format!("{}: {e}", uplan_compiler::error::path(dir)),
             None,
         );
     }
@@ -431,7 +431,12 @@ async fn launch(env: &Env, c: &Config, sizes: &Sizes, dir: &Path) -> Result<Meas
         .stdout(file("launch.out")?)
         .stderr(file("launch.err")?)
         .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", env.exe.display()))?;
+        .map_err(|e| {
+            format!(
+                "cannot start {}: {e}",
+                uplan_compiler::error::path(&env.exe)
+            )
+        })?;
     let names: Vec<String> = (0..c.agents).map(|i| format!("a{i}")).collect();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let (tx, mut rx) = mpsc::unbounded_channel();
