@@ -426,6 +426,7 @@ fn summary_text(r: &Value) -> String {
 /// `uplan run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(dir) = &args.out {
+        crate::sink::refuse_non_directory("--out", dir)?;
         let (trace, summary) = (dir.join("trace.jsonl"), dir.join("run.json"));
         crate::sink::refuse_same_files(
             &[("the input", &args.source.input)],

@@ -353,6 +353,9 @@ impl Drop for Scratch {
 
 /// `uplan bench scaling`.
 pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
+    if let Some(dir) = &a.out {
+        crate::sink::refuse_non_directory("--out", dir)?;
+    }
     if let (false, Some(dir)) = (a.from_json.is_empty(), &a.out) {
         let inputs: Vec<(&str, &Path)> = a
             .from_json

@@ -181,6 +181,20 @@ fn identity(path: &Path) -> Identity {
     Identity::Path(canonical)
 }
 
+/// Refuse, as invalid input and before any work, an output directory (`--out`, named by
+/// `what`) that exists as something else: `create_dir_all` would fail only once the work
+/// is done, with a bare "File exists". A directory, or nothing yet, passes; what cannot be
+/// made is left to `create_dir_all` to report.
+pub fn refuse_non_directory(what: &str, dir: &Path) -> Result<()> {
+    match std::fs::metadata(dir) {
+        Ok(m) if !m.is_dir() => Err(Error::Invalid(format!(
+            "{what} {}: not a directory; {what} names a directory to write into (made if missing)",
+            uplan_compiler::error::path(dir)
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Refuse, as invalid input, an output that is one of the inputs or another output. Each
 /// path comes with what names it on the command line (`-o`, `--labels`, `the input`).
 pub fn refuse_same_files(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {

@@ -1013,3 +1013,59 @@ fn paths_in_messages_show_their_control_characters_escaped() {
         assert!(!err.contains(['\x1b', '\x07']), "{args:?}: {err}");
     }
 }
+
+/// An `--out` that exists as a regular file is refused before any work, saying that it
+/// must be a directory, not "File exists" after the run; the file is left as it was.
+#[test]
+fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
+    let s = Scratch::new("out-file");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let file = s.file("results", "keep me");
+    for args in [
+        vec!["run", paper, "-n", "2", "--goals", "at=b", "--out", &file],
+        vec![
+            "launch",
+            rovers,
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--out",
+            &file,
+        ],
+        vec![
+            "bench", "coverage", paper, "--goals", "at=b", "--out", &file,
+        ],
+        vec!["bench", "scaling", "--quick", "--out", &file],
+    ] {
+        let o = uplan(&args, "");
+        status(&o, 2, &[&format!("--out {file}: not a directory")]);
+        assert_eq!(
+            std::fs::read_to_string(&file).unwrap(),
+            "keep me",
+            "{args:?}"
+        );
+    }
+    // A directory still passes, and so does one that is yet to be made.
+    let dir = s.path("new");
+    let o = uplan(
+        &[
+            "run",
+            paper,
+            "-n",
+            "2",
+            "--goals",
+            "at=b",
+            "--ticks",
+            "3",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(dir.join("trace.jsonl").is_file());
+}

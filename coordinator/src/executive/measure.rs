@@ -367,6 +367,7 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     if args.max_n == 0 {
         return Err(Error::Invalid("--max-n must be at least 1".into()));
     }
+    crate::sink::refuse_non_directory("--out", &args.out)?;
     let jobs = jobs(args)?;
     let md = args.out.join("coverage.md");
     let img = args.out.join("img");

@@ -333,6 +333,9 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
             ))
         })?;
     }
+    if let Some(dir) = &a.out {
+        crate::sink::refuse_non_directory("--out", dir)?;
+    }
     let dist = distribution(&a)?;
     let schedule = fault_schedule(&a, &dist)?;
     let q = query(&dist.plan.domain, a.state.as_deref(), &a.goal, a.seed)?;
