@@ -47,9 +47,9 @@ use serde::{Deserialize, Serialize};
 mod cache;
 mod tries;
 
-pub(crate) use tries::on_every_core;
 use tries::Race;
 pub use tries::{compile, compile_with_agents, Selection};
+pub(crate) use tries::{on_every_core, stream_on_every_core};
 
 const UNASSIGNED: u16 = u16::MAX;
 

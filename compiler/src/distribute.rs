@@ -30,7 +30,7 @@
 //! exactly those of evaluating the whole DNNF, since every entry literal costs exactly
 //! what the node it replaces would have.
 
-use crate::compile::{on_every_core, CompileOptions, Conditioner};
+use crate::compile::{stream_on_every_core, CompileOptions, Conditioner};
 use crate::dnnf::{Dnnf, DnnfBuilder, NodeId};
 use crate::domain::{AgentId, Domain, OpId, Semantics};
 use crate::dtree::{Dtree, DtreeKind, DtreeOptions};
@@ -43,6 +43,7 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use std::sync::Mutex;
 
 mod evaluator;
 pub use evaluator::PartEvaluator;
@@ -312,32 +313,45 @@ impl Distribution {
         };
         // Keep the smallest of several agent-aligned dtrees, as the monolithic compiler
         // does: built in sequence (one random stream), compiled on every core, the
-        // earliest of equal sizes kept.
+        // earliest of equal sizes kept. Only the best so far is held, not every try's
+        // parts, so that memory does not grow with the tries.
         let mut rng = StdRng::seed_from_u64(opts.seed);
-        let trees: Vec<Dtree> = (0..opts.tries.max(1))
-            .map(|_| Dtree::build(&enc, &dtree_opts, &mut rng))
-            .collect();
-        let compiled = on_every_core(trees.len(), |i| {
-            compile_parts(
-                &domain,
-                &enc,
-                &trees[i],
-                &groups,
-                opts.keep_zero_leaves,
-                true,
-            )
-        });
-        let mut best: Option<(usize, Dtree, Vec<Part>)> = None;
-        for (dtree, result) in trees.into_iter().zip(compiled) {
-            let parts = result?;
-            let size: usize = parts
-                .iter()
-                .map(|p| p.dnnf.node_count() + p.dnnf.edge_count())
-                .sum();
-            if best.as_ref().is_none_or(|(s, ..)| size < *s) {
-                best = Some((size, dtree, parts));
-            }
+        // The smallest so far, by (size, try), and the earliest try that failed.
+        type Kept = ((usize, usize), Dtree, Vec<Part>);
+        let best: Mutex<Option<Kept>> = Mutex::new(None);
+        let failed: Mutex<Option<(usize, Error)>> = Mutex::new(None);
+        stream_on_every_core(
+            opts.tries.max(1),
+            |_| Dtree::build(&enc, &dtree_opts, &mut rng),
+            |_, tree| {
+                let parts =
+                    compile_parts(&domain, &enc, &tree, &groups, opts.keep_zero_leaves, true);
+                (tree, parts)
+            },
+            |i, (tree, parts)| match parts {
+                // The earliest try's error, as when the tries were looked at in order.
+                Err(e) => {
+                    let mut failed = failed.lock().expect("no compile thread panics");
+                    if failed.as_ref().is_none_or(|(j, _)| i < *j) {
+                        *failed = Some((i, e));
+                    }
+                }
+                Ok(parts) => {
+                    let size: usize = parts
+                        .iter()
+                        .map(|p| p.dnnf.node_count() + p.dnnf.edge_count())
+                        .sum();
+                    let mut best = best.lock().expect("no compile thread panics");
+                    if best.as_ref().is_none_or(|(k, ..)| (size, i) < *k) {
+                        *best = Some(((size, i), tree, parts));
+                    }
+                }
+            },
+        );
+        if let Some((_, e)) = failed.into_inner().expect("no compile thread panics") {
+            return Err(e);
         }
+        let best = best.into_inner().expect("no compile thread panics");
         let (_, dtree, mut parts) = best.expect("at least one try");
         // The centralized plan is compiled on its own from the kept dtree, not stitched
         // from the parts, so that a distributed tick is checked against an independent

@@ -35,6 +35,7 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// How to choose among candidate dtrees.
@@ -104,59 +105,57 @@ pub fn compile_with_agents(enc: &Encoding, opts: &CompileOptions, groups: Vec<u3
 fn compile_tries(enc: &Encoding, opts: &CompileOptions, groups: Option<Vec<u32>>) -> Compiled {
     let start = Instant::now();
     let tries = opts.tries.max(1);
-    let trees = candidate_trees(enc, opts, groups);
-    let aligned_tries = trees.iter().filter(|(_, aligned)| *aligned).count();
-    let candidates: Vec<usize> = match opts.selection {
-        Selection::Size => (0..tries).collect(),
-        Selection::Width => {
-            let key = |t: &Dtree| {
-                let w: DtreeWidth = t.width(enc);
-                (w.log2_max_instances, w.max_context)
-            };
-            vec![(0..tries).min_by_key(|&i| key(&trees[i].0)).unwrap()]
-        }
-    };
-    let race = Race::new();
-    let results: Vec<Option<(Dnnf, usize, usize)>> = on_every_core(candidates.len(), |j| {
-        let i = candidates[j];
-        let mut c = Conditioner::new(enc, &trees[i].0, opts.keep_zero_leaves).racing(&race);
-        let result = c.compile_whole();
-        if c.abandoned {
-            tracing::debug!(try_ = i, made = result.2, "abandoned a dtree");
-            return None;
-        }
-        race.finished(result.2);
-        Some(result)
-    });
-    let made: Vec<Option<usize>> = results
-        .iter()
-        .map(|r| r.as_ref().map(|(_, _, made)| *made))
-        .collect();
-    let contenders = Race::contenders(&made);
-    let abandoned_tries = made.iter().filter(|m| m.is_none()).count();
-    let mut kept: Vec<(usize, Dnnf, usize, usize)> = Vec::new();
-    for ((j, result), contends) in results.into_iter().enumerate().zip(contenders) {
-        let Some((dnnf, cache, made)) = result else {
-            continue;
+    let aligned_tries = if groups.is_some() { tries / 2 } else { 0 };
+    let mut make = candidates(enc, opts, groups);
+    let (chosen, chosen_aligned, dtree, dnnf, cache_entries, nodes_made, abandoned_tries) =
+        match opts.selection {
+            Selection::Size => {
+                let race = Race::new();
+                let best = Mutex::new(Best::default());
+                stream_on_every_core(
+                    tries,
+                    make,
+                    |i, (tree, aligned): (Dtree, bool)| {
+                        let mut c =
+                            Conditioner::new(enc, &tree, opts.keep_zero_leaves).racing(&race);
+                        let result = c.compile_whole();
+                        if c.abandoned {
+                            tracing::debug!(try_ = i, made = result.2, "abandoned a dtree");
+                            return None;
+                        }
+                        race.finished(result.2);
+                        Some(Finished {
+                            i,
+                            tree,
+                            aligned,
+                            dnnf: result.0,
+                            cache: result.1,
+                            made: result.2,
+                        })
+                    },
+                    |_, r| best.lock().expect("no compile thread panics").add(r),
+                );
+                let (f, abandoned) = best.into_inner().expect("no compile thread panics").take();
+                (f.i, f.aligned, f.tree, f.dnnf, f.cache, f.made, abandoned)
+            }
+            Selection::Width => {
+                // Built one after another, only the narrowest kept: the earliest on ties.
+                let key = |t: &Dtree| {
+                    let w: DtreeWidth = t.width(enc);
+                    (w.log2_max_instances, w.max_context)
+                };
+                let mut best: Option<(usize, Dtree, bool)> = None;
+                for i in 0..tries {
+                    let (tree, aligned) = make(i);
+                    if best.as_ref().is_none_or(|(_, b, _)| key(&tree) < key(b)) {
+                        best = Some((i, tree, aligned));
+                    }
+                }
+                let (i, tree, aligned) = best.expect("at least one try");
+                let (dnnf, cache, made) = super::compile_dtree(enc, &tree, opts.keep_zero_leaves);
+                (i, aligned, tree, dnnf, cache, made, 0)
+            }
         };
-        tracing::debug!(
-            try_ = candidates[j],
-            aligned = trees[candidates[j]].1,
-            nodes = dnnf.node_count(),
-            edges = dnnf.edge_count(),
-            made,
-            cache,
-            contends,
-            "compiled a dtree"
-        );
-        if contends {
-            kept.push((candidates[j], dnnf, cache, made));
-        }
-    }
-    kept.sort_by_key(|(i, d, _, _)| (d.node_count() + d.edge_count(), *i));
-    let (chosen, dnnf, cache_entries, nodes_made) =
-        kept.into_iter().next().expect("the cheapest try finishes");
-    let (dtree, chosen_aligned) = trees.into_iter().nth(chosen).unwrap();
     let w = dtree.width(enc);
     let stats = CompileStats {
         nodes: dnnf.node_count(),
@@ -188,25 +187,132 @@ fn compile_tries(enc: &Encoding, opts: &CompileOptions, groups: Option<Vec<u32>>
     Compiled { dnnf, dtree, stats }
 }
 
-/// The `opts.tries` dtrees to try, each with whether it is agent-aligned: with `groups`,
-/// tries 1, 3, ... are. Built in sequence from one seeded stream, so that they do not
-/// depend on the number of cores.
-fn candidate_trees(
-    enc: &Encoding,
-    opts: &CompileOptions,
+/// A try that finished, with its dtree and DNNF.
+struct Finished {
+    i: usize,
+    tree: Dtree,
+    aligned: bool,
+    dnnf: Dnnf,
+    cache: usize,
+    made: usize,
+}
+
+impl Finished {
+    /// What the kept DNNF is the least of: its size, then the try (the earliest on ties).
+    fn key(&self) -> (usize, usize) {
+        (self.dnnf.node_count() + self.dnnf.edge_count(), self.i)
+    }
+}
+
+/// The finished tries that may yet be kept, as they finish in any order, so that not every
+/// try's DNNF is held to the end. Which try is kept depends on the fewest nodes that any
+/// try made, known only at the end (module docs), so a try is dropped only once it can
+/// no longer be kept whatever comes: when another made no more nodes and is smaller (it
+/// contends whenever this one does, and wins), or when it made more than
+/// [`Race::FACTOR`] times the nodes of one that finished. What is left is a staircase:
+/// the more nodes made, the smaller the DNNF.
+#[derive(Default)]
+struct Best {
+    frontier: Vec<Finished>,
+    abandoned: usize,
+}
+
+impl Best {
+    fn add(&mut self, r: Option<Finished>) {
+        let Some(r) = r else {
+            self.abandoned += 1;
+            return;
+        };
+        tracing::debug!(
+            try_ = r.i,
+            aligned = r.aligned,
+            nodes = r.dnnf.node_count(),
+            edges = r.dnnf.edge_count(),
+            made = r.made,
+            cache = r.cache,
+            "compiled a dtree"
+        );
+        if self
+            .frontier
+            .iter()
+            .any(|f| f.made <= r.made && f.key() < r.key())
+        {
+            return;
+        }
+        self.frontier
+            .retain(|f| !(r.made <= f.made && r.key() < f.key()));
+        self.frontier.push(r);
+        let least = self.frontier.iter().map(|f| f.made).min().unwrap_or(0);
+        self.frontier
+            .retain(|f| f.made <= least.saturating_mul(Race::FACTOR));
+    }
+
+    /// The try kept: the smallest of those within [`Race::FACTOR`] of the fewest nodes
+    /// made, and how many tries were abandoned.
+    fn take(self) -> (Finished, usize) {
+        let made: Vec<Option<usize>> = self.frontier.iter().map(|f| Some(f.made)).collect();
+        let kept = self
+            .frontier
+            .into_iter()
+            .zip(Race::contenders(&made))
+            .filter_map(|(f, contends)| contends.then_some(f))
+            .min_by_key(Finished::key)
+            .expect("the cheapest try finishes");
+        (kept, self.abandoned)
+    }
+}
+
+/// The maker of the `opts.tries` dtrees to try, each with whether it is agent-aligned:
+/// with `groups`, tries 1, 3, ... are. Called for tries 0, 1, 2, ... in turn, from one
+/// seeded stream, so that a try's dtree does not depend on the number of cores.
+fn candidates<'a>(
+    enc: &'a Encoding,
+    opts: &'a CompileOptions,
     groups: Option<Vec<u32>>,
-) -> Vec<(Dtree, bool)> {
+) -> impl FnMut(usize) -> (Dtree, bool) + Send + 'a {
     let mut rng = StdRng::seed_from_u64(opts.seed);
     let aligned = groups.map(|groups| DtreeOptions {
         groups: Some(groups),
         ..opts.dtree.clone()
     });
-    (0..opts.tries.max(1))
-        .map(|i| match &aligned {
-            Some(aligned) if i % 2 == 1 => (Dtree::build(enc, aligned, &mut rng), true),
-            _ => (Dtree::build(enc, &opts.dtree, &mut rng), false),
-        })
-        .collect()
+    move |i| match &aligned {
+        Some(aligned) if i % 2 == 1 => (Dtree::build(enc, aligned, &mut rng), true),
+        _ => (Dtree::build(enc, &opts.dtree, &mut rng), false),
+    }
+}
+
+/// `work(i, make(i))` for `i` in `0..count` on the available cores, each result handed to
+/// `keep` as it comes. `make` is called in order, one call at a time, so that what it draws
+/// from a seeded stream does not depend on the cores; only the items being worked on are
+/// held at once, so that memory does not grow with `count` (`--tries 100000`).
+pub(crate) fn stream_on_every_core<I, T>(
+    count: usize,
+    make: impl FnMut(usize) -> I + Send,
+    work: impl Fn(usize, I) -> T + Sync,
+    keep: impl Fn(usize, T) + Sync,
+) {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(count)
+        .max(1);
+    let next = Mutex::new((0usize, make));
+    let (next, work, keep) = (&next, &work, &keep);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(move || loop {
+                let (i, item) = {
+                    let mut next = next.lock().expect("no compile thread panics");
+                    let (i, make) = &mut *next;
+                    if *i >= count {
+                        break;
+                    }
+                    *i += 1;
+                    (*i - 1, make(*i - 1))
+                };
+                keep(i, work(i, item));
+            });
+        }
+    });
 }
 
 /// `f(0), .., f(count - 1)`, spread over the available cores (each thread takes every
@@ -246,6 +352,30 @@ mod tests {
     use crate::encode::encode;
     use crate::parse::parse_domain;
 
+    /// The oracle for the race: every try compiled to the end, then the smallest of the
+    /// contenders kept. Returns that try, its DNNF, and which tries contended.
+    fn every_try_to_the_end(
+        enc: &Encoding,
+        opts: &CompileOptions,
+        groups: Vec<u32>,
+    ) -> (usize, Dnnf, Vec<bool>) {
+        let mut make = candidates(enc, opts, Some(groups));
+        let mut full: Vec<(Dnnf, usize)> = (0..opts.tries)
+            .map(|i| {
+                let (dtree, _) = make(i);
+                let (dnnf, _, made) = compile_dtree(enc, &dtree, false);
+                (dnnf, made)
+            })
+            .collect();
+        let made: Vec<Option<usize>> = full.iter().map(|(_, m)| Some(*m)).collect();
+        let contenders = Race::contenders(&made);
+        let best = (0..full.len())
+            .filter(|&i| contenders[i])
+            .min_by_key(|&i| (full[i].0.node_count() + full[i].0.edge_count(), i))
+            .unwrap();
+        (best, full.swap_remove(best).0, contenders)
+    }
+
     #[test]
     fn the_race_keeps_what_compiling_every_try_to_the_end_keeps() {
         // The module docs' claim: abandoning tries changes the time, not the result.
@@ -270,21 +400,9 @@ mod tests {
                     let groups = clause_groups(&domain, &enc);
                     let opts = CompileOptions::default();
                     let raced = compile_with_agents(&enc, &opts, groups.clone());
-                    let full: Vec<(Dnnf, usize)> = candidate_trees(&enc, &opts, Some(groups))
-                        .iter()
-                        .map(|(dtree, _)| {
-                            let (dnnf, _, made) = compile_dtree(&enc, dtree, false);
-                            (dnnf, made)
-                        })
-                        .collect();
-                    let made: Vec<Option<usize>> = full.iter().map(|(_, m)| Some(*m)).collect();
-                    let contenders = Race::contenders(&made);
-                    let best = (0..full.len())
-                        .filter(|&i| contenders[i])
-                        .min_by_key(|&i| (full[i].0.node_count() + full[i].0.edge_count(), i))
-                        .unwrap();
+                    let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups);
                     assert_eq!(raced.stats.chosen_try, best, "{what}");
-                    assert_eq!(raced.dnnf, full[best].0, "{what}");
+                    assert_eq!(raced.dnnf, dnnf, "{what}");
                     assert_eq!(raced.stats.aligned_tries, opts.tries / 2, "{what}");
                     let outsiders = contenders.iter().filter(|&&c| !c).count();
                     assert!(raced.stats.abandoned_tries <= outsiders, "{what}");
@@ -318,5 +436,61 @@ mod tests {
         assert_eq!(race.limit(), 100 * Race::FACTOR);
         race.finished(50);
         assert_eq!(race.limit(), 50 * Race::FACTOR);
+    }
+
+    #[test]
+    fn streamed_tries_hold_only_the_ones_in_progress() {
+        // What `--tries 100000` needs: every try made in order and worked on once, with
+        // no more alive at a time than there are threads.
+        struct Item<'a>(&'a AtomicUsize);
+        impl Drop for Item<'_> {
+            fn drop(&mut self) {
+                self.0.fetch_sub(1, Ordering::SeqCst);
+            }
+        }
+        let (live, peak) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let mut order = Vec::new();
+        let seen = Mutex::new(vec![0u32; 1000]);
+        stream_on_every_core(
+            1000,
+            |i| {
+                order.push(i);
+                let now = live.fetch_add(1, Ordering::SeqCst) + 1;
+                peak.fetch_max(now, Ordering::SeqCst);
+                Item(&live)
+            },
+            |i, item| {
+                drop(item);
+                2 * i
+            },
+            |i, r| {
+                assert_eq!(r, 2 * i);
+                seen.lock().unwrap()[i] += 1;
+            },
+        );
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert!(peak.load(Ordering::SeqCst) <= threads);
+        assert_eq!(order, (0..1000).collect::<Vec<_>>());
+        assert!(seen.into_inner().unwrap().iter().all(|&n| n == 1));
+    }
+
+    #[test]
+    fn many_tries_keep_what_compiling_them_all_keeps() {
+        // The kept try, found while the others' DNNFs are dropped as they finish, is the
+        // one that comparing all of them at the end finds.
+        let domain =
+            parse_domain("rovers.dom", include_str!("../../../domains/rovers.dom")).unwrap();
+        let enc = encode(&domain, 2, Semantics::Sequential);
+        let groups = clause_groups(&domain, &enc);
+        let opts = CompileOptions {
+            tries: 40,
+            ..Default::default()
+        };
+        let raced = compile_with_agents(&enc, &opts, groups.clone());
+        let (best, dnnf, _) = every_try_to_the_end(&enc, &opts, groups);
+        assert_eq!(raced.stats.chosen_try, best);
+        assert_eq!(raced.dnnf, dnnf);
+        assert_eq!(raced.stats.tries, 40);
+        assert_eq!(raced.stats.aligned_tries, 20);
     }
 }
