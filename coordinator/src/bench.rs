@@ -34,8 +34,8 @@ pub enum BenchCommand {
     Eval {
         #[command(flatten)]
         source: SourceArgs,
-        /// How many random queries (at least 1).
-        #[arg(long = "queries", default_value_t = 200, value_parser = crate::at_least::<usize>(1))]
+        /// How many random queries (1 to 1000000).
+        #[arg(long = "queries", default_value_t = 200, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
         count: usize,
         /// Seed of the random queries.
         #[arg(long, default_value_t = 1)]
@@ -52,8 +52,8 @@ pub enum BenchCommand {
         domains: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
-        /// How many random queries per row (at least 1).
-        #[arg(long = "queries", default_value_t = 200, value_parser = crate::at_least::<usize>(1))]
+        /// How many random queries per row (1 to 1000000).
+        #[arg(long = "queries", default_value_t = 200, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
         count: usize,
         /// Seconds the search baseline may take per row.
         #[arg(long, default_value_t = 5.0, value_parser = crate::seconds(0.0, true))]
@@ -77,7 +77,8 @@ pub enum BenchCommand {
         domains: PathBuf,
         #[arg(long)]
         out: Option<PathBuf>,
-        #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+        /// Dtrees to try per compilation (1 to 1000000).
+        #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
         tries: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -91,8 +92,8 @@ pub enum BenchCommand {
         /// Where to write the Markdown table (standard output when absent).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Dtrees to try per compilation (at least 1).
-        #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+        /// Dtrees to try per compilation (1 to 1000000).
+        #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
         tries: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,

@@ -158,8 +158,8 @@ pub struct SourceArgs {
     pub seed: u64,
     /// Dtrees to try; the smallest compiled DNNF is kept. With two or more agents, every
     /// other one is agent-aligned (all of them in a per-agent compile), and a try that makes
-    /// 4 times the nodes of the cheapest is abandoned.
-    #[arg(long, default_value_t = 4, value_parser = at_least::<usize>(1))]
+    /// 4 times the nodes of the cheapest is abandoned. 1 to 1000000.
+    #[arg(long, default_value_t = 4, value_parser = between::<usize>(1, MAX_TRIES))]
     pub tries: usize,
     /// Keep the always-zero leaves (false actions, intermediate states).
     #[arg(long)]
@@ -375,14 +375,37 @@ where
     T: std::str::FromStr + TryFrom<u64> + PartialOrd,
     <T as std::str::FromStr>::Err: std::fmt::Display,
 {
+    between(min, u64::MAX)
+}
+
+/// As [`at_least`], and at most `max`: refused the same way, naming the limit.
+pub fn between<T>(
+    min: u64,
+    max: u64,
+) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync + 'static
+where
+    T: std::str::FromStr + TryFrom<u64> + PartialOrd,
+    <T as std::str::FromStr>::Err: std::fmt::Display,
+{
     move |s| {
         let v: T = s.parse().map_err(|e| format!("{e}"))?;
-        match T::try_from(min) {
-            Ok(m) if v < m => Err(format!("must be at least {min}")),
+        match (T::try_from(min), T::try_from(max)) {
+            (Ok(m), _) if v < m => Err(format!("must be at least {min}")),
+            (_, Ok(m)) if v > m => Err(format!("must be at most {max}")),
             _ => Ok(v),
         }
     }
 }
+
+/// The most dtrees `--tries` may ask for (its help says so). Each try is compiled and dropped in turn (only
+/// the best so far is kept), so this bounds the time, not the memory: a million tries of a
+/// small domain take minutes, and a typo of a few more zeros is refused, not run for days.
+pub const MAX_TRIES: u64 = 1_000_000;
+
+/// The most random queries `bench eval` and `bench report` may time (their help says
+/// so): they are drawn and held first, to be timed over repeated rounds, so memory grows
+/// with them (a million queries of the bundled 3blocks take about 130 MB).
+pub const MAX_QUERIES: u64 = 1_000_000;
 
 /// The longest time option, s (about 31 years): a deadline that is never reached, and far
 /// from what would overflow a `Duration` or the clock it is added to (a panic).

@@ -97,8 +97,8 @@ pub struct ScalingArgs {
     /// How tables and choices travel between agents (as `uplan launch --links`).
     #[arg(long, value_enum, default_value_t = Links::Direct)]
     pub links: Links,
-    /// Dtrees to try per compile (as `uplan launch --tries`).
-    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+    /// Dtrees to try per compile (as `uplan launch --tries`: 1 to 1000000).
+    #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
     pub tries: usize,
     /// Seconds one configuration may take to compile (the smallest compiles take about
     /// 0.2 s, most of it starting the child; the budget is checked every 50 ms).

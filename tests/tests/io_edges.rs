@@ -566,6 +566,88 @@ fn counts_of_zero_are_refused() {
     status(&o, 2, &["--pings", "must be at least 10"]);
 }
 
+/// Counts beyond their ceiling are refused, naming the option, the value and the limit,
+/// before anything is allocated for them (a billion tries or a hundred trillion queries
+/// was an out-of-memory abort, exit status 134).
+#[test]
+fn counts_above_their_ceiling_are_refused() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let plan = [
+        "plan", paper, "-n", "2", "--state", "at=a", "--goal", "at=b",
+    ];
+    let huge = "1000000000";
+    let cases = vec![
+        [&plan[..], &["--tries", huge]].concat(),
+        vec!["compile", paper, "-n", "2", "--tries", huge],
+        vec!["bench", "eval", paper, "-n", "2", "--tries", huge],
+        vec!["bench", "table1", "--tries", huge],
+        vec!["bench", "agents", "--tries", huge],
+        vec!["bench", "coverage", "--tries", huge],
+        vec!["bench", "scaling", "--tries", huge],
+        vec![
+            "launch",
+            rovers,
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--tries",
+            huge,
+        ],
+    ];
+    for c in &cases {
+        let o = uplan(c, "");
+        status(
+            &o,
+            2,
+            &[
+                &format!("invalid value '{huge}' for '--tries"),
+                "must be at most 1000000",
+            ],
+        );
+    }
+    for args in [
+        vec![
+            "bench",
+            "eval",
+            paper,
+            "-n",
+            "2",
+            "--queries",
+            "99999999999999",
+            "--search-budget",
+            "1",
+        ],
+        vec!["bench", "report", "--queries", "1000001"],
+    ] {
+        let o = uplan(&args, "");
+        status(&o, 2, &["for '--queries", "must be at most 1000000"]);
+    }
+    // The ceiling itself is allowed: it is the user's to ask for.
+    let o = uplan(
+        &[
+            "bench",
+            "eval",
+            paper,
+            "-n",
+            "1",
+            "--queries",
+            "1000000",
+            "--search-budget",
+            "0",
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    for help in [vec!["plan", "--help"], vec!["bench", "eval", "--help"]] {
+        let (out, _) = text(&uplan(&help, ""));
+        assert!(out.contains("1 to 1000000"), "{help:?}: {out}");
+    }
+}
+
 /// Limits below what an option allows are refused, naming the option, the value and the
 /// limit, never raised to it in silence; so are options that `--quick` replaces.
 #[test]

@@ -104,8 +104,9 @@ pub struct CoverageArgs {
     /// Seed of the disturbances.
     #[arg(long, default_value_t = 1, value_name = "S")]
     pub disturb_seed: u64,
-    /// Dtrees to try per compilation (coverage does not depend on it, sizes do).
-    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+    /// Dtrees to try per compilation, 1 to 1000000 (coverage does not depend on it, sizes
+    /// do).
+    #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
     pub tries: usize,
     /// Seed of the randomised partitioning.
     #[arg(long, default_value_t = 0)]

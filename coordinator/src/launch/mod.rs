@@ -107,8 +107,8 @@ pub struct LaunchArgs {
     /// How long to wait for every agent to join, in ms.
     #[arg(long, default_value_t = 10_000)]
     pub join_timeout_ms: u64,
-    /// Dtrees to try when compiling; the smallest distribution is kept.
-    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+    /// Dtrees to try when compiling, 1 to 1000000; the smallest distribution is kept.
+    #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
     pub tries: usize,
     /// The agent tree's shape: balanced, from a min-cut bisection of the agents (about
     /// log2 K + 1 deep), or flat, one root with every other agent its child (2 deep; each

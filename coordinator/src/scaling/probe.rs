@@ -30,7 +30,7 @@ pub struct CompileArgs {
     pub levels: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    #[arg(long, default_value_t = 4, value_parser = crate::at_least::<usize>(1))]
+    #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
     pub tries: usize,
     #[arg(long, default_value = "balanced")]
     pub agent_tree: GroupSplit,
