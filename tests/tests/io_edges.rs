@@ -1151,3 +1151,29 @@ fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
     status(&o, 0, &[]);
     assert!(dir.join("trace.jsonl").is_file());
 }
+
+/// `launch --port 0` picks a free port as the default does; it listened on port 0, which
+/// no agent could reach, and failed after the join timeout.
+#[test]
+fn launch_port_0_picks_a_free_port() {
+    let rovers = domain("rovers.dom");
+    let args = [
+        rovers.to_str().unwrap(),
+        "-n",
+        "2",
+        "--goal",
+        "sent-r1=t",
+        "--ticks",
+        "3",
+        "--port",
+        "0",
+    ];
+    let mut l = Launch::start("port-0", &args, &[]);
+    let st = l.wait(Duration::from_secs(60));
+    assert!(st.success(), "{st}\n{}", l.stderr());
+    let out = l.stdout();
+    assert!(out.contains("router tcp/127.0.0.1:"), "{out}");
+    assert!(!out.contains("router tcp/127.0.0.1:0,"), "{out}");
+    let help = text(&uplan(&["launch", "--help"], "")).0;
+    assert!(help.contains("default, or 0: a free one"), "{help}");
+}

@@ -101,7 +101,8 @@ pub struct LaunchArgs {
     /// endpoints and scouting are set by uplan.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// The router's TCP port on 127.0.0.1 (default: a free one).
+    /// The router's TCP port on 127.0.0.1 (default, or 0: a free one, chosen below the
+    /// ephemeral range as the agents' ports are).
     #[arg(long)]
     pub port: Option<u16>,
     /// How long to wait for every agent to join, in ms.
@@ -427,7 +428,9 @@ impl Ctx<'_> {
         let info = client::info(dist, run, a.ticks, a.tick_ms);
         let net_config = NetConfig {
             base: a.zenoh_config.as_deref(),
-            port: a.port,
+            // 0 is what a bind takes for "any port", so it asks for the default's free
+            // one: a router told to listen on port 0 has no port its agents could know.
+            port: a.port.filter(|&p| p != 0),
             lease_ms: a.lease_ms,
             run,
             info: &info,
