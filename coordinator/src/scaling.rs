@@ -77,9 +77,9 @@ pub struct ScalingArgs {
     /// Ticks per run; a p99 of fewer than 100 ticks is their slowest.
     #[arg(long, default_value_t = 100)]
     pub ticks: u64,
-    /// Tick period in ms (default: max(50, 8·K), generous for K processes on few cores,
-    /// plus 8 · depth · D with a link delay D).
-    #[arg(long, value_parser = crate::at_least::<u64>(1))]
+    /// Tick period in ms, 2 to 86400000 as for `uplan launch` (default: max(50, 8·K),
+    /// generous for K processes on few cores, plus 8 · depth · D with a link delay D).
+    #[arg(long, value_parser = crate::between::<u64>(2, crate::launch::MAX_TICK_MS))]
     pub tick_ms: Option<u64>,
     /// A CI-sized subset: K in {1, 2, 4}, n = 2, 5 ticks, 100 pings (replaces --agents,
     /// -n, --ticks and --pings, which it cannot be given with).

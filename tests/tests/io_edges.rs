@@ -648,6 +648,52 @@ fn counts_above_their_ceiling_are_refused() {
     }
 }
 
+/// `launch`'s tick and deadline: each refusal names the option at fault and its real
+/// limits. A short tick was blamed on the --deadline-ms the user never gave, and a long
+/// one on it too, for a 32-bit cap that no message mentioned.
+#[test]
+fn launch_tick_and_deadline_limits_name_the_option_at_fault() {
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let launch = |extra: &[&str]| {
+        let mut args = vec!["launch", rovers, "-n", "2", "--goal", "sent-r1=t"];
+        args.extend(extra);
+        uplan(&args, "")
+    };
+    for (extra, needles) in [
+        (
+            vec!["--tick-ms", "1"],
+            vec!["invalid value '1' for '--tick-ms", "must be at least 2"],
+        ),
+        (
+            vec!["--tick-ms", "0"],
+            vec!["invalid value '0' for '--tick-ms", "must be at least 2"],
+        ),
+        (
+            vec!["--tick-ms", "99999999999"],
+            vec![
+                "invalid value '99999999999' for '--tick-ms",
+                "must be at most 86400000",
+            ],
+        ),
+        (
+            vec!["--deadline-ms", "0"],
+            vec!["invalid value '0' for '--deadline-ms", "must be at least 1"],
+        ),
+        (
+            vec!["--tick-ms", "100", "--deadline-ms", "100"],
+            vec!["--deadline-ms 100 must be less than --tick-ms (100): between 1 and 99"],
+        ),
+    ] {
+        let o = launch(&extra);
+        status(&o, 2, &needles);
+        let err = text(&o).1;
+        if extra.len() == 2 && extra[0] == "--tick-ms" {
+            assert!(!err.contains("deadline"), "{extra:?}: {err}");
+        }
+    }
+}
+
 /// Limits below what an option allows are refused, naming the option, the value and the
 /// limit, never raised to it in silence; so are options that `--quick` replaces.
 #[test]
@@ -680,8 +726,8 @@ fn limits_below_their_floor_are_refused_not_raised() {
             vec!["invalid value '0'", "--compile-memory", "at least 1"],
         ),
         (
-            vec!["bench", "scaling", "--tick-ms", "0"],
-            vec!["invalid value '0'", "--tick-ms", "at least 1"],
+            vec!["bench", "scaling", "--tick-ms", "1"],
+            vec!["invalid value '1'", "--tick-ms", "at least 2"],
         ),
         (
             vec!["bench", "eval", paper, "-n", "2", "--search-budget=-1"],

@@ -81,12 +81,13 @@ pub struct LaunchArgs {
     /// clients steer (docs/python.md).
     #[arg(long, default_value_t = 10)]
     pub ticks: u64,
-    /// The tick period in ms: the world waits this long for the decisions of a tick.
-    #[arg(long, default_value_t = 200)]
+    /// The tick period in ms: the world waits this long for the decisions of a tick. 2 to
+    /// 86400000 (a day): a tick needs room for a deadline of at least 1 ms before its end.
+    #[arg(long, default_value_t = 200, value_parser = crate::between::<u64>(2, MAX_TICK_MS))]
     pub tick_ms: u64,
-    /// Each agent's deadline for a coordinated decision, in ms after it receives the tick
-    /// (default: half the tick period).
-    #[arg(long)]
+    /// Each agent's deadline for a coordinated decision, in ms after it receives the tick:
+    /// 1 to --tick-ms - 1 (default: half the tick period).
+    #[arg(long, value_parser = crate::at_least::<u64>(1))]
     pub deadline_ms: Option<u64>,
     /// Seeds the random initial state, the disturbances and the partitioning.
     #[arg(long, default_value_t = 0)]
@@ -300,14 +301,18 @@ fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query
     Query::parse(d, state, goal)
 }
 
+/// The longest tick `--tick-ms` may ask for, a day. Well short of what the wire allows
+/// for the deadline within it (32 bits of ms, 49 days), which so always fits.
+pub const MAX_TICK_MS: u64 = 86_400_000;
+
 pub fn run(a: LaunchArgs) -> Result<ExitCode> {
-    if a.tick_ms == 0 {
-        return Err(Error::Invalid("--tick-ms must be at least 1".into()));
-    }
+    // --tick-ms is 2..=MAX_TICK_MS and --deadline-ms at least 1 (their parsers), so the
+    // default deadline, half the tick, always fits: only a given one can be too long.
     let deadline_ms = a.deadline_ms.unwrap_or(a.tick_ms.div_ceil(2));
-    if deadline_ms == 0 || deadline_ms >= a.tick_ms || deadline_ms > u32::MAX as u64 {
+    if deadline_ms >= a.tick_ms {
         return Err(Error::Invalid(format!(
-            "--deadline-ms must be between 1 and --tick-ms - 1 ({})",
+            "--deadline-ms {deadline_ms} must be less than --tick-ms ({}): between 1 and {}",
+            a.tick_ms,
             a.tick_ms - 1
         )));
     }
