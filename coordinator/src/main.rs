@@ -180,7 +180,10 @@ fn main() -> ExitCode {
         // No colour codes where standard error is a file.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return clap_exit(&e),
+    };
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -194,6 +197,25 @@ fn main() -> ExitCode {
             } else {
                 ExitCode::from(1)
             }
+        }
+    }
+}
+
+/// What clap's own outcome exits with. Help and version go to standard output, exit
+/// status 0, or 1 with `uplan: standard output: …` when they cannot be written, as for any
+/// other output (SPEC §3; `Cli::parse` would exit 0 regardless). A usage error goes to
+/// standard error with clap's status, 2.
+fn clap_exit(e: &clap::Error) -> ExitCode {
+    let printed = e.print();
+    if e.use_stderr() {
+        // Nowhere is left to report a standard error that cannot be written.
+        return ExitCode::from(e.exit_code() as u8);
+    }
+    match printed.and_then(|()| std::io::stdout().flush()) {
+        Ok(()) => ExitCode::from(e.exit_code() as u8),
+        Err(io) => {
+            sink::eprintln(format_args!("uplan: {}", Error::io(sink::STDOUT, io)));
+            ExitCode::from(1)
         }
     }
 }

@@ -1223,3 +1223,29 @@ fn launch_port_0_picks_a_free_port() {
     let help = text(&uplan(&["launch", "--help"], "")).0;
     assert!(help.contains("default, or 0: a free one"), "{help}");
 }
+
+/// Help and version that cannot be written are exit status 1, as any other output; clap
+/// alone would exit 0 having written nothing. clap's usage errors are still 2.
+#[test]
+fn help_and_version_that_cannot_be_written_are_exit_status_1() {
+    let full = || Stdio::from(File::create("/dev/full").expect("open /dev/full"));
+    for args in [
+        vec!["plan", "--help"],
+        vec!["--help"],
+        vec!["launch", "-h"],
+        vec!["--version"],
+        vec!["help", "plan"],
+    ] {
+        for stdout in [full(), closed_pipe()] {
+            let o = with_stdout(&args, stdout);
+            status(&o, 1, &["uplan: standard output: "]);
+        }
+        let o = with_stdout(&args, Stdio::piped());
+        status(&o, 0, &[]);
+        assert!(!o.stdout.is_empty(), "{args:?}");
+    }
+    let o = with_stdout(&["plan", "--bogus"], full());
+    status(&o, 2, &["unexpected argument '--bogus'"]);
+    let o = with_stdout(&[], full());
+    status(&o, 2, &["Usage:"]);
+}
