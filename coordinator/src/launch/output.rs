@@ -42,7 +42,8 @@ struct Record {
 
 impl Record {
     fn create(path: &Path) -> Result<Record, String> {
-        let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let file = File::create(path)
+            .map_err(|e| format!("{}: {e}", uplan_compiler::error::path(path)))?;
         Ok(Record {
             path: path.to_path_buf(),
             file,
@@ -66,7 +67,10 @@ impl Record {
                     Ok(_) => "its last tick left out".to_string(),
                     Err(c) => format!("and could not be cut back to its last whole tick: {c}"),
                 };
-                Err(format!("{}: {e} ({kept})", self.path.display()))
+                Err(format!(
+                    "{}: {e} ({kept})",
+                    uplan_compiler::error::path(&self.path)
+                ))
             }
         }
     }
