@@ -80,6 +80,25 @@ pub fn uplan(args: &[&str], stdin: &str) -> Output {
     child.wait_with_output().expect("wait for uplan")
 }
 
+/// A finished command's standard output and standard error, as text.
+pub fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Assert exit status `code` and a message on standard error containing every needle,
+/// and no panic.
+pub fn status(o: &Output, code: i32, needles: &[&str]) {
+    let (out, err) = text(o);
+    assert_eq!(o.status.code(), Some(code), "stdout: {out}\nstderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr lacks {n:?}: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 /// The text of `uplan gen FAMILY --agents K --coupling C`.
 fn generated_text(family: &str, agents: usize, coupling: &str) -> String {
     let k = agents.to_string();

@@ -4,14 +4,7 @@
 
 use serde_json::Value;
 use std::process::Output;
-use uplan_tests::{domain, uplan, Scratch};
-
-fn text(o: &Output) -> (String, String) {
-    (
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
+use uplan_tests::{domain, text, uplan, Scratch};
 
 /// Assert exit status 2 and a message containing every one of `needles`.
 fn invalid(o: Output, needles: &[&str]) {

@@ -1,0 +1,488 @@
+//! Where outputs go, and that nothing a user gave is lost or half-written (SPEC §3, the
+//! brief): an output path that is an input is refused before any work, an output goes
+//! into a FIFO or through a link as a shell's `>` would, an `--out` that is a file is
+//! refused, an interrupted `run` keeps its record whole, and a launch whose record cannot
+//! grow ends it in whole lines.
+
+use std::fs::File;
+use std::os::unix::fs::FileTypeExt;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+use uplan_tests::{bin, domain, status, text, uplan, Scratch};
+
+/// The type of the file at `p` itself, not of what a link points at.
+fn file_type(p: &Path) -> std::fs::FileType {
+    std::fs::symlink_metadata(p).unwrap().file_type()
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused_before_any_work() {
+    let s = Scratch::new("same-file");
+    let original = std::fs::read(domain("paper.dom")).unwrap();
+    let io = s.file("io.dom", &original);
+    let dotted = s.path(".").join("io.dom");
+    let dotted = dotted.to_str().unwrap();
+    let hard = s.path("hard.dom");
+    std::fs::hard_link(&io, &hard).unwrap();
+    let link = s.path("link.dom");
+    std::os::unix::fs::symlink("io.dom", &link).unwrap();
+    let out = s.path("out.nnf");
+    let out = out.to_str().unwrap();
+    let refused = |args: &[&str], needles: &[&str]| {
+        let o = uplan(args, "");
+        status(&o, 2, needles);
+        assert_eq!(
+            std::fs::read(&io).unwrap(),
+            original,
+            "{args:?} changed the domain"
+        );
+    };
+    let same = "is the same file as the input";
+    for o in [
+        io.as_str(),
+        dotted,
+        hard.to_str().unwrap(),
+        link.to_str().unwrap(),
+    ] {
+        refused(&["compile", &io, "-n", "2", "-o", o], &["-o", same]);
+        refused(&["export", "cnf", &io, "-n", "2", "-o", o], &["-o", same]);
+        refused(
+            &["export", "nnf", &io, "-n", "2", "--labels", o],
+            &["--labels", same],
+        );
+        refused(&["export", "dot", &io, "-n", "2", "-o", o], &["-o", same]);
+    }
+    // Two outputs in one file: one would be lost. Refused before either is written.
+    refused(
+        &["export", "nnf", &io, "-n", "2", "-o", out, "--labels", out],
+        &[
+            "--labels ",
+            "out.nnf is the same file as -o ",
+            "another output",
+        ],
+    );
+    assert!(!Path::new(out).exists());
+    // run --out DIR writes DIR/run.json and DIR/trace.jsonl.
+    let dir = s.path("run");
+    std::fs::create_dir(&dir).unwrap();
+    let input = dir.join("run.json");
+    std::fs::write(&input, &original).unwrap();
+    let o = uplan(
+        &[
+            "run",
+            input.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goals",
+            "at=b",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 2, &["--out", same]);
+    assert_eq!(std::fs::read(&input).unwrap(), original);
+    assert!(!dir.join("trace.jsonl").exists());
+    // launch --out DIR writes its record, and each agent's part and log, into DIR: an
+    // input there is refused before any agent starts, the domain before it is compiled.
+    let (rovers_dom, rovers) = (
+        domain("rovers.dom"),
+        std::fs::read(domain("rovers.dom")).unwrap(),
+    );
+    let dir = s.path("launch");
+    std::fs::create_dir_all(dir.join("logs")).unwrap();
+    let out = dir.to_str().unwrap();
+    for (input, config) in [
+        ("world.jsonl", None),
+        ("logs/1.log", None),
+        ("summary.json", Some("summary.json")),
+    ] {
+        let at = dir.join(input);
+        std::fs::write(&at, &rovers).unwrap();
+        let given = at.to_str().unwrap();
+        let mut args = vec!["launch", "-n", "1", "--goal", "sent-r1=t", "--ticks", "1"];
+        match config {
+            None => args.extend([given, "--out", out]),
+            Some(_) => args.extend([
+                rovers_dom.to_str().unwrap(),
+                "--zenoh-config",
+                given,
+                "--out",
+                out,
+            ]),
+        }
+        let o = uplan(&args, "");
+        let other = if config.is_some() {
+            "--zenoh-config"
+        } else {
+            "the input"
+        };
+        status(
+            &o,
+            2,
+            &["--out", "is the same file as", other, "would lose an input"],
+        );
+        assert_eq!(std::fs::read(&at).unwrap(), rovers, "{input}");
+        assert!(!dir.join("parts").exists(), "{input}: nothing was written");
+        std::fs::remove_file(&at).unwrap();
+    }
+    // A report's --out that is one of the domains it reads.
+    let domains = s.path("domains");
+    std::fs::create_dir(&domains).unwrap();
+    let robot = domains.join("robot.dom");
+    std::fs::copy(domain("robot.dom"), &robot).unwrap();
+    let d = domains.to_str().unwrap();
+    for cmd in ["table1", "report"] {
+        let o = uplan(
+            &[
+                "bench",
+                cmd,
+                "--domains",
+                d,
+                "--out",
+                robot.to_str().unwrap(),
+            ],
+            "",
+        );
+        status(&o, 2, &["--out", "is the same file as the domain"]);
+    }
+    assert_eq!(
+        std::fs::read(&robot).unwrap(),
+        std::fs::read(domain("robot.dom")).unwrap()
+    );
+}
+
+/// `cat FIFO` in the background, killed if it is still waiting when `uplan` is done.
+struct Reader(std::process::Child);
+
+impl Reader {
+    fn start(fifo: &Path) -> Reader {
+        Reader(
+            Command::new("cat")
+                .arg(fifo)
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("start cat"),
+        )
+    }
+
+    /// What it read, once the writer has closed the FIFO.
+    fn finish(mut self) -> Vec<u8> {
+        use std::io::Read;
+        let mut bytes = Vec::new();
+        self.0
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_end(&mut bytes)
+            .unwrap();
+        bytes
+    }
+}
+
+impl Drop for Reader {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+fn mkfifo(path: &Path) {
+    let st = Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .expect("run mkfifo");
+    assert!(st.success());
+}
+
+#[test]
+fn outputs_go_into_fifos_and_through_links() {
+    let s = Scratch::new("fifo-link");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+
+    // A FIFO is written into, and stays a FIFO.
+    let fifo = s.path("ff");
+    mkfifo(&fifo);
+    let reader = Reader::start(&fifo);
+    let o = uplan(
+        &["compile", paper, "-n", "2", "-o", fifo.to_str().unwrap()],
+        "",
+    );
+    status(&o, 0, &[]);
+    // Checked before reading: a FIFO replaced by a file would leave `cat` waiting for
+    // ever (dropping the reader ends it).
+    assert!(file_type(&fifo).is_fifo());
+    let bytes = reader.finish();
+    let got = s.file("got.unp", &bytes);
+    status(&uplan(&["stats", &got], ""), 0, &[]);
+
+    // A FIFO whose reader goes away: the write error is exit status 1. The domain is
+    // far larger than a pipe's buffer, so the writer is still writing when it goes.
+    let gone = Command::new("sh")
+        .args(["-c", ": < \"$0\"", fifo.to_str().unwrap()])
+        .spawn()
+        .expect("start sh");
+    let gone = Reader(gone);
+    let o = uplan(
+        &[
+            "gen",
+            "rovers",
+            "--agents",
+            "256",
+            "-o",
+            fifo.to_str().unwrap(),
+        ],
+        "",
+    );
+    drop(gone);
+    status(&o, 1, &["ff: Broken pipe"]);
+    assert!(file_type(&fifo).is_fifo());
+
+    // A symbolic link: what it points at is written (atomically), the link stays.
+    let target = s.path("target.unp");
+    status(
+        &uplan(
+            &["compile", paper, "-n", "2", "-o", target.to_str().unwrap()],
+            "",
+        ),
+        0,
+        &[],
+    );
+    let link = s.path("link.unp");
+    std::os::unix::fs::symlink("target.unp", &link).unwrap();
+    let robot = domain("robot.dom");
+    let o = uplan(
+        &[
+            "compile",
+            robot.to_str().unwrap(),
+            "-n",
+            "2",
+            "-o",
+            link.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(file_type(&link).is_symlink());
+    let o = uplan(&["stats", target.to_str().unwrap()], "");
+    assert!(text(&o).0.contains("robot"), "{:?}", text(&o));
+
+    // A write that fails half-way (the file size limit; SIGXFSZ ignored so that the write
+    // reports EFBIG) leaves the file that was there whole, and no temporary file.
+    let before = std::fs::read(&target).unwrap();
+    let o = Command::new("sh")
+        .args([
+            "-c",
+            "trap '' XFSZ; ulimit -f 1; exec \"$0\" compile \"$1\" -n 3 -o \"$2\"",
+            bin("uplan").to_str().unwrap(),
+            robot.to_str().unwrap(),
+            target.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    status(&o, 1, &["target.unp"]);
+    assert_eq!(std::fs::read(&target).unwrap(), before);
+    let left: Vec<_> = std::fs::read_dir(&s.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// A `uplan run` in the background, killed and reaped if a check fails before it ends.
+struct Running(std::process::Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+/// `uplan run --out DIR`, interrupted by SIGINT or SIGTERM, stops between two ticks and
+/// keeps its record whole: the trace of the ticks that ran, a summary that says it was
+/// interrupted, and no temporary file (before, the half-written trace stayed behind as
+/// `.trace.jsonl.tmpPID`); exit status 128 + the signal.
+#[test]
+fn an_interrupted_run_keeps_its_record_whole() {
+    use std::time::Instant;
+    let robot = domain("robot.dom");
+    for (sig, code) in [("-INT", 130), ("-TERM", 143)] {
+        let s = Scratch::new("run-interrupted");
+        let dir = s.path("out");
+        let mut run = Running(
+            Command::new(bin("uplan"))
+                .args(["run", robot.to_str().unwrap(), "-n", "2"])
+                .args(["--goals", "loc=site;loc=dock", "--ticks", "100000000"])
+                .arg("--out")
+                .arg(&dir)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+        // Interrupted once the trace is being written, not before the run began.
+        let names = || -> Vec<String> {
+            let mut v: Vec<String> = std::fs::read_dir(&dir)
+                .map(|d| {
+                    d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                        .collect()
+                })
+                .unwrap_or_default();
+            v.sort();
+            v
+        };
+        let until = Instant::now() + Duration::from_secs(60);
+        while !names().iter().any(|n| n.starts_with(".trace.jsonl.tmp")) {
+            assert!(Instant::now() < until, "the trace never started");
+            assert!(run.0.try_wait().unwrap().is_none(), "the run ended early");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        uplan_tests::launch::kill(run.0.id(), sig);
+        let until = Instant::now() + Duration::from_secs(30);
+        let status = loop {
+            if let Some(st) = run.0.try_wait().unwrap() {
+                break st;
+            }
+            assert!(Instant::now() < until, "{sig}: the run did not stop");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(status.code(), Some(code), "{sig}");
+        assert_eq!(names(), ["run.json", "trace.jsonl"], "{sig}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+        assert_eq!(summary["interrupted"], true, "{sig}");
+        let trace = std::fs::read_to_string(dir.join("trace.jsonl")).unwrap();
+        assert!(trace.ends_with('\n'), "{sig}: the last line is whole");
+        let ticks = summary["ticks"].as_u64().unwrap();
+        assert!(ticks > 0, "{sig}");
+        assert_eq!(trace.lines().count() as u64, ticks, "{sig}");
+    }
+}
+
+/// A record that cannot grow — a full disk, here a cap on file size (RLIMIT_FSIZE, which
+/// fails a write past it the way ENOSPC does: what fits is written) — ends the launch
+/// with exit status 1 and leaves `world.jsonl` and `decisions.jsonl` in whole lines, every
+/// one of them a tick's JSON, the last tick that did not fit left out; no agent is left.
+/// (Before, `world.jsonl` ended in the half of a line that fitted.)
+#[test]
+fn a_record_that_cannot_grow_ends_in_whole_lines() {
+    use std::os::unix::process::CommandExt;
+    let s = Scratch::new("record-full");
+    let dir = s.path("run");
+    uplan_tests::bin("uplan-agent");
+    let mut cmd = Command::new(bin("uplan"));
+    cmd.args(["launch", domain("rovers.dom").to_str().unwrap(), "-n", "2"])
+        .args(["--goal", "sent-r1=t", "--ticks", "200", "--tick-ms", "20"])
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(File::create(s.path("stderr")).unwrap());
+    // 16 KiB holds the parts (about 11 KiB each) and some 40 ticks of world.jsonl.
+    let cap = 16 * 1024;
+    unsafe {
+        cmd.pre_exec(move || {
+            // SAFETY: between fork and exec only async-signal-safe calls: setrlimit, signal.
+            let limit = libc::rlimit {
+                rlim_cur: cap,
+                rlim_max: cap,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // A write past the cap then fails with EFBIG instead of killing the writer.
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let mut run = Running(cmd.spawn().unwrap());
+    let until = std::time::Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(st) = run.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(std::time::Instant::now() < until, "the launch did not end");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let left = uplan_tests::launch::leftovers(&dir);
+    let err = std::fs::read_to_string(s.path("stderr")).unwrap();
+    assert!(left.is_empty(), "agents left running: {left:?}");
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(err.contains("world.jsonl"), "{err}");
+    for file in ["world.jsonl", "decisions.jsonl"] {
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(!text.is_empty() && text.ends_with('\n'), "{file}: {text:?}");
+        for line in text.lines() {
+            serde_json::from_str::<serde_json::Value>(line)
+                .unwrap_or_else(|e| panic!("{file}: {e}: {line}"));
+        }
+    }
+    let world = std::fs::read_to_string(dir.join("world.jsonl")).unwrap();
+    assert!(
+        world.len() < cap as usize && world.lines().count() < 200,
+        "{err}"
+    );
+}
+
+/// An `--out` that exists as a regular file is refused before any work, saying that it
+/// must be a directory, not "File exists" after the run; the file is left as it was.
+#[test]
+fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
+    let s = Scratch::new("out-file");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let rovers = domain("rovers.dom");
+    let rovers = rovers.to_str().unwrap();
+    let file = s.file("results", "keep me");
+    for args in [
+        vec!["run", paper, "-n", "2", "--goals", "at=b", "--out", &file],
+        vec![
+            "launch",
+            rovers,
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--out",
+            &file,
+        ],
+        vec![
+            "bench", "coverage", paper, "--goals", "at=b", "--out", &file,
+        ],
+        vec!["bench", "scaling", "--quick", "--out", &file],
+    ] {
+        let o = uplan(&args, "");
+        status(&o, 2, &[&format!("--out {file}: not a directory")]);
+        assert_eq!(
+            std::fs::read_to_string(&file).unwrap(),
+            "keep me",
+            "{args:?}"
+        );
+    }
+    // A directory still passes, and so does one that is yet to be made.
+    let dir = s.path("new");
+    let o = uplan(
+        &[
+            "run",
+            paper,
+            "-n",
+            "2",
+            "--goals",
+            "at=b",
+            "--ticks",
+            "3",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(dir.join("trace.jsonl").is_file());
+}
