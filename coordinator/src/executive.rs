@@ -633,7 +633,7 @@ mod tests {
         .args;
         assert_eq!(
             (a.source.levels, a.source.seed, a.disturb_seed),
-            (Some(3), 4, 9)
+            (Some(3), Some(4), 9)
         );
         assert_eq!((a.ticks, a.disturb, a.json), (50, 0.1, true));
         assert!(Cli::try_parse_from(["run", "d.dom", "-n", "3"]).is_err());

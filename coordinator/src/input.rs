@@ -90,11 +90,30 @@ pub fn semantics(s: &Option<String>) -> Result<Option<Semantics>> {
 }
 
 pub fn compile_options(a: &SourceArgs) -> CompileOptions {
+    let default = CompileOptions::default();
     CompileOptions {
         keep_zero_leaves: a.keep_zero_leaves,
-        tries: a.tries,
-        seed: a.seed,
-        ..Default::default()
+        tries: a.tries.unwrap_or(default.tries),
+        seed: a.seed.unwrap_or(default.seed),
+        ..default
+    }
+}
+
+/// The compile options given with a plan file: they would change nothing, since it is
+/// compiled already, so they are refused rather than ignored.
+fn refuse_compile_options(a: &SourceArgs) -> Result<()> {
+    let given = [
+        ("--seed", a.seed.is_some()),
+        ("--tries", a.tries.is_some()),
+        ("--keep-zero-leaves", a.keep_zero_leaves),
+    ];
+    match given.iter().find(|(_, given)| *given) {
+        Some((option, _)) => Err(Error::Invalid(format!(
+            "{option} shapes a compile, and {} is compiled already: give it with the \
+             domain (uplan compile DOMAIN -n N {option} ...)",
+            uplan_compiler::error::path(&a.input)
+        ))),
+        None => Ok(()),
     }
 }
 
@@ -112,6 +131,7 @@ fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
     let sem = semantics(&a.semantics)?;
     match kind(&a.input) {
         Source::PlanFile => {
+            refuse_compile_options(a)?;
             let plan = planfile::read(&a.input)?;
             let shown = uplan_compiler::error::path(&a.input);
             if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {

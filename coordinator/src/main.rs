@@ -153,15 +153,18 @@ pub struct SourceArgs {
     /// forall (default): any non-interfering actions per level; sequential: at most one.
     #[arg(long, value_name = "forall|sequential")]
     pub semantics: Option<String>,
-    /// Seed of the randomised partitioning.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    // --seed, --tries and --keep-zero-leaves shape a compile, so a plan file, compiled
+    // already, refuses them (`input::load`): options, not defaults, tell given from not.
+    /// Seed of the randomised partitioning (default 0; a domain only).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Dtrees to try; the smallest compiled DNNF is kept. With two or more agents, every
     /// other one is agent-aligned (all of them in a per-agent compile), and a try that makes
-    /// 4 times the nodes of the cheapest is abandoned. 1 to 1000000.
-    #[arg(long, default_value_t = 4, value_parser = between::<usize>(1, MAX_TRIES))]
-    pub tries: usize,
-    /// Keep the always-zero leaves (false actions, intermediate states).
+    /// 4 times the nodes of the cheapest is abandoned. 1 to 1000000 (default 4; a domain
+    /// only).
+    #[arg(long, value_parser = between::<usize>(1, MAX_TRIES))]
+    pub tries: Option<usize>,
+    /// Keep the always-zero leaves (false actions, intermediate states; a domain only).
     #[arg(long)]
     pub keep_zero_leaves: bool,
     /// Then remove what no query selects, found by running every query (small domains

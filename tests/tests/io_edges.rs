@@ -461,6 +461,54 @@ fn limits_below_their_floor_are_refused_not_raised() {
     status(&o, 2, &["unknown domain family 'nope'"]);
 }
 
+/// `--seed`, `--tries` and `--keep-zero-leaves` shape a compile: with a plan file, which
+/// is compiled already, each is refused by name rather than ignored (before, `uplan stats
+/// p.unp --tries 9` answered as if it had not been given). `--prune-unselected` still
+/// applies, and a domain still takes all of them.
+#[test]
+fn compile_options_with_a_plan_file_are_refused() {
+    let s = Scratch::new("unp-options");
+    let paper = domain("paper.dom");
+    let plan = s.path("p.unp");
+    let plan = plan.to_str().unwrap();
+    status(
+        &uplan(
+            &["compile", paper.to_str().unwrap(), "-n", "2", "-o", plan],
+            "",
+        ),
+        0,
+        &[],
+    );
+    let query = ["--state", "at=a", "--goal", "at=b"];
+    for option in [
+        &["--seed", "3"][..],
+        &["--tries", "9"],
+        &["--keep-zero-leaves"],
+    ] {
+        for cmd in [
+            &["stats", plan][..],
+            &["plan", plan],
+            &["export", "nnf", plan],
+        ] {
+            let mut args = cmd.to_vec();
+            args.extend(option);
+            if cmd[0] == "plan" {
+                args.extend(query);
+            }
+            let o = uplan(&args, "");
+            status(
+                &o,
+                2,
+                &[&format!("{} shapes a compile", option[0]), "p.unp"],
+            );
+        }
+        let mut args = vec!["stats", paper.to_str().unwrap(), "-n", "2"];
+        args.extend(option);
+        status(&uplan(&args, ""), 0, &[]);
+    }
+    status(&uplan(&["stats", plan, "--prune-unselected"], ""), 0, &[]);
+}
+
 #[test]
 fn export_options_belong_to_their_format() {
     let paper = domain("paper.dom");
