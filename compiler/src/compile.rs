@@ -148,7 +148,7 @@ pub fn compile_dtree(
 /// holds one cost per entry, the parent's DNNF one literal, and the parent's nodes above
 /// merge as they do in the whole DNNF. Instances are kept apart only where the part must
 /// know which one the parent chose: the values of its own level-0 actions, which the
-/// parent fixes and the part executes ([`Conditioner::entry_own_actions`]).
+/// parent fixes and the part executes ([`Conditioner::own_level0_actions`]).
 pub(crate) struct Entries {
     /// The entry of every instance reached, by its context values.
     entry_at: ContextMap<u16>,
@@ -211,14 +211,14 @@ pub(crate) struct Conditioner<'a> {
     part_top: Vec<Option<u32>>,
     pub(crate) entries: Vec<Entries>,
     /// For each part, the positions in its top node's context that hold the part's own
-    /// level-0 actions: instances that differ there get different entries ([`Entries`]).
-    /// Empty: instances are told apart by their DNNF alone.
-    pub(crate) entry_own_actions: Vec<Vec<usize>>,
-    /// For each part, the positions in its top node's context that hold the part's own
-    /// level-0 actions, whatever `entry_own_actions` keeps apart: an instance that sets
-    /// one of them needs an entry even where the part's DNNF is `true`, or the part would
-    /// never hear that its parent chose it to act.
+    /// level-0 actions: instances that differ there get different entries ([`Entries`]),
+    /// and one that sets one of them true gets an entry even where the part's DNNF is
+    /// `true`, or the part would never hear that its parent chose it to act. Empty:
+    /// instances are told apart by their DNNF alone.
     pub(crate) own_level0_actions: Vec<Vec<usize>>,
+    /// Every instance its own entry, as in DPOP, rather than one entry per distinct DNNF
+    /// and own actions (for measuring what merging saves).
+    pub(crate) entry_per_instance: bool,
     /// Set when a part needs more entries than a literal value can name.
     pub(crate) overflow: bool,
     /// Scratch for wide cache keys, so a lookup allocates only on a miss.
@@ -278,8 +278,8 @@ impl<'a> Conditioner<'a> {
             part_of,
             part_top,
             entries,
-            entry_own_actions: Vec::new(),
             own_level0_actions: Vec::new(),
+            entry_per_instance: false,
             overflow: false,
             key: Vec::new(),
             leaf_kids: Vec::new(),
@@ -460,15 +460,16 @@ impl<'a> Conditioner<'a> {
         let k = match e.entry_at.find(context, &self.alpha, &mut self.key) {
             Ok(k) => k,
             Err(key) => {
-                let own: Box<[u16]> = self
-                    .entry_own_actions
-                    .get(p as usize)
-                    .map(|at| {
-                        at.iter()
-                            .map(|&i| self.alpha[context[i] as usize])
-                            .collect()
-                    })
-                    .unwrap_or_default();
+                let value = |&x: &crate::encode::CnfVar| self.alpha[x as usize];
+                let own: Box<[u16]> = if self.entry_per_instance {
+                    context.iter().map(value).collect()
+                } else {
+                    let at = self
+                        .own_level0_actions
+                        .get(p as usize)
+                        .map_or(&[][..], |v| v);
+                    at.iter().map(|&i| value(&context[i])).collect()
+                };
                 let k = match e.entry_of.get(&(r, own.clone())) {
                     Some(&k) => k,
                     None if e.roots.len() >= u16::MAX as usize => {

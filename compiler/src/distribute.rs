@@ -636,13 +636,7 @@ fn compile_parts(
             })
         })
         .collect();
-    c.entry_own_actions = (0..agents)
-        .map(|a| match tops[a] {
-            Some(_) if merge_entries => c.own_level0_actions[a].clone(),
-            Some(t) => (0..dtree.nodes[t].context.len()).collect(),
-            None => Vec::new(),
-        })
-        .collect();
+    c.entry_per_instance = !merge_entries;
     let root_node = if dtree.is_empty() {
         DnnfBuilder::TRUE
     } else {

@@ -291,10 +291,7 @@ pub(crate) fn stream_on_every_core<I, T>(
     work: impl Fn(usize, I) -> T + Sync,
     keep: impl Fn(usize, T) + Sync,
 ) {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(count)
-        .max(1);
+    let threads = threads_for(count);
     let next = Mutex::new((0usize, make));
     let (next, work, keep) = (&next, &work, &keep);
     std::thread::scope(|scope| {
@@ -315,13 +312,18 @@ pub(crate) fn stream_on_every_core<I, T>(
     });
 }
 
+/// Threads for `count` items of work: one per core, no more than the items, at least one.
+fn threads_for(count: usize) -> usize {
+    std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(count)
+        .max(1)
+}
+
 /// `f(0), .., f(count - 1)`, spread over the available cores (each thread takes every
 /// threads-th index), returned in index order.
 pub(crate) fn on_every_core<T: Send>(count: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(count)
-        .max(1);
+    let threads = threads_for(count);
     let f = &f;
     let mut out: Vec<(usize, T)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
