@@ -259,19 +259,28 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     Distribution::compile(domain, levels, semantics, &opts)
 }
 
+/// The run's record in its directory, besides the live records (`output::RECORDS`).
+const SUMMARY: &str = "summary.json";
+const PIDS: &str = "agents.json";
+
+/// Where agent `a`'s part goes in the run directory `dir`.
+fn part_file(dir: &Path, a: usize) -> PathBuf {
+    dir.join("parts").join(format!("{a}.part"))
+}
+
+/// Where agent `a`'s log goes in the run directory `dir`.
+fn log_file(dir: &Path, a: usize) -> PathBuf {
+    dir.join("logs").join(format!("{a}.log"))
+}
+
 /// Every file a run writes into its directory `dir`: the record of the run, and the part
 /// and log of each of `agents`.
 fn run_files(dir: &Path, agents: &[usize]) -> Vec<PathBuf> {
-    let record = [
-        "world.jsonl",
-        "decisions.jsonl",
-        "summary.json",
-        "agents.json",
-    ];
-    let mut files: Vec<PathBuf> = record.iter().map(|f| dir.join(f)).collect();
-    for a in agents {
-        files.push(dir.join("parts").join(format!("{a}.part")));
-        files.push(dir.join("logs").join(format!("{a}.log")));
+    let record = output::RECORDS.iter().chain(&[SUMMARY, PIDS]);
+    let mut files: Vec<PathBuf> = record.map(|f| dir.join(f)).collect();
+    for &a in agents {
+        files.push(part_file(dir, a));
+        files.push(log_file(dir, a));
     }
     files
 }
@@ -358,7 +367,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
     }
     let mut part_files = Vec::new();
     for p in &dist.parts {
-        let f = dir.join("parts").join(format!("{}.part", p.agent));
+        let f = part_file(&dir, p.agent);
         p.write(&f)?;
         part_files.push(f);
     }
@@ -482,7 +491,7 @@ impl Ctx<'_> {
         }
         let links = agent_links(a.links, dist)?;
         for ((p, f), own) in dist.parts.iter().zip(&self.part_files).zip(&links) {
-            let log = self.dir.join("logs").join(format!("{}.log", p.agent));
+            let log = log_file(&self.dir, p.agent);
             agents.spawn(
                 &bin,
                 Spawn {
@@ -583,7 +592,7 @@ impl Ctx<'_> {
         extra.insert("agent_peak_rss_kib".into(), Value::Object(peak));
         let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
         let summary = stats.summary(&world, &recovery, extra);
-        write_json(&self.dir.join("summary.json"), &summary)?;
+        write_json(&self.dir.join(SUMMARY), &summary)?;
         let cut_by_stdout = stdout_error.is_some();
         if !cut_by_stdout {
             stdout_error = output::say(&final_line(&summary, n, &self.dir)).err();
@@ -616,7 +625,7 @@ impl Ctx<'_> {
             .into_iter()
             .map(|(n, p)| (n, Value::from(p)))
             .collect();
-        write_json(&self.dir.join("agents.json"), &Value::Object(pids))
+        write_json(&self.dir.join(PIDS), &Value::Object(pids))
     }
 
     /// Carry out the process faults of tick `t`, before it is published.

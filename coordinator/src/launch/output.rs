@@ -25,6 +25,12 @@ use uplan_agent::wire::Mode;
 use uplan_compiler::domain::{Domain, OpId};
 use uplan_compiler::query::{Answer, CostModel};
 
+/// The live records of a run, as they are named in its directory: the world's ticks and
+/// the agents' decisions.
+const WORLD: &str = "world.jsonl";
+const DECISIONS: &str = "decisions.jsonl";
+pub const RECORDS: [&str; 2] = [WORLD, DECISIONS];
+
 pub struct Outputs {
     world: Record,
     decisions: Record,
@@ -278,8 +284,8 @@ impl Stats {
 impl Outputs {
     pub fn create(dir: &Path) -> Result<Outputs, String> {
         Ok(Outputs {
-            world: Record::create(&dir.join("world.jsonl"))?,
-            decisions: Record::create(&dir.join("decisions.jsonl"))?,
+            world: Record::create(&dir.join(WORLD))?,
+            decisions: Record::create(&dir.join(DECISIONS))?,
         })
     }
 
