@@ -94,23 +94,32 @@ pub fn without_source_locations(text: &str) -> String {
         let end = rest[path..]
             .find(char::is_whitespace)
             .map_or(rest.len(), |j| path + j);
-        if is_source_location(&rest[path..end]) {
-            out.push_str(&rest[..i]);
-        } else {
-            out.push_str(&rest[..end]);
-        }
-        rest = &rest[end..];
+        // What closes a bracket around the location (`...tcp.rs:61.]`) stays.
+        let kept = match source_location_len(&rest[path..end]) {
+            Some(len) => {
+                out.push_str(&rest[..i]);
+                path + len
+            }
+            None => {
+                out.push_str(&rest[..end]);
+                end
+            }
+        };
+        rest = &rest[kept..];
     }
     out.push_str(rest);
     out
 }
 
-/// `/.../FILE.rs:LINE`, perhaps with the full stop that ends a sentence.
-fn is_source_location(token: &str) -> bool {
-    let token = token.strip_suffix('.').unwrap_or(token);
-    token.rsplit_once(':').is_some_and(|(file, line)| {
-        file.ends_with(".rs") && !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit())
-    })
+/// How long the `/.../FILE.rs:LINE` that `token` starts with is, with the full stop that
+/// may end its sentence, when what follows only closes brackets (`]`, `)`).
+fn source_location_len(token: &str) -> Option<usize> {
+    let body = token.trim_end_matches([']', ')']);
+    let location = body.strip_suffix('.').unwrap_or(body);
+    let (file, line) = location.rsplit_once(':')?;
+    let is_location =
+        file.ends_with(".rs") && !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit());
+    is_location.then_some(body.len())
 }
 
 #[cfg(test)]
@@ -137,12 +146,19 @@ mod tests {
             strip(" --> 1:1\n  |\n  = expected value at /r/lib.rs:1486."),
             " --> 1:1\n  |\n  = expected value"
         );
+        // Inside brackets, as Zenoh nests the error of a link: the brackets stay.
+        assert_eq!(
+            strip("listener: [127.0.0.1:9: Address in use (os error 98) at /z/tcp.rs:61.] at /z/u.rs:338."),
+            "listener: [127.0.0.1:9: Address in use (os error 98)]"
+        );
+        assert_eq!(strip("(x at /z/a.rs:1)"), "(x)");
         // Anything else after " at /" is kept.
         for kept in [
             "cannot join Zenoh at tcp/127.0.0.1:1",
             "wrote it at /tmp/x.json5",
             "at /a/b.rs:line",
             "at /a/b.rs:12:5",
+            "at /a/b.rs:12]x",
             "",
         ] {
             assert_eq!(strip(kept), kept);
