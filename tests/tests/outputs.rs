@@ -1,8 +1,9 @@
 //! Where outputs go, and that nothing a user gave is lost or half-written (SPEC §3, the
 //! brief): an output path that is an input is refused before any work, an output goes
 //! into a FIFO or through a link as a shell's `>` would, an `--out` that is a file is
-//! refused, an interrupted `run` keeps its record whole, and a launch whose record cannot
-//! grow ends it in whole lines.
+//! refused, an interrupted `run` keeps its record whole, a launch whose record cannot
+//! grow ends it in whole lines, and a launch into an earlier run's directory leaves no
+//! file of that run's record beside its own.
 
 use std::fs::File;
 use std::os::unix::fs::FileTypeExt;
@@ -485,4 +486,68 @@ fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
     );
     status(&o, 0, &[]);
     assert!(dir.join("trace.jsonl").is_file());
+}
+
+/// A launch into a directory that holds an earlier run's record removes that record
+/// before it writes anything, so that what it leaves is its own even when it fails: here
+/// the router's port is taken, and the old `summary.json`, `world.jsonl` and `agents.json`
+/// (whose pids a reader would signal) and the part of an agent this run does not have are
+/// gone, the new parts there, and the user's other files untouched. An input named like a
+/// file of the earlier record is refused first (exit status 2) and kept.
+#[test]
+fn a_launch_clears_an_earlier_run_first() {
+    let s = Scratch::new("earlier-run");
+    let out = s.path("out");
+    for sub in ["parts", "logs"] {
+        std::fs::create_dir_all(out.join(sub)).unwrap();
+    }
+    let earlier = ["summary.json", "world.jsonl", "agents.json", "parts/9.part"];
+    for f in earlier {
+        std::fs::write(out.join(f), "{}").unwrap();
+    }
+    std::fs::write(out.join("notes.txt"), "keep").unwrap();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let rovers = domain("rovers.dom");
+    let launch = |input: &Path| {
+        let mut args = vec!["launch", input.to_str().unwrap(), "-n", "2", "--goal"];
+        args.extend(["sent-r1=t", "--ticks", "2", "--port", &port]);
+        uplan(
+            &[args.as_slice(), &["--out", out.to_str().unwrap()]].concat(),
+            "",
+        )
+    };
+
+    // The domain is where the earlier run's log of agent 9 is.
+    let input = out.join("logs/9.log");
+    std::fs::copy(&rovers, &input).unwrap();
+    let o = launch(&input);
+    status(
+        &o,
+        2,
+        &["9.log is the same file as the input", "lose an input"],
+    );
+    assert!(
+        out.join("summary.json").is_file(),
+        "refused, nothing removed"
+    );
+
+    let o = launch(&rovers);
+    let (_, err) = text(&o);
+    status(&o, 1, &["cannot start the Zenoh router"]);
+    // Zenoh's own log may say it too; the error is said without Zenoh's source locations.
+    let said = err
+        .lines()
+        .find(|l| l.starts_with("uplan: "))
+        .unwrap_or_default();
+    assert!(said.ends_with("(os error 98)]"), "{err}");
+    for f in earlier.iter().chain(&["logs/9.log"]) {
+        assert!(!out.join(f).exists(), "{f} of the earlier run is left");
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "keep"
+    );
+    assert!(out.join("parts/0.part").is_file() && out.join("parts/1.part").is_file());
+    drop(taken);
 }

@@ -25,6 +25,7 @@ mod client;
 mod faults;
 mod output;
 mod router;
+mod rundir;
 mod supervise;
 mod world;
 
@@ -38,6 +39,7 @@ use output::{Outputs, Stats};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use router::{Net, NetConfig};
+use rundir::{log_file, part_file, refuse_inputs_among, run_files, PIDS, SUMMARY};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
@@ -259,40 +261,6 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     Distribution::compile(domain, levels, semantics, &opts)
 }
 
-/// The run's record in its directory, besides the live records (`output::RECORDS`).
-const SUMMARY: &str = "summary.json";
-const PIDS: &str = "agents.json";
-
-/// Where agent `a`'s part goes in the run directory `dir`.
-fn part_file(dir: &Path, a: usize) -> PathBuf {
-    dir.join("parts").join(format!("{a}.part"))
-}
-
-/// Where agent `a`'s log goes in the run directory `dir`.
-fn log_file(dir: &Path, a: usize) -> PathBuf {
-    dir.join("logs").join(format!("{a}.log"))
-}
-
-/// Every file a run writes into its directory `dir`: the record of the run, and the part
-/// and log of each of `agents`.
-fn run_files(dir: &Path, agents: &[usize]) -> Vec<PathBuf> {
-    let record = output::RECORDS.iter().chain(&[SUMMARY, PIDS]);
-    let mut files: Vec<PathBuf> = record.map(|f| dir.join(f)).collect();
-    for &a in agents {
-        files.push(part_file(dir, a));
-        files.push(log_file(dir, a));
-    }
-    files
-}
-
-/// Refuse a run whose `files` include one of its inputs (exit status 2).
-fn refuse_inputs_among(a: &LaunchArgs, files: &[PathBuf]) -> Result<()> {
-    let mut inputs = vec![("the input", a.input.as_path())];
-    inputs.extend(a.zenoh_config.as_deref().map(|p| ("--zenoh-config", p)));
-    let outputs: Vec<(&str, &Path)> = files.iter().map(|f| ("--out", f.as_path())).collect();
-    crate::sink::refuse_same_files(&inputs, &outputs)
-}
-
 /// The initial state and goal; a missing state is drawn at random from `seed`.
 fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query> {
     let random;
@@ -331,8 +299,9 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         ));
     }
     // The run's record must not land on an input: what it always writes is checked before
-    // any work, each agent's part and log once the agents are known, before anything is
-    // written. (Without --out the directory is new, named by the run id.)
+    // any work; each agent's part and log, and an earlier run's record there, once the
+    // agents are known, before anything is written or removed ([`rundir::prepare`]).
+    // (Without --out the directory is new, named by the run id.)
     if let Some(out) = &a.out {
         refuse_inputs_among(&a, &run_files(out, &[]))?;
     }
@@ -360,11 +329,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&run));
     let agents: Vec<usize> = dist.parts.iter().map(|p| p.agent).collect();
-    refuse_inputs_among(&a, &run_files(&dir, &agents))?;
-    for sub in ["parts", "logs"] {
-        let p = dir.join(sub);
-        std::fs::create_dir_all(&p).map_err(|e| Error::io(p.display().to_string(), e))?;
-    }
+    rundir::prepare(&a, &dir, &agents)?;
     let mut part_files = Vec::new();
     for p in &dist.parts {
         let f = part_file(&dir, p.agent);

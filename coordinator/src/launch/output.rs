@@ -399,7 +399,10 @@ fn tick_line(w: &World, r: &TickReport, central: Option<u64>) -> String {
             .map(|&o| {
                 let o = o as usize;
                 let refused = r.unsafe_ops.iter().any(|u| u.agent == a && u.op == o);
-                format!("{}{}", if refused { "!" } else { "" }, d.operators[o].name)
+                // A name is shown with its control characters escaped, as on every
+                // line meant for a terminal.
+                let name = uplan_compiler::names::quote(&d.operators[o].name);
+                format!("{}{name}", if refused { "!" } else { "" })
             })
             .collect();
         let ops = if ops.is_empty() {
