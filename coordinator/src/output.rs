@@ -7,6 +7,7 @@ use serde_json::{json, Value};
 use std::collections::HashSet;
 use std::marker::PhantomData;
 use uplan_compiler::domain::Domain;
+use uplan_compiler::names;
 use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::Error;
@@ -47,9 +48,10 @@ pub fn answer_text(plan: &UniversalPlan, a: &Answer) -> String {
         Answer::Plan(p) => {
             let mut s = format!("plan of cost {} in {} levels:\n", p.cost, plan.levels());
             for (i, ops) in p.levels(plan.levels()).into_iter().enumerate() {
-                let names: Vec<&str> = ops
+                // For a terminal: control characters in a name are shown escaped.
+                let names: Vec<_> = ops
                     .into_iter()
-                    .map(|o| plan.domain.operators[o].name.as_str())
+                    .map(|o| names::quote(&plan.domain.operators[o].name))
                     .collect();
                 let shown = if names.is_empty() {
                     "-".to_string()
@@ -192,7 +194,7 @@ pub fn stats_text(plan: &UniversalPlan) -> String {
          cache entries {}\n\
          compile       {:.1} ms, best of {} dtrees{} (try {}{})\n\
          peak memory   {}\n",
-        plan.domain.name.as_deref().unwrap_or("-"),
+        names::quote(plan.domain.name.as_deref().unwrap_or("-")),
         plan.domain.variables.len(),
         plan.domain.operators.len(),
         plan.levels(),

@@ -550,6 +550,39 @@ fn paths_in_messages_show_their_control_characters_escaped() {
     }
 }
 
+/// Names that hold a control character are shown with it escaped in the text meant for a
+/// terminal — a plan's operators, `stats`' domain name — and as they are in JSON, where
+/// the escape is JSON's own.
+#[test]
+fn names_in_text_output_show_their_control_characters_escaped() {
+    let s = Scratch::new("control-names");
+    let dom = s.file(
+        "esc.dom",
+        "(domain d\x1b[2J)\n(make-op :name go\x1b[31m :prec (x=a) :post (x=b))\n",
+    );
+    let o = uplan(
+        &["plan", &dom, "-n", "1", "--state", "x=a", "--goal", "x=b"],
+        "",
+    );
+    status(&o, 0, &[]);
+    let out = text(&o).0;
+    assert!(out.contains(r"level 0: go\u{1b}[31m"), "{out}");
+    assert!(!out.contains('\x1b'), "{out}");
+    let o = uplan(&["stats", &dom, "-n", "1"], "");
+    status(&o, 0, &[]);
+    let out = text(&o).0;
+    assert!(out.contains(r"d\u{1b}[2J (1 variables"), "{out}");
+    let o = uplan(
+        &[
+            "plan", &dom, "-n", "1", "--state", "x=a", "--goal", "x=b", "--json",
+        ],
+        "",
+    );
+    let answer: serde_json::Value = serde_json::from_str(&text(&o).0).unwrap();
+    assert_eq!(answer["levels"][0][0], "go\x1b[31m");
+    assert!(!text(&o).0.contains('\x1b'), "JSON escapes it");
+}
+
 /// `launch --port 0` picks a free port as the default does; it listened on port 0, which
 /// no agent could reach, and failed after the join timeout.
 #[test]
