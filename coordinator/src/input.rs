@@ -117,6 +117,32 @@ fn refuse_compile_options(a: &SourceArgs) -> Result<()> {
     }
 }
 
+/// Refuse `-n` or `--semantics` given with the plan file at `path` when the file was
+/// compiled otherwise (exit status 2): it holds one compile, and answering for another
+/// would answer a question that was not asked.
+pub fn check_compiled_as(
+    path: &Path,
+    plan: &UniversalPlan,
+    levels: Option<u32>,
+    semantics: Option<Semantics>,
+) -> Result<()> {
+    let shown = uplan_compiler::error::path(path);
+    if let Some(n) = levels.filter(|&n| n != plan.levels()) {
+        return Err(Error::Invalid(format!(
+            "{shown} was compiled for -n {}, not -n {n}",
+            plan.levels()
+        )));
+    }
+    if let Some(s) = semantics.filter(|&s| s != plan.semantics()) {
+        return Err(Error::Invalid(format!(
+            "{shown} was compiled with --semantics {}, not {}",
+            plan.semantics().name(),
+            s.name()
+        )));
+    }
+    Ok(())
+}
+
 /// Compile the domain, or load the plan file, that `a` names.
 pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
     let mut plan = load_unpruned(a)?;
@@ -133,20 +159,7 @@ fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
         Source::PlanFile => {
             refuse_compile_options(a)?;
             let plan = planfile::read(&a.input)?;
-            let shown = uplan_compiler::error::path(&a.input);
-            if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
-                return Err(Error::Invalid(format!(
-                    "{shown} was compiled for -n {}, not -n {n}",
-                    plan.levels()
-                )));
-            }
-            if let Some(s) = sem.filter(|&s| s != plan.semantics()) {
-                return Err(Error::Invalid(format!(
-                    "{shown} was compiled with --semantics {}, not {}",
-                    plan.semantics().name(),
-                    s.name()
-                )));
-            }
+            check_compiled_as(&a.input, &plan, a.levels, sem)?;
             Ok(plan)
         }
         Source::Domain => {

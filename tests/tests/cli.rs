@@ -90,11 +90,23 @@ fn compile_then_plan_from_the_file() {
     assert_eq!(lines[3]["status"], "error");
     assert!(lines[3]["error"].as_str().unwrap().contains("missing at"));
     assert_eq!(lines[4]["cost"], 0);
-    // A wrong -n for a compiled file is refused.
+    // A wrong -n or --semantics for a compiled file is refused.
     invalid(
         uplan(&["stats", unp, "-n", "2"], ""),
         &["compiled for -n 3"],
     );
+    let semantics = "compiled with --semantics forall, not sequential";
+    for args in [
+        vec!["stats", unp],
+        vec!["plan", unp, "--state", "at=a", "--goal", "at=b"],
+        vec!["run", unp, "--goals", "at=b", "--ticks", "1"],
+    ] {
+        let o = uplan(
+            &[args.as_slice(), &["--semantics", "sequential"]].concat(),
+            "",
+        );
+        invalid(o, &[semantics]);
+    }
 }
 
 #[test]

@@ -699,5 +699,25 @@ fn launch_from_a_plan_file() {
         assert_eq!(w["cost"], w["centralized_cost"], "{w}");
     }
     assert_eq!(l.summary()["levels"], 3);
+    assert_eq!(l.summary()["semantics"], "forall");
     l.assert_nothing_left();
+    // The file holds one compile: another -n or --semantics is refused before any agent
+    // starts, not run as a plan the file does not hold.
+    for (other, needle) in [
+        (["-n", "2"], "compiled for -n 3, not -n 2"),
+        (
+            ["--semantics", "sequential"],
+            "compiled with --semantics forall, not sequential",
+        ),
+    ] {
+        let out = s.path("refused");
+        let mut args = vec!["launch", unp.to_str().unwrap(), "--goal"];
+        args.extend(["part-robot2=machined", "--out", out.to_str().unwrap()]);
+        let o = uplan_tests::uplan(&[args.as_slice(), &other].concat(), "");
+        uplan_tests::status(&o, 2, &[needle]);
+        assert!(
+            !out.join("agents.json").exists(),
+            "{other:?} started agents"
+        );
+    }
 }

@@ -215,20 +215,14 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
     let (domain, levels, semantics, mut opts) = match input::kind(&a.input) {
         input::Source::PlanFile => {
             let plan = planfile::read(&a.input)?;
-            if let Some(n) = a.levels.filter(|&n| n != plan.levels()) {
-                return Err(Error::Invalid(format!(
-                    "{} was compiled for -n {}, not -n {n}",
-                    uplan_compiler::error::path(&a.input),
-                    plan.levels()
-                )));
-            }
+            input::check_compiled_as(&a.input, &plan, a.levels, sem)?;
             let opts = CompileOptions {
                 keep_zero_leaves: plan.keep_zero_leaves,
                 seed: plan.seed,
                 tries: a.tries,
                 ..Default::default()
             };
-            let sem = sem.unwrap_or(plan.semantics());
+            let sem = plan.semantics();
             (plan.domain, plan.encoding.levels, sem, opts)
         }
         input::Source::Domain => {
@@ -541,6 +535,7 @@ impl Ctx<'_> {
         extra.insert("agent_tree".into(), json!(a.agent_tree.name()));
         extra.insert("depth".into(), json!(dist.depth()));
         extra.insert("levels".into(), json!(dist.plan.levels()));
+        extra.insert("semantics".into(), json!(dist.plan.semantics().name()));
         extra.insert("tick_ms".into(), json!(a.tick_ms));
         extra.insert("deadline_ms".into(), json!(self.deadline_ms));
         extra.insert("disturb".into(), json!(a.disturb));
