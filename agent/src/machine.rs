@@ -107,6 +107,9 @@ pub struct Agent<'p> {
     /// The last tick refused as too far ahead, and when it came.
     pending: Option<(u64, Instant)>,
     pub counters: Counters,
+    /// The time when a decision is made, for its latency: after the evaluation, which
+    /// the instant that a message arrived (the `now` of [`Agent::handle`]) comes before.
+    clock: fn() -> Instant,
 }
 
 impl<'p> Agent<'p> {
@@ -134,7 +137,14 @@ impl<'p> Agent<'p> {
             first: None,
             pending: None,
             counters: Counters::default(),
+            clock: Instant::now,
         }
+    }
+
+    /// The same agent with `clock` telling the time of its decisions (tests).
+    #[cfg(test)]
+    fn with_clock(self, clock: fn() -> Instant) -> Self {
+        Agent { clock, ..self }
     }
 
     /// Know the world's tick period. The world starts a tick at most once a period, so a
@@ -489,7 +499,12 @@ impl<'p> Agent<'p> {
             actions: d.actions.iter().map(|&(l, o)| (l, o as u32)).collect(),
             entry,
             cost: (d.cost != INFINITE).then_some(d.cost),
-            latency_us: now.saturating_duration_since(cur.start).as_micros() as u64,
+            // Made now, the table and the drill-down done: the latency a decision pays
+            // includes its own evaluation. Never before the message that allowed it.
+            latency_us: (self.clock)()
+                .max(now)
+                .saturating_duration_since(cur.start)
+                .as_micros() as u64,
             stale_children: cur.stale_children.clone(),
             counters: Counters::default(),
         };

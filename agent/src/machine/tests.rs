@@ -387,3 +387,74 @@ fn stand_in_tables_never_make_an_agent_act_on_a_false_precondition() {
     }
     assert_eq!(withheld, 0);
 }
+
+/// A decision's latency runs to when it is made, after its evaluation, not to when the
+/// message that allowed it arrived: every message here arrives at the tick's instant, the
+/// root decides with the clock 5 ms past it and reports 5 ms, its children decide on its
+/// choice at 7 ms and report 7 ms. (It was the arrival time, so an agent that decides
+/// on the tick itself — a lone one — always reported 0 µs.)
+#[test]
+fn decision_latency_runs_to_when_the_decision_is_made() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::OnceLock;
+    static T0: OnceLock<Instant> = OnceLock::new();
+    static OFFSET_US: AtomicU64 = AtomicU64::new(0);
+    fn clock() -> Instant {
+        T0.get().copied().unwrap() + Duration::from_micros(OFFSET_US.load(Ordering::SeqCst))
+    }
+    let t0 = *T0.get_or_init(Instant::now);
+    let d = dist("rovers.dom", 2);
+    let mut agents: Vec<Agent> = d
+        .parts
+        .iter()
+        .map(|p| Agent::new(p).with_clock(clock))
+        .collect();
+    let q = &queries(&d)[0];
+    let leaves: Vec<usize> = (0..d.parts.len())
+        .filter(|&i| d.parts[i].children.is_empty())
+        .collect();
+    assert!(!leaves.is_empty() && leaves.len() < d.parts.len());
+    // The leaves send their tables on the tick; the root decides once every one is in.
+    let mut tables = Vec::new();
+    for &i in &leaves {
+        for out in agents[i].handle(tick_msg(0, q), Channel::Tick, t0) {
+            match out {
+                Out::Table { to, tick, costs } => tables.push((i, to, tick, costs)),
+                Out::Decision { .. } => panic!("a leaf decides on its parent's choice"),
+                _ => {}
+            }
+        }
+    }
+    let root = d.root;
+    assert!(agents[root]
+        .handle(tick_msg(0, q), Channel::Tick, t0)
+        .iter()
+        .all(|o| !matches!(o, Out::Decision { .. })));
+    OFFSET_US.store(5_000, Ordering::SeqCst);
+    let mut root_latency = None;
+    let mut choices = Vec::new();
+    for (from, to, tick, costs) in tables {
+        assert_eq!(to, root, "rovers' agent tree is one level deep");
+        let msg = env(tick, Peer::Agent(from as u32), Body::Table { costs });
+        for out in agents[root].handle(msg, Channel::Table, t0) {
+            match out {
+                Out::Decision { decision, .. } => root_latency = Some(decision.latency_us),
+                Out::Choice { to, tick, entry } => choices.push((to, tick, entry)),
+                _ => {}
+            }
+        }
+    }
+    assert_eq!(root_latency, Some(5_000));
+    OFFSET_US.store(7_000, Ordering::SeqCst);
+    for (to, tick, entry) in choices {
+        let msg = env(tick, Peer::Agent(root as u32), Body::Choice { entry });
+        let latency = agents[to]
+            .handle(msg, Channel::Choice, t0)
+            .into_iter()
+            .find_map(|o| match o {
+                Out::Decision { decision, .. } => Some(decision.latency_us),
+                _ => None,
+            });
+        assert_eq!(latency, Some(7_000));
+    }
+}
