@@ -461,12 +461,18 @@ fn sigint_mid_run_stops_every_agent() {
     assert!(s["ticks"].as_u64().unwrap() >= 2);
 }
 
+/// SIGTERM, and SIGHUP (the terminal of a `--ticks 0` run closed), end a run as SIGINT
+/// does: every agent stopped, the record whole; exit status 128 + the signal. (SIGHUP
+/// killed the launch, which left no `summary.json`.)
 #[test]
-fn sigterm_mid_run_stops_every_agent() {
+fn sigterm_and_sighup_mid_run_stop_every_agent() {
     let dom = domain("workshop2.dom");
-    let mut l = launch("sigterm", &dom, "2", "part-robot1=machined", LONG, &[]);
-    l.wait_ticks(1, Duration::from_secs(30));
-    l.stop_by_signal("-TERM", 143, Duration::from_secs(15));
+    for (sig, code) in [("-TERM", 143), ("-HUP", 129)] {
+        let mut l = launch("sigterm", &dom, "2", "part-robot1=machined", LONG, &[]);
+        l.wait_ticks(1, Duration::from_secs(30));
+        l.stop_by_signal(sig, code, Duration::from_secs(15));
+        assert_eq!(l.summary()["interrupted"], true, "{sig}");
+    }
 }
 
 /// Even a coordinator that dies without cleaning up (SIGKILL) leaves no agent behind:

@@ -307,7 +307,7 @@ impl Drop for Running {
     }
 }
 
-/// `uplan run --out DIR`, interrupted by SIGINT or SIGTERM, stops between two ticks and
+/// `uplan run --out DIR`, interrupted by SIGINT, SIGTERM or SIGHUP, stops between two ticks and
 /// keeps its record whole: the trace of the ticks that ran, a summary that says it was
 /// interrupted, and no temporary file (before, the half-written trace stayed behind as
 /// `.trace.jsonl.tmpPID`); exit status 128 + the signal.
@@ -315,7 +315,7 @@ impl Drop for Running {
 fn an_interrupted_run_keeps_its_record_whole() {
     use std::time::Instant;
     let robot = domain("robot.dom");
-    for (sig, code) in [("-INT", 130), ("-TERM", 143)] {
+    for (sig, code) in [("-INT", 130), ("-TERM", 143), ("-HUP", 129)] {
         let s = Scratch::new("run-interrupted");
         let dir = s.path("out");
         let mut run = Running(

@@ -10,9 +10,10 @@
 //! so the parts are compiled anew from the domain the file holds, for its levels,
 //! semantics and seed. The centralized check uses the whole plan of that same compile.
 //!
-//! Every exit path — the end of the run, an error, SIGINT or SIGTERM, a failed write to
-//! standard output — stops every agent process that was started; see [`supervise`] for
-//! how. A signal or a failed write ends the run in order, its record complete.
+//! Every exit path — the end of the run, an error, SIGINT, SIGTERM or SIGHUP, a failed
+//! write to standard output — stops every agent process that was started; see
+//! [`supervise`] for how. A signal or a failed write ends the run in order, its record
+//! complete.
 //!
 //! `--faults` injects failures ([`faults`]; the language is in `uplan_agent::faults`):
 //! message faults travel to the agents with their arguments, process faults are carried
@@ -79,8 +80,8 @@ pub struct LaunchArgs {
     /// The goal, any variables, as V=C,... (escaped as --state).
     #[arg(long)]
     pub goal: String,
-    /// How many ticks to run; 0 runs until interrupted (SIGINT or SIGTERM), for a run that
-    /// clients steer (docs/python.md).
+    /// How many ticks to run; 0 runs until interrupted (SIGINT, SIGTERM, SIGHUP), for a
+    /// run that clients steer (docs/python.md).
     #[arg(long, default_value_t = 10)]
     pub ticks: u64,
     /// The tick period in ms: the world waits this long for the decisions of a tick. 2 to
@@ -385,14 +386,17 @@ impl Ctx<'_> {
     async fn launch(&self, q: Query) -> std::result::Result<ExitCode, String> {
         let (a, dist, run) = (self.a, self.dist, self.run.as_str());
         let n = dist.parts.len();
-        // Signals first: from here on, SIGINT and SIGTERM end the run in order.
+        // Signals first: from here on, SIGINT, SIGTERM and SIGHUP (the terminal that started
+        // a `--ticks 0` run closed) end the run in order.
         let (sd_tx, mut shutdown) = watch::channel(None::<i32>);
         let mut sigint = signal(tokio::signal::unix::SignalKind::interrupt())?;
         let mut sigterm = signal(tokio::signal::unix::SignalKind::terminate())?;
+        let mut sighup = signal(tokio::signal::unix::SignalKind::hangup())?;
         tokio::spawn(async move {
             let code = tokio::select! {
                 _ = sigint.recv() => 130,
                 _ = sigterm.recv() => 143,
+                _ = sighup.recv() => 129,
             };
             let _ = sd_tx.send(Some(code));
         });
