@@ -1,7 +1,7 @@
 //! Per-agent statistics of a distributed compile, and the measured effect of aligning
 //! the dtree with the agents (`uplan stats --agents`, `uplan bench agents`).
 
-use crate::input::{compile_options, read_domain, semantics};
+use crate::input::{read_domain, recompile_source};
 use crate::SourceArgs;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
@@ -11,7 +11,7 @@ use uplan_compiler::distribute::{aligned_volume, unaligned_volume, Distribution}
 use uplan_compiler::domain::{Domain, Semantics};
 use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::encode::encode;
-use uplan_compiler::{Error, Result};
+use uplan_compiler::Result;
 
 /// Compile `domain` per agent and report its parts and the aligned dtree's volume; with
 /// `compare_unaligned`, also compile it whole on dtrees that ignore the agents (the
@@ -127,19 +127,9 @@ pub fn stats(
     compare_unaligned: bool,
     agent_tree: GroupSplit,
 ) -> Result<()> {
-    let Some(n) = a.levels else {
-        return Err(Error::Invalid("--agents needs a domain and -n".into()));
-    };
-    let domain = read_domain(&a.input)?;
-    let mut opts = compile_options(a);
+    let (domain, n, semantics, mut opts) = recompile_source(a)?;
     opts.dtree.group_split = agent_tree;
-    let v = agent_stats(
-        domain,
-        n,
-        semantics(&a.semantics)?.unwrap_or_default(),
-        &opts,
-        compare_unaligned,
-    )?;
+    let v = agent_stats(domain, n, semantics, &opts, compare_unaligned)?;
     if json_out {
         crate::sink::println(v)
     } else {

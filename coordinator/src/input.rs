@@ -17,16 +17,24 @@ pub enum Source {
     PlanFile,
 }
 
+/// By its name: `*.unp` is a plan file, anything else a domain. In any case (`P.UNP`),
+/// as a user on a case-insensitive file system names it.
 pub fn kind(path: &Path) -> Source {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("unp") => Source::PlanFile,
-        _ => Source::Domain,
+    if has_extension(path, "unp") {
+        Source::PlanFile
+    } else {
+        Source::Domain
     }
 }
 
-/// Is `path` Fast Downward's translator output (`*.sas`)?
+/// Is `path` Fast Downward's translator output (`*.sas`, in any case)?
 fn is_sas(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e == "sas")
+    has_extension(path, "sas")
+}
+
+fn has_extension(path: &Path, ext: &str) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case(ext))
 }
 
 /// The byte-order mark that some editors write first: not part of the text.
@@ -143,6 +151,63 @@ pub fn check_compiled_as(
     Ok(())
 }
 
+/// The input `a` names, read and checked against the options given with it.
+enum Opened {
+    Plan(Box<UniversalPlan>),
+    Domain {
+        domain: Domain,
+        levels: u32,
+        semantics: Semantics,
+    },
+}
+
+fn open(a: &SourceArgs) -> Result<Opened> {
+    let sem = semantics(&a.semantics)?;
+    match kind(&a.input) {
+        Source::PlanFile => {
+            refuse_compile_options(a)?;
+            let plan = planfile::read(&a.input)?;
+            check_compiled_as(&a.input, &plan, a.levels, sem)?;
+            Ok(Opened::Plan(Box::new(plan)))
+        }
+        Source::Domain => {
+            let Some(levels) = a.levels else {
+                return Err(Error::Invalid(format!(
+                    "{}: a domain needs -n LEVELS",
+                    uplan_compiler::error::path(&a.input)
+                )));
+            };
+            Ok(Opened::Domain {
+                domain: read_domain(&a.input)?,
+                levels,
+                semantics: sem.unwrap_or_default(),
+            })
+        }
+    }
+}
+
+/// What to compile anew, per agent, for the input `a` names: a domain with the options
+/// given, or the domain inside a plan file with the levels, semantics and compile
+/// options it was compiled with (`stats --agents`; `launch` has its own arguments).
+pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, CompileOptions)> {
+    Ok(match open(a)? {
+        Opened::Plan(plan) => {
+            let opts = CompileOptions {
+                keep_zero_leaves: plan.keep_zero_leaves,
+                seed: plan.seed,
+                ..Default::default()
+            };
+            let (levels, semantics) = (plan.levels(), plan.semantics());
+            (plan.domain, levels, semantics, opts)
+        }
+        Opened::Domain {
+            domain,
+            levels,
+            semantics,
+        } => (domain, levels, semantics, compile_options(a)),
+    })
+}
+
 /// Compile the domain, or load the plan file, that `a` names.
 pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
     let mut plan = load_unpruned(a)?;
@@ -154,27 +219,18 @@ pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
 }
 
 fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
-    let sem = semantics(&a.semantics)?;
-    match kind(&a.input) {
-        Source::PlanFile => {
-            refuse_compile_options(a)?;
-            let plan = planfile::read(&a.input)?;
-            check_compiled_as(&a.input, &plan, a.levels, sem)?;
-            Ok(plan)
-        }
-        Source::Domain => {
-            let Some(n) = a.levels else {
-                return Err(Error::Invalid(format!(
-                    "{}: a domain needs -n LEVELS",
-                    uplan_compiler::error::path(&a.input)
-                )));
-            };
-            let domain = read_domain(&a.input)?;
+    match open(a)? {
+        Opened::Plan(plan) => Ok(*plan),
+        Opened::Domain {
+            domain,
+            levels,
+            semantics,
+        } => {
             let _spinner = Spinner::start(format!(
-                "compiling {} for n = {n}",
+                "compiling {} for n = {levels}",
                 uplan_compiler::error::path(&a.input)
             ));
-            UniversalPlan::compile(domain, n, sem.unwrap_or_default(), &compile_options(a))
+            UniversalPlan::compile(domain, levels, semantics, &compile_options(a))
         }
     }
 }

@@ -66,6 +66,12 @@ fn compile_then_plan_from_the_file() {
         assert!(st[k].is_number(), "stats lacks {k}: {st}");
     }
     assert_eq!(st["levels"], 3);
+    // A plan file is known by its extension in any case.
+    let upper = s.path("PAPER.UNP");
+    std::fs::copy(unp, &upper).unwrap();
+    let o = uplan(&["stats", upper.to_str().unwrap(), "--json"], "");
+    let up: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(up["nodes"], st["nodes"], "{:?}", text(&o));
     let queries = "{\"state\": {\"at\": \"b\"}, \"goal\": {\"at\": \"a\"}}\n\
                    {\"state\": {\"at\": \"b\"}, \"goal\": {\"at\": \"q\"}}\n\
                    not json\n\
@@ -467,6 +473,41 @@ fn pruned_plans_answer_the_same_and_say_so() {
         &["every query"],
     );
     assert!(!out.exists());
+}
+
+/// `uplan stats --agents` of a plan file distributes the domain it holds, for its levels,
+/// semantics and seed, as `launch` does: the same parts as from the domain. (It said
+/// "--agents needs a domain and -n", or with -n read the plan file as a domain.) Another
+/// -n, or a compile option, is refused as for any plan file.
+#[test]
+fn stats_per_agent_of_a_plan_file_distributes_its_domain() {
+    let s = Scratch::new("cli-agents-unp");
+    let d = domain("satellites.dom");
+    let d = d.to_str().unwrap();
+    let unp = s.path("sat.unp");
+    let unp = unp.to_str().unwrap();
+    let o = uplan(&["compile", d, "-n", "2", "--seed", "3", "-o", unp], "");
+    assert!(o.status.success(), "{:?}", text(&o));
+    let json = |args: &[&str]| -> Value {
+        let o = uplan(&[&["stats"], args, &["--agents", "--json"]].concat(), "");
+        assert!(o.status.success(), "{args:?}: {:?}", text(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let from_domain = json(&[d, "-n", "2", "--seed", "3"]);
+    for args in [vec![unp], vec![unp, "-n", "2"]] {
+        let from_file = json(&args);
+        for key in ["agents", "total_nodes", "aligned", "table_entries_sent"] {
+            assert_eq!(from_file[key], from_domain[key], "{args:?} {key}");
+        }
+    }
+    invalid(
+        uplan(&["stats", unp, "-n", "3", "--agents"], ""),
+        &["compiled for -n 2, not -n 3"],
+    );
+    invalid(
+        uplan(&["stats", unp, "--seed", "1", "--agents"], ""),
+        &["--seed shapes a compile"],
+    );
 }
 
 /// `uplan stats --agents` reports every agent's part, and the aligned dtree's DPOP tables
