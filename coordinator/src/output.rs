@@ -91,8 +91,11 @@ pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
         if !raw.get().starts_with('{') {
             return Err(Error::Query(format!("'{field}' must be an object")));
         }
+        // Where `raw` starts in `line`, which it borrows from: a position in the error
+        // of parsing it alone is one in the line once this is added.
+        let offset = raw.get().as_ptr() as usize - line.as_ptr() as usize;
         let members = serde_json::from_str::<Members<Value>>(raw.get())
-            .map_err(|e| Error::Query(format!("{field}: {e}")))?;
+            .map_err(|e| Error::Query(format!("{field}: {}", in_line(&e, offset))))?;
         members
             .0
             .into_iter()
@@ -112,6 +115,19 @@ pub fn parse_query_line(domain: &Domain, line: &str) -> Result<Query, Error> {
         s.iter().map(|(a, b)| (a.as_str(), b.as_str())),
         g.iter().map(|(a, b)| (a.as_str(), b.as_str())),
     )
+}
+
+/// `e`, from parsing the part of a one-line text that starts at byte `offset`, with its
+/// column counted in the whole line.
+fn in_line(e: &serde_json::Error, offset: usize) -> String {
+    let said = e.to_string();
+    let at = format!(" at line {} column {}", e.line(), e.column());
+    match said.strip_suffix(&at) {
+        Some(what) if e.line() == 1 => {
+            format!("{what} at line 1 column {}", offset + e.column())
+        }
+        _ => said,
+    }
 }
 
 /// A JSON object's members in the order given, each key at most once.
@@ -260,6 +276,11 @@ mod tests {
         let e =
             error(r#"{"state": {"x": "a", "y": "a"}, "state": {"x": "b", "y": "a"}, "goal": {}}"#);
         assert!(e.contains("'state' given twice"), "{e}");
+        // The column is the line's, not the object's: the end of the second "x".
+        let line = r#"{"state": {"x": "a", "y": "a", "x": "b"}, "goal": {}}"#;
+        let column = line.find(r#""x": "b""#).unwrap() + r#""x""#.len();
+        let e = error(line);
+        assert!(e.ends_with(&format!("at line 1 column {column}")), "{e}");
     }
 
     #[test]
