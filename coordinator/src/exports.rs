@@ -17,6 +17,15 @@ pub enum ExportCommand {
     #[command(after_help = "Example:\n  uplan export cnf domains/paper.dom -n 2 -o paper-2.cnf")]
     Cnf(Common),
     /// The DNNF in c2d's .nnf format (same variable numbering as `cnf`).
+    ///
+    /// Its literals are all positive, as in the paper's variable logic: that each
+    /// variable of the encoding takes exactly one value is left implicit. With
+    /// --keep-zero-leaves it agrees with the CNF on every assignment that gives each
+    /// variable exactly one value; by default it also leaves out the leaves that
+    /// evaluation prices at zero (false actions, intermediate states: the paper's
+    /// Figure 5), and what it keeps is min-cost evaluation, which with costs on positive
+    /// literals gives the answers of `uplan plan`. A model counter run on it alone does
+    /// not count the CNF's models.
     #[command(
         after_help = "Example:\n  uplan export nnf domains/paper.dom -n 2 -o paper-2.nnf --labels paper-2.json"
     )]
