@@ -2,6 +2,7 @@
 //! wide cache keys, caches everywhere or only where they can hit.
 
 use super::*;
+use crate::dnnf::Node;
 use crate::domain::Semantics;
 use crate::encode::encode;
 use crate::parse::parse_domain;
@@ -124,4 +125,98 @@ fn a_node_left_uncached_is_never_asked_twice_for_the_same_values() {
         }
     }
     assert!(uncached > 0, "no node was left uncached");
+}
+
+/// Is `alpha` (a value for every CNF variable) a model of `dnnf`, in variable logic: a
+/// literal holds when its variable has its value.
+fn holds(dnnf: &Dnnf, alpha: &[u16]) -> bool {
+    let mut value = vec![false; dnnf.nodes.len()];
+    for (n, node) in dnnf.nodes.iter().enumerate() {
+        value[n] = match *node {
+            Node::False => false,
+            Node::True => true,
+            Node::Lit(l) => alpha[l.var as usize] == l.value,
+            Node::And { .. } => dnnf.kids(n as NodeId).iter().all(|&k| value[k as usize]),
+            Node::Or { .. } => dnnf.kids(n as NodeId).iter().any(|&k| value[k as usize]),
+        };
+    }
+    value[dnnf.root as usize]
+}
+
+/// Two agents, one writing the other's variable.
+const TWO_AGENTS: &str = "
+    (make-var :name x :values (a b) :agent p)
+    (make-var :name y :values (a b c) :agent q)
+    (make-op :name px :prec (x=a) :post (x=b) :agent p)
+    (make-op :name qy :prec (x=b y=a) :post (y=b) :agent q)
+    (make-op :name qz :prec (y=b) :post (y=c x=a) :agent q)";
+
+/// With every leaf kept (`keep_zero_leaves`), the compiled DNNF is the CNF: the paper's
+/// "DNNF equivalent to the CNF", checked by enumerating every assignment of the
+/// encoding's variables, each one value of its domain (variable logic), against the
+/// clauses. Small encodings of bundled domains, of two agents and of a relay (write
+/// trees), both semantics, dtrees plain (two seeds) and agent-grouped.
+#[test]
+fn with_every_leaf_kept_the_dnnf_has_the_cnfs_models() {
+    let relay = crate::encode::relay_domain(3);
+    let domains = [
+        (
+            "paper.dom",
+            parse_domain("paper.dom", include_str!("../../../domains/paper.dom")).unwrap(),
+            3,
+        ),
+        (
+            "robot.dom",
+            parse_domain("robot.dom", include_str!("../../../domains/robot.dom")).unwrap(),
+            1,
+        ),
+        (
+            "two-agents",
+            parse_domain("two-agents", TWO_AGENTS).unwrap(),
+            2,
+        ),
+        ("relay", relay, 1),
+    ];
+    let mut compared = 0u64;
+    for (name, domain, levels) in domains {
+        for semantics in [Semantics::Forall, Semantics::Sequential] {
+            let enc = encode(&domain, levels, semantics);
+            let assignments: u64 = enc.domain_sizes.iter().map(|&d| d as u64).product();
+            assert!(assignments <= 1 << 22, "{name}: {assignments} to enumerate");
+            let groups = crate::distribute::clause_groups(&domain, &enc);
+            for (seed, grouped) in [(1, false), (2, false), (3, true)] {
+                let opts = DtreeOptions {
+                    groups: (grouped && !domain.agents.is_empty()).then(|| groups.clone()),
+                    ..DtreeOptions::default()
+                };
+                let dtree = Dtree::build(&enc, &opts, &mut StdRng::seed_from_u64(seed));
+                let (dnnf, _, _) = Conditioner::new(&enc, &dtree, true).compile_whole();
+                let mut alpha = vec![0u16; enc.num_vars()];
+                let mut models = 0u64;
+                for _ in 0..assignments {
+                    let cnf = enc
+                        .clauses
+                        .iter()
+                        .all(|c| c.iter().any(|l| alpha[l.var as usize] == l.value));
+                    assert_eq!(
+                        holds(&dnnf, &alpha),
+                        cnf,
+                        "{name} n={levels} {semantics:?} seed {seed}: {alpha:?}"
+                    );
+                    models += u64::from(cnf);
+                    // The next assignment, in mixed radix.
+                    for (x, &size) in alpha.iter_mut().zip(&enc.domain_sizes) {
+                        *x += 1;
+                        if *x < size {
+                            break;
+                        }
+                        *x = 0;
+                    }
+                }
+                assert!(models > 0, "{name}: a test with models");
+                compared += assignments;
+            }
+        }
+    }
+    assert!(compared > 1 << 20, "{compared}");
 }
