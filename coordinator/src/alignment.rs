@@ -1,7 +1,7 @@
 //! Per-agent statistics of a distributed compile, and the measured effect of aligning
 //! the dtree with the agents (`uplan stats --agents`, `uplan bench agents`).
 
-use crate::input::{read_domain, recompile_source};
+use crate::input::{need_agents, read_domain, recompile_source};
 use crate::SourceArgs;
 use serde_json::{json, Value};
 use std::fmt::Write as _;
@@ -128,6 +128,7 @@ pub fn stats(
     agent_tree: GroupSplit,
 ) -> Result<()> {
     let (domain, n, semantics, mut opts) = recompile_source(a)?;
+    need_agents(&a.input, &domain, "stats --agents")?;
     opts.dtree.group_split = agent_tree;
     let v = agent_stats(domain, n, semantics, &opts, compare_unaligned)?;
     if json_out {
@@ -155,7 +156,9 @@ pub fn report(dir: &Path, domains: &[&str], tries: usize, seed: u64) -> Result<S
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for name in domains {
-        let domain = read_domain(&dir.join(name))?;
+        let path = dir.join(name);
+        let domain = read_domain(&path)?;
+        need_agents(&path, &domain, "bench agents")?;
         for n in 1..=3 {
             let opts = CompileOptions {
                 tries,

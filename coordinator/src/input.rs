@@ -208,6 +208,18 @@ pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, Compi
     })
 }
 
+/// Refuse a domain without agents for `what` (`launch`, `stats --agents`, ...), which
+/// distributes it: invalid input, naming the file.
+pub fn need_agents(path: &Path, domain: &Domain, what: &str) -> Result<()> {
+    if domain.agents.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: {what} needs a domain whose variables or operators have :agent owners",
+            uplan_compiler::error::path(path)
+        )));
+    }
+    Ok(())
+}
+
 /// Compile the domain, or load the plan file, that `a` names.
 pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
     let mut plan = load_unpruned(a)?;

@@ -137,7 +137,8 @@ enum Command {
         uplan launch domains/rovers.dom -n 5 --goal sent-r1=t --ticks 0   \
         # until Ctrl-C; steer it from Python (docs/python.md)")]
     Launch(Box<launch::LaunchArgs>),
-    /// Measure: evaluation speed, or the paper's Table 1.
+    /// Measure: evaluation speed, coverage against n, scaling across agents, aligned
+    /// partitions, the paper's Table 1; each report regenerates its page in docs/.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

@@ -584,6 +584,15 @@ fn stats_per_agent_compares_with_the_unaligned_dtree_only_when_asked() {
         uplan(&["stats", d, "-n", "2", "--compare-unaligned"], ""),
         &["--agents"],
     );
+    // A domain without agents is named, as launch names it.
+    let paper = domain("paper.dom");
+    invalid(
+        uplan(
+            &["stats", paper.to_str().unwrap(), "-n", "2", "--agents"],
+            "",
+        ),
+        &["paper.dom: stats --agents needs a domain whose variables or operators have :agent"],
+    );
 
     // --agent-tree flat: a chain of four agents, 3 deep balanced, as a root and three
     // children.
@@ -651,4 +660,22 @@ fn bad_queries_get_error_lines() {
     assert!(error(0).contains("missing 'goal'"), "{}", lines[0]);
     assert!(error(1).contains("'at' given twice"), "{}", lines[1]);
     assert_eq!(lines[2]["status"], "plan");
+}
+
+/// `bench eval`'s search mean, p99 and maximum come from the same per-query timings, so
+/// the mean is never above the maximum (it was the loop's whole time, which a single
+/// query's showed: mean 14 µs, max 12 µs), and the engines agree (exit status 0).
+#[test]
+fn bench_eval_timings_are_of_the_same_queries() {
+    let d = domain("paper.dom");
+    for queries in ["1", "7"] {
+        let args = ["bench", "eval", d.to_str().unwrap(), "-n", "2", "--json"];
+        let o = uplan(&[&args[..], &["--queries", queries]].concat(), "");
+        assert_eq!(o.status.code(), Some(0), "{:?}", text(&o));
+        let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+        let f = |k: &str| r[k].as_f64().unwrap();
+        assert!(f("search_ns_per_query") <= f("search_max_ns"), "{r}");
+        assert!(f("search_p99_ns") <= f("search_max_ns"), "{r}");
+        assert_eq!(r["mismatches"], 0, "{r}");
+    }
 }

@@ -246,12 +246,7 @@ fn distribution(a: &LaunchArgs) -> Result<Distribution> {
             )
         }
     };
-    if domain.agents.is_empty() {
-        return Err(Error::Invalid(format!(
-            "{}: launch needs a domain whose variables or operators have :agent owners",
-            uplan_compiler::error::path(&a.input)
-        )));
-    }
+    input::need_agents(&a.input, &domain, "launch")?;
     opts.dtree.group_split = a.agent_tree;
     Distribution::compile(domain, levels, semantics, &opts)
 }
@@ -735,11 +730,14 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
             g("plan_mismatches")
         ),
     };
+    let ticks = s["ticks"].as_u64().unwrap_or(0);
+    let plural = |n: u64| if n == 1 { "" } else { "s" };
     format!(
-        "{}: {} ticks x {agents} agents: {} coordinated, {} fallback, {} missing, {} unsafe{mismatches}; {reached}; \
+        "{}: {ticks} tick{} x {agents} agent{}: {} coordinated, {} fallback, {} missing, {} unsafe{mismatches}; {reached}; \
          decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
         if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
-        g("ticks"),
+        plural(ticks),
+        plural(agents as u64),
         g("coordinated"),
         g("fallback"),
         g("missing"),
