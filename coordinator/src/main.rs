@@ -210,11 +210,22 @@ fn main() -> ExitCode {
 /// other output (SPEC §3; `Cli::parse` would exit 0 regardless). A usage error goes to
 /// standard error with clap's status, 2.
 fn clap_exit(e: &clap::Error) -> ExitCode {
-    let printed = e.print();
     if e.use_stderr() {
-        // Nowhere is left to report a standard error that cannot be written.
+        // clap quotes a value as it was typed ("invalid value '...'"), and on a terminal
+        // writes it raw, an ESC and all. When an argument holds a control character the
+        // message is written plain instead: clap's plain rendering leaves out the escape
+        // sequences, its own colours and the ones typed alike.
+        let typed_controls =
+            std::env::args_os().any(|a| a.to_string_lossy().chars().any(|c| c.is_control()));
+        if typed_controls {
+            sink::eprintln(e.render().to_string().trim_end());
+        } else {
+            // Nowhere is left to report a standard error that cannot be written.
+            let _ = e.print();
+        }
         return ExitCode::from(e.exit_code() as u8);
     }
+    let printed = e.print();
     match printed.and_then(|()| std::io::stdout().flush()) {
         Ok(()) => ExitCode::from(e.exit_code() as u8),
         Err(io) => {

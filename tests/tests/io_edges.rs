@@ -583,6 +583,28 @@ fn names_in_text_output_show_their_control_characters_escaped() {
     assert!(!text(&o).0.contains('\x1b'), "JSON escapes it");
 }
 
+/// clap's own usage errors quote a bad value as typed and, on a terminal (here forced by
+/// CLICOLOR_FORCE), wrote an ESC in it raw among its colours. With a control character
+/// in an argument the message is plain, that ESC left out; otherwise clap's colours stay.
+#[test]
+fn usage_errors_never_echo_a_typed_escape() {
+    let paper = domain("paper.dom");
+    let run = |levels: &str| {
+        let o = std::process::Command::new(uplan_tests::bin("uplan"))
+            .args(["plan", paper.to_str().unwrap(), "-n", levels])
+            .env("CLICOLOR_FORCE", "1")
+            .output()
+            .expect("run uplan");
+        assert_eq!(o.status.code(), Some(2));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = run("1\x1b[31m");
+    assert!(err.contains("invalid value '1' for '--levels"), "{err:?}");
+    assert!(!err.contains('\x1b'), "{err:?}");
+    let err = run("x");
+    assert!(err.contains('\x1b'), "clap's colours: {err:?}");
+}
+
 /// `launch --port 0` picks a free port as the default does; it listened on port 0, which
 /// no agent could reach, and failed after the join timeout.
 #[test]
