@@ -14,6 +14,7 @@
 use crate::dnnf::{Dnnf, Node};
 use crate::domain::Domain;
 use crate::encode::{Encoding, Lit, VarKind, TRUE};
+use crate::names;
 use crate::query::{CostModel, INFINITE};
 use std::fmt::Write as _;
 
@@ -66,11 +67,13 @@ pub fn dimacs(domain: &Domain, enc: &Encoding) -> String {
             }
         }
     }
+    // Names in comments are shown with their control characters escaped: a name holds
+    // no white space, so each stays one token, and an ESC never reaches a terminal.
     let mut out = String::new();
     writeln!(
         out,
         "c uplan n-level CNF, one-hot: {}",
-        domain.name.as_deref().unwrap_or("-")
+        names::quote(domain.name.as_deref().unwrap_or("-"))
     )
     .unwrap();
     writeln!(
@@ -83,7 +86,8 @@ pub fn dimacs(domain: &Domain, enc: &Encoding) -> String {
     for x in 0..enc.num_vars() as u32 {
         for c in 0..enc.domain_sizes[x as usize] {
             let l = Lit { var: x, value: c };
-            writeln!(out, "c var {} {}", hot.var(l), enc.lit_name(domain, l)).unwrap();
+            let name = enc.lit_name(domain, l);
+            writeln!(out, "c var {} {}", hot.var(l), names::quote(&name)).unwrap();
         }
     }
     writeln!(out, "p cnf {} {}", hot.count, clauses.len()).unwrap();
@@ -325,6 +329,25 @@ mod tests {
             .lines()
             .filter(|l| !l.starts_with('c') && !l.starts_with('p'))
             .all(|l| l.ends_with(" 0")));
+    }
+
+    /// A name's control character is shown escaped in the comments, and the lines stay
+    /// one per variable.
+    #[test]
+    fn dimacs_comments_escape_control_characters() {
+        let d = parse_domain(
+            "esc",
+            "(domain d\x1b[2J)\n(make-op :name go :post (x\x07=b))",
+        )
+        .unwrap();
+        let p = UniversalPlan::compile(d, 1, Default::default(), &Default::default()).unwrap();
+        let text = dimacs(&p.domain, &p.encoding);
+        assert!(!text.contains(['\x1b', '\x07']), "{text}");
+        assert!(
+            text.starts_with("c uplan n-level CNF, one-hot: d\\u{1b}[2J\n"),
+            "{text}"
+        );
+        assert!(text.contains("c var 1 x\\u{7}@0=b\n"), "{text}");
     }
 
     #[test]
