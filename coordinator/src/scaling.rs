@@ -364,6 +364,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
             .collect();
         crate::sink::refuse_same_files(&inputs, &[("--out", &dir.join("scaling.md"))])?;
         let result = from_json(&a.from_json, dir)?;
+        make_out_dirs(dir)?;
         write_docs(dir, &result)?;
         return Ok(ExitCode::SUCCESS);
     }
@@ -396,6 +397,10 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
             names::quote(&a.family),
             crate::gen::FAMILIES.join(", ")
         )));
+    }
+    // Made now: a directory that cannot be made would otherwise lose the whole sweep.
+    if let Some(dir) = &a.out {
+        make_out_dirs(dir)?;
     }
     let exe = std::env::current_exe().map_err(|e| Error::io("the uplan executable", e))?;
     let scratch = match &a.keep_runs {
@@ -513,15 +518,17 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     let balanced = result.undelayed().balanced();
     result.fits = report::fits(&balanced.runs);
     result.limits = report::limits(&balanced.runs);
-    if let Some(dir) = &a.out {
-        write_docs(dir, &result)?;
-    }
-    if a.json {
+    // Printed first: pages that cannot be written must not lose what was measured.
+    let printed = if a.json {
         let v: Value = serde_json::to_value(&result).expect("plain data");
-        crate::sink::println(v)?;
+        crate::sink::println(v)
     } else {
-        crate::sink::print(report::table(&result))?;
-    }
+        crate::sink::print(report::table(&result))
+    };
+    crate::sink::both(printed, || match &a.out {
+        Some(dir) => write_docs(dir, &result),
+        None => Ok(()),
+    })?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -626,10 +633,15 @@ impl Scaling {
     }
 }
 
-/// Write `dir/scaling.md` and the figures into `dir/img/`, all replaced together.
+/// Make `--out DIR` and `DIR/img` for [`write_docs`], before any work.
+fn make_out_dirs(dir: &Path) -> Result<()> {
+    crate::sink::make_directories("--out", dir, &["img"])
+}
+
+/// Write `dir/scaling.md` and the figures into `dir/img/` (made already), all replaced
+/// together.
 fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     let img = dir.join("img");
-    std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
     let mut batch = crate::sink::Batch::default();
     let figures = figures::draw_all(&img, s, &mut batch)?;
     let text = report::markdown(s, &figures);

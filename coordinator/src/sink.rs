@@ -186,12 +186,59 @@ fn identity(path: &Path) -> Identity {
 /// is done, with a bare "File exists". A directory, or nothing yet, passes; what cannot be
 /// made is left to `create_dir_all` to report.
 pub fn refuse_non_directory(what: &str, dir: &Path) -> Result<()> {
-    match std::fs::metadata(dir) {
-        Ok(m) if !m.is_dir() => Err(Error::Invalid(format!(
+    match is_non_directory(dir) {
+        true => Err(Error::Invalid(format!(
             "{what} {}: not a directory; {what} names a directory to write into (made if missing)",
             uplan_compiler::error::path(dir)
         ))),
-        _ => Ok(()),
+        false => Ok(()),
+    }
+}
+
+fn is_non_directory(p: &Path) -> bool {
+    std::fs::metadata(p).is_ok_and(|m| !m.is_dir())
+}
+
+/// Make the output directory `dir` (named by `what`) and its subdirectories `subs`, before
+/// any work: made only once the results are in, a directory that cannot be made would
+/// lose them all. One of them that exists as something other than a directory is invalid
+/// input ([`refuse_non_directory`]); one that the system cannot make (`dir` under a
+/// regular file, say) is an I/O error that names it.
+pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
+    refuse_non_directory(what, dir)?;
+    let shown = uplan_compiler::error::path;
+    if let Some(sub) = subs.iter().find(|s| is_non_directory(&dir.join(s))) {
+        return Err(Error::Invalid(format!(
+            "{what} {}: {} is not a directory; {what} DIR writes into DIR/{sub} (made if missing)",
+            shown(dir),
+            shown(&dir.join(sub))
+        )));
+    }
+    let made: Vec<PathBuf> = match subs {
+        [] => vec![dir.to_path_buf()],
+        _ => subs.iter().map(|s| dir.join(s)).collect(),
+    };
+    for p in made {
+        std::fs::create_dir_all(&p).map_err(|e| {
+            Error::io(
+                format!("{what} {}: cannot make {}", dir.display(), p.display()),
+                e,
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// Write the outputs of one result in turn — standard output, then the pages, say — the
+/// second even when the first failed, so that neither failure loses the other. The first
+/// error is the command's; a second one is reported on standard error.
+pub fn both(first: Result<()>, second: impl FnOnce() -> Result<()>) -> Result<()> {
+    match (first, second()) {
+        (Err(a), Err(b)) => {
+            eprintln(format_args!("uplan: {b}"));
+            Err(a)
+        }
+        (a, b) => a.and(b),
     }
 }
 
@@ -371,6 +418,23 @@ mod tests {
         assert_eq!(std::fs::read(&page).unwrap(), b"new page");
         assert_eq!(std::fs::read(&figure).unwrap(), b"new figure");
         assert_eq!(names(&d.0), ["figure.svg", "new.png", "page.md"]);
+    }
+
+    /// The second output is written even when the first failed; the first error stands.
+    #[test]
+    fn both_outputs_are_tried_and_the_first_error_stands() {
+        let fail = |what: &str| Err(Error::io(what, std::io::Error::other("full")));
+        let mut tried = false;
+        let e = both(fail("standard output"), || {
+            tried = true;
+            fail("page.md")
+        })
+        .unwrap_err();
+        assert!(tried);
+        assert!(e.to_string().starts_with("standard output: "), "{e}");
+        let e = both(Ok(()), || fail("page.md")).unwrap_err();
+        assert!(e.to_string().starts_with("page.md: "), "{e}");
+        both(Ok(()), || Ok(())).unwrap();
     }
 
     #[test]

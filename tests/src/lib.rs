@@ -80,6 +80,43 @@ pub fn uplan(args: &[&str], stdin: &str) -> Output {
     child.wait_with_output().expect("wait for uplan")
 }
 
+/// Run `uplan` with `args`, standard input closed, for at most `limit`: past it, the run and
+/// what it started (its process group: a launch, its agents) are killed by the group's id
+/// and the test fails, so that a run that hangs neither hangs the suite nor stays behind.
+pub fn uplan_within(args: &[&str], limit: std::time::Duration) -> Output {
+    use std::os::unix::process::CommandExt;
+    let scratch = Scratch::new("uplan-within");
+    let (out, err) = (scratch.path("stdout"), scratch.path("stderr"));
+    let file = |p: &Path| std::fs::File::create(p).expect("create an output file");
+    let mut child = Command::new(bin("uplan"))
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(file(&out))
+        .stderr(file(&err))
+        .process_group(0)
+        .spawn()
+        .expect("start uplan");
+    let until = std::time::Instant::now() + limit;
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("wait for uplan") {
+            break st;
+        }
+        if std::time::Instant::now() > until {
+            let group = format!("-{}", child.id());
+            let _ = Command::new("kill").args(["-KILL", "--", &group]).status();
+            let _ = child.wait();
+            panic!("uplan {args:?} ran past {limit:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let read = |p: &Path| std::fs::read(p).expect("read an output file");
+    Output {
+        status,
+        stdout: read(&out),
+        stderr: read(&err),
+    }
+}
+
 /// A finished command's standard output and standard error, as text.
 pub fn text(o: &Output) -> (String, String) {
     (

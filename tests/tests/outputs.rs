@@ -488,6 +488,104 @@ fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
     assert!(dir.join("trace.jsonl").is_file());
 }
 
+/// The smallest sweep of `bench scaling` (a few seconds: one run of one agent and one
+/// tick, two round-trip measurements of 10 pings), with `extra` options after it.
+fn tiny_sweep<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "bench",
+        "scaling",
+        "--agents",
+        "1",
+        "-n",
+        "1",
+        "--ticks",
+        "1",
+        "--coupling",
+        "none",
+        "--pings",
+        "10",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
+/// `bench scaling` and `bench coverage` write their figures into `--out DIR`'s `img`: a
+/// DIR/img that exists as a file is refused (exit status 2), and a DIR that cannot be made
+/// (under a regular file) is an I/O error (exit status 1), both before anything is
+/// measured, not once the measurements are in and then lost. `--from-json` likewise.
+#[test]
+fn an_out_whose_figures_cannot_go_in_is_refused_before_any_work() {
+    let s = Scratch::new("out-img");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let saved = uplan_tests::root().join("docs/scaling.json");
+    let saved = saved.to_str().unwrap();
+    let file = s.file("file", "keep me");
+    let under_file = format!("{file}/sub");
+    let dir = s.path("out");
+    std::fs::create_dir(&dir).unwrap();
+    let img = s.file("out/img", "keep me too");
+    let dir = dir.to_str().unwrap();
+    for out in [dir, under_file.as_str()] {
+        let (code, needles) = match out == dir {
+            true => (2, vec![format!("--out {dir}: {img} is not a directory")]),
+            false => (1, vec![format!("--out {out}: cannot make {out}/img: ")]),
+        };
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        for args in [
+            tiny_sweep(&["--json", "--out", out]),
+            vec!["bench", "scaling", "--from-json", saved, "--out", out],
+            vec![
+                "bench", "coverage", paper, "--goals", "at=b", "--json", "--out", out,
+            ],
+        ] {
+            let o = uplan_tests::uplan_within(&args, Duration::from_secs(120));
+            status(&o, code, &needles);
+            let (stdout, stderr) = text(&o);
+            assert!(stdout.is_empty(), "{args:?}: {stdout}");
+            // Nothing was measured: neither command said it was measuring.
+            for progress in ["uplan: scaling: ", "coverage: "] {
+                assert!(!stderr.contains(progress), "{args:?}: {stderr}");
+            }
+        }
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
+    assert_eq!(std::fs::read_to_string(&img).unwrap(), "keep me too");
+}
+
+/// With `--json`, what `bench scaling` and `bench coverage` measured is printed before
+/// the pages are written: a page that cannot be written (here its path is a directory) is
+/// exit status 1 after the JSON is out, not instead of it.
+#[test]
+fn the_measurements_are_printed_before_the_pages_are_written() {
+    let s = Scratch::new("json-first");
+    bin("uplan-agent");
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let out = s.path("out");
+    for page in ["scaling.md", "coverage.md"] {
+        std::fs::create_dir_all(out.join(page)).unwrap();
+    }
+    let out = out.to_str().unwrap();
+    for (args, page, items) in [
+        (tiny_sweep(&["--json", "--out", out]), "scaling.md", "runs"),
+        (
+            vec![
+                "bench", "coverage", paper, "--goals", "at=b", "--max-n", "1", "--ticks", "10",
+                "--json", "--out", out,
+            ],
+            "coverage.md",
+            "domains",
+        ),
+    ] {
+        let o = uplan_tests::uplan_within(&args, Duration::from_secs(120));
+        status(&o, 1, &[&format!("{out}/{page}: ")]);
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("{args:?}: no JSON on standard output: {e}"));
+        assert_eq!(v[items].as_array().map(Vec::len), Some(1), "{v}");
+    }
+}
+
 /// A launch into a directory that holds an earlier run's record removes that record
 /// before it writes anything, so that what it leaves is its own even when it fails: here
 /// the router's port is taken, and the old `summary.json`, `world.jsonl` and `agents.json`

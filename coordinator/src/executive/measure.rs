@@ -379,35 +379,46 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
         .map(|p| ("--out", p.as_path()))
         .collect();
     crate::sink::refuse_same_files(&inputs, &outputs)?;
+    // Every domain is read, and the directories are made, before anything is measured:
+    // either failing afterwards would lose the measurements.
+    let domains: Vec<Domain> = jobs
+        .iter()
+        .map(|(path, ..)| read_domain(path))
+        .collect::<Result<_>>()?;
+    crate::sink::make_directories("--out", &args.out, &["img"])?;
     let mut series = Vec::new();
-    for (path, name, goals) in jobs {
-        let domain = read_domain(&path)?;
+    for ((path, name, goals), domain) in jobs.iter().zip(&domains) {
         series.push(measure(
             &path.display().to_string(),
-            &name,
-            &domain,
-            &goals,
+            name,
+            domain,
+            goals,
             args,
         )?);
     }
-    std::fs::create_dir_all(&img).map_err(|e| Error::io(img.display().to_string(), e))?;
-    let report = markdown(args, &series);
-    // The page and its pictures are replaced together, or, if one cannot be drawn, none.
-    let mut batch = crate::sink::Batch::default();
-    batch.write(&md, report.as_bytes())?;
-    for path in &pictures {
-        super::plot::draw(path, &series, args, &mut batch)?;
-    }
-    batch.commit()?;
-    for path in std::iter::once(&md).chain(&pictures) {
-        crate::sink::eprintln(format_args!(
-            "coverage: wrote {}",
-            uplan_compiler::error::path(path)
-        ));
-    }
-    if args.json {
-        crate::sink::println(to_json(args, &series))?;
-    }
+    // Printed first: a page that cannot be written must not lose the measurements.
+    let printed = match args.json {
+        true => crate::sink::println(to_json(args, &series)),
+        false => Ok(()),
+    };
+    crate::sink::both(printed, || {
+        let report = markdown(args, &series);
+        // The page and its pictures are replaced together, or, if one cannot be drawn,
+        // none.
+        let mut batch = crate::sink::Batch::default();
+        batch.write(&md, report.as_bytes())?;
+        for path in &pictures {
+            super::plot::draw(path, &series, args, &mut batch)?;
+        }
+        batch.commit()?;
+        for path in std::iter::once(&md).chain(&pictures) {
+            crate::sink::eprintln(format_args!(
+                "coverage: wrote {}",
+                uplan_compiler::error::path(path)
+            ));
+        }
+        Ok(())
+    })?;
     Ok(ExitCode::SUCCESS)
 }
 
