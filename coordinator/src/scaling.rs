@@ -54,7 +54,7 @@ pub const EXAMPLES: &str = "Examples:\n  \
 /// `uplan bench scaling` arguments.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ScalingArgs {
-    /// Agent counts K, comma-separated.
+    /// Agent counts K, comma-separated, from 1 to 256 (as `uplan gen --agents`).
     #[arg(
         long,
         value_delimiter = ',',
@@ -68,7 +68,7 @@ pub struct ScalingArgs {
     /// With both, the page compares them at equal K; its other sections use balanced.
     #[arg(long, value_delimiter = ',', default_value = "balanced")]
     pub agent_tree: Vec<GroupSplit>,
-    /// Levels: a list (1,2) or a range (1..3).
+    /// Levels: a list (1,2) or a range (1..3), from 1 to 1000.
     #[arg(short = 'n', long = "levels", default_value = "1..4")]
     pub levels: String,
     /// The `uplan gen` family.
@@ -248,7 +248,15 @@ pub struct Scaling {
     pub links: Option<Links>,
 }
 
-/// Parse `-n`: `2`, `1,3` or `1..3`.
+/// The most levels `-n` may ask for, and the largest n. Each level is a series of its own,
+/// a compile and a run at every K, so this bounds how long a sweep can take, as
+/// `MAX_TRIES` bounds a compile: a typo of a few more zeros is refused, not run for years
+/// (nor, as `-n 1..4000000000` was, listed first in 16 GB). The commands that compile take
+/// any n that the domain's costs allow (`-n 1664510` for `domains/paper.dom`); a sweep
+/// goes nowhere near that.
+pub const MAX_LEVELS: u32 = 1000;
+
+/// Parse `-n`: `2`, `1,3` or `1..3`, levels from 1 to [`MAX_LEVELS`].
 pub fn parse_levels(s: &str) -> std::result::Result<Vec<u32>, String> {
     let bad = || {
         format!(
@@ -256,26 +264,27 @@ pub fn parse_levels(s: &str) -> std::result::Result<Vec<u32>, String> {
             names::quote(s)
         )
     };
+    let too_many = |n: u32| {
+        format!(
+            "-n '{}': level {n} is too large; levels are at most {MAX_LEVELS}, each a \
+             series of compiles and runs of its own",
+            names::quote(s)
+        )
+    };
     let mut out = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        if let Some((a, b)) = part.split_once("..") {
-            let a: u32 = a.trim().parse().map_err(|_| bad())?;
-            let b: u32 = b
-                .trim()
-                .trim_start_matches('=')
-                .parse()
-                .map_err(|_| bad())?;
-            if a == 0 || b < a {
-                return Err(bad());
-            }
-            out.extend(a..=b);
-        } else {
-            let n: u32 = part.parse().map_err(|_| bad())?;
-            if n == 0 {
-                return Err(bad());
-            }
-            out.push(n);
+        let (a, b) = match part.split_once("..") {
+            Some((a, b)) => (a.trim(), b.trim().trim_start_matches('=')),
+            None => (part, part),
+        };
+        let (a, b): (u32, u32) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+        if a == 0 || b < a {
+            return Err(bad());
         }
+        if b > MAX_LEVELS {
+            return Err(too_many(b));
+        }
+        out.extend(a..=b);
     }
     if out.is_empty() {
         return Err(bad());
@@ -377,9 +386,16 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         k.dedup();
         (k, parse_levels(&a.levels).map_err(Error::Invalid)?, a.ticks)
     };
-    if agents.is_empty() || agents[0] == 0 || *agents.last().unwrap() > crate::gen::MAX_AGENTS {
+    // An empty list cannot come through the command line; it is refused all the same.
+    let outside = |k: usize| k == 0 || k > crate::gen::MAX_AGENTS;
+    if let Some(k) = agents
+        .iter()
+        .copied()
+        .find(|&k| outside(k))
+        .or(agents.is_empty().then_some(0))
+    {
         return Err(Error::Invalid(format!(
-            "--agents: each K must be between 1 and {}",
+            "--agents {k}: each K must be between 1 and {} (as for uplan gen)",
             crate::gen::MAX_AGENTS
         )));
     }
@@ -692,13 +708,51 @@ mod tests {
         );
     }
 
+    /// `--agents` outside 1..=256 is refused with the value and the limit, before any
+    /// work (the sweep would otherwise start measuring).
+    #[test]
+    fn agent_counts_outside_their_limits_are_refused() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: super::ScalingArgs,
+        }
+        for (agents, k) in [("1,300", 300), ("0,2", 0)] {
+            let a = Cli::parse_from(["scaling", "--agents", agents]).args;
+            let e = super::run(&a).unwrap_err();
+            assert!(e.is_invalid_input(), "{e}");
+            assert_eq!(
+                e.to_string(),
+                format!("--agents {k}: each K must be between 1 and 256 (as for uplan gen)")
+            );
+        }
+    }
+
     #[test]
     fn levels_lists_and_ranges() {
         assert_eq!(parse_levels("2"), Ok(vec![2]));
         assert_eq!(parse_levels("1..3"), Ok(vec![1, 2, 3]));
         assert_eq!(parse_levels("3,1,1..2"), Ok(vec![1, 2, 3]));
+        assert_eq!(parse_levels("999..=1000").unwrap().len(), 2);
         assert!(parse_levels("0").is_err());
         assert!(parse_levels("3..1").is_err());
+        // Above the ceiling, refused with the option and the limit, before anything is
+        // listed: 1..4000000000 once took 16 GB.
+        for (levels, n) in [
+            ("1..1001", 1001),
+            ("2,1001", 1001),
+            ("1..4000000000", 4_000_000_000u32),
+        ] {
+            let e = parse_levels(levels).unwrap_err();
+            assert_eq!(
+                e,
+                format!(
+                    "-n '{levels}': level {n} is too large; levels are at most 1000, each a \
+                     series of compiles and runs of its own"
+                )
+            );
+        }
         assert!(parse_levels("x").is_err());
         assert!(parse_levels("").is_err());
     }
