@@ -31,6 +31,7 @@ mod probe;
 mod report;
 mod rtt;
 mod runner;
+mod saved;
 
 use crate::gen::Coupling;
 use crate::launch::Links;
@@ -129,7 +130,7 @@ pub struct ScalingArgs {
 }
 
 /// One configuration.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Config {
     pub family: String,
     pub coupling: String,
@@ -372,7 +373,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
             .map(|f| ("--from-json", f.as_path()))
             .collect();
         crate::sink::refuse_same_files(&inputs, &[("--out", &dir.join("scaling.md"))])?;
-        let result = from_json(&a.from_json, dir)?;
+        let result = saved::from_json(&a.from_json, dir)?;
         make_out_dirs(dir)?;
         write_docs(dir, &result)?;
         return Ok(ExitCode::SUCCESS);
@@ -510,9 +511,6 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
     }
     let rtt_after = rt.block_on(rtt::measure(&exe, pings))?;
     let rtt = rtt::Rtt::pooled(rtt_before, rtt_after);
-    for r in &mut runs {
-        r.derived = derive(r, &rtt);
-    }
     let mut result = Scaling {
         command: command_line(a, &agents, &levels, ticks),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -530,10 +528,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         protocol: Some(uplan_agent::wire::PROTOCOL),
         links: Some(a.links),
     };
-    // Fits and limits describe the default tree; a flat one is compared on its own.
-    let balanced = result.undelayed().balanced();
-    result.fits = report::fits(&balanced.runs);
-    result.limits = report::limits(&balanced.runs);
+    result.work_out();
     // Printed first: pages that cannot be written must not lose what was measured.
     let printed = if a.json {
         let v: Value = serde_json::to_value(&result).expect("plain data");
@@ -546,53 +541,6 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
         None => Ok(()),
     })?;
     Ok(ExitCode::SUCCESS)
-}
-
-/// The results saved with `--json` in `files`, as one: the first file's sweep, with the
-/// runs of the others after its own, and the command that made the page.
-fn from_json(files: &[PathBuf], dir: &Path) -> Result<Scaling> {
-    let mut result: Option<Scaling> = None;
-    let (mut made, mut names) = (Vec::new(), Vec::new());
-    for file in files {
-        let shown = uplan_compiler::error::path(file);
-        let bytes = std::fs::read(file).map_err(|e| Error::io(&shown, e))?;
-        let part: Scaling = serde_json::from_slice(&bytes)
-            .map_err(|e| Error::Invalid(format!("{shown}: not a bench scaling result: {e}")))?;
-        let name = file
-            .file_name()
-            .map_or(shown.clone(), |f| f.to_string_lossy().into());
-        // A command saved by `--out` already says how its page was made.
-        made.push(match part.command.contains(" --out ") {
-            true => part.command.clone(),
-            false => format!("{} --json > {name}", part.command),
-        });
-        names.push(name);
-        match &mut result {
-            None => result = Some(part),
-            Some(r) => {
-                r.runs.extend(part.runs);
-                r.wall_s += part.wall_s;
-            }
-        }
-    }
-    let mut result = result.ok_or_else(|| Error::Invalid("--from-json: no file".into()))?;
-    // Ratios follow from what was measured, so they are worked out again: a result saved
-    // by an older version gets the fields it lacks. A run measured its own round trip;
-    // older ones use their sweep's, and the first file's stands for all.
-    for r in &mut result.runs {
-        r.derived = derive(r, &result.rtt);
-    }
-    // The page quotes how it was made: measured, then written from the saved results.
-    result.command = match (made.as_slice(), names.as_slice()) {
-        ([one], _) if one.contains(" --out ") => one.clone(),
-        _ => format!(
-            "{}` then `uplan bench scaling --from-json {} --out {}",
-            made.join("` and `"),
-            names.join(","),
-            uplan_compiler::error::path(dir)
-        ),
-    };
-    Ok(result)
 }
 
 /// `--quick`'s pings per path for the round trip measured before and after the sweep.
@@ -631,6 +579,20 @@ fn derive(r: &Record, rtt: &rtt::Rtt) -> Option<Derived> {
 }
 
 impl Scaling {
+    /// Work out what follows from the runs: each one's ratios, then the fits and limits,
+    /// which describe the undelayed runs of the default tree (a flat one is compared on
+    /// its own, a delayed one in *Slow links*). Worked out again for saved results too, so
+    /// that one saved by an older version gets the fields it lacks, and one edited by hand
+    /// cannot say what its runs do not.
+    fn work_out(&mut self) {
+        for r in &mut self.runs {
+            r.derived = derive(r, &self.rtt);
+        }
+        let balanced = self.undelayed().balanced();
+        self.fits = report::fits(&balanced.runs);
+        self.limits = report::limits(&balanced.runs);
+    }
+
     /// The result with its undelayed runs alone (`--link-delay 0`): what every section of
     /// the page but *Slow links* describes.
     pub fn undelayed(&self) -> Scaling {

@@ -273,28 +273,34 @@ pub fn refuse_same_files(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) ->
     Ok(())
 }
 
+/// A fresh directory for a unit test's files, removed when dropped.
+#[cfg(test)]
+pub struct Dir(pub PathBuf);
+
+#[cfg(test)]
+impl Dir {
+    pub fn new(tag: &str) -> Dir {
+        let d = std::env::temp_dir().join(format!("uplan-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Dir(d)
+    }
+}
+
+#[cfg(test)]
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    struct Dir(PathBuf);
-    impl Dir {
-        fn new(tag: &str) -> Dir {
-            let d = std::env::temp_dir().join(format!("uplan-sink-{tag}-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&d);
-            std::fs::create_dir_all(&d).unwrap();
-            Dir(d)
-        }
-    }
-    impl Drop for Dir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-
     #[test]
     fn the_same_file_by_another_name_is_refused() {
-        let d = Dir::new("same");
+        let d = Dir::new("sink-same");
         let a = d.0.join("a.dom");
         std::fs::write(&a, "x").unwrap();
         let link = d.0.join("link.dom");
@@ -336,7 +342,7 @@ mod tests {
 
     #[test]
     fn a_write_that_fails_midway_leaves_the_old_file_and_no_temporary() {
-        let d = Dir::new("midway");
+        let d = Dir::new("sink-midway");
         let old = d.0.join("report.md");
         std::fs::write(&old, "old").unwrap();
         // More than a buffer's worth first, so that some of it reached the temporary file.
@@ -381,7 +387,7 @@ mod tests {
     /// committed, both files keep what they held; committed, both are new.
     #[test]
     fn a_batch_replaces_all_of_its_files_or_none() {
-        let d = Dir::new("batch");
+        let d = Dir::new("sink-batch");
         let (page, figure) = (d.0.join("page.md"), d.0.join("figure.svg"));
         std::fs::write(&page, "old page").unwrap();
         std::fs::write(&figure, "old figure").unwrap();
@@ -440,7 +446,7 @@ mod tests {
     #[test]
     fn a_replaced_file_keeps_its_permissions() {
         use std::os::unix::fs::PermissionsExt;
-        let d = Dir::new("mode");
+        let d = Dir::new("sink-mode");
         let kept = d.0.join("plan.unp");
         std::fs::write(&kept, "old").unwrap();
         // A mode no umask gives a new file, so the check cannot pass by default.
@@ -453,7 +459,7 @@ mod tests {
 
     #[test]
     fn a_link_is_written_through_and_kept() {
-        let d = Dir::new("link");
+        let d = Dir::new("sink-link");
         let target = d.0.join("target.unp");
         std::fs::write(&target, "old").unwrap();
         let link = d.0.join("link.unp");

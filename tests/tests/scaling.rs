@@ -230,7 +230,14 @@ fn quick_scaling_holds_its_structural_claims() {
     slow["command"] = "uplan bench scaling --quick --link-delay 2ms".into();
     for r in slow["runs"].as_array_mut().unwrap() {
         r["link_delay_us"] = 2000.into();
-        r["run"]["ticks"] = 4.into();
+        let m = &mut r["run"];
+        m["ticks"] = 4.into();
+        // What a run of 4 ticks counts, as --from-json checks.
+        for count in ["coordinated_ticks", "cost_matches", "plan_ticks"] {
+            m[count] = m[count].as_u64().unwrap().min(4).into();
+        }
+        let seen = &mut m["wire"]["observed_ticks"];
+        *seen = seen.as_u64().unwrap().min(4).into();
     }
     let slow = scratch.file("slow.json", slow.to_string().as_bytes());
     let md5 = page_from_json(&format!("{saved},{slow}"), &scratch.path("slow"));
@@ -265,6 +272,52 @@ fn quick_scaling_holds_its_structural_claims() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a bench scaling result"));
+}
+
+/// A saved result that no run makes is invalid input, exit status 2, naming the file and
+/// the record: a run that "ran" without what it measured once panicked (exit status 101),
+/// and a depth of ten million ran the figures out of memory. The output directory is not
+/// made.
+#[test]
+fn a_saved_result_that_no_run_makes_is_refused() {
+    let scratch = Scratch::new("scaling-saved");
+    let committed = std::fs::read(root().join("docs/scaling.json")).unwrap();
+    let committed: Value = serde_json::from_slice(&committed).unwrap();
+    let mut ran_without_run = committed.clone();
+    ran_without_run["runs"][3]["run"] = Value::Null;
+    let mut deep = committed.clone();
+    deep["runs"][0]["sizes"]["depth"] = 10_000_000.into();
+    let mut other = committed;
+    other["protocol"] = 999.into();
+    for (name, v, wanted) in [
+        (
+            "ran.json",
+            ran_without_run,
+            "runs[3] (none K = 8 n = 1): status is 'ran' but run is null",
+        ),
+        (
+            "deep.json",
+            deep,
+            "runs[0] (none K = 1 n = 1): sizes.depth is 10000000",
+        ),
+        ("other.json", other, "measured with wire protocol 999"),
+    ] {
+        let saved = scratch.file(name, v.to_string());
+        let out = scratch.path("out");
+        let o = uplan_tests::uplan_within(
+            &[
+                "bench",
+                "scaling",
+                "--from-json",
+                &saved,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            std::time::Duration::from_secs(60),
+        );
+        uplan_tests::status(&o, 2, &[&format!("uplan: {saved}: "), wanted]);
+        assert!(!out.exists(), "{name}");
+    }
 }
 
 /// `--link-delay`: a real run whose every table and choice the agents held back, each
