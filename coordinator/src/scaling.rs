@@ -103,23 +103,25 @@ pub struct ScalingArgs {
     pub tries: usize,
     /// Seconds one configuration may take to compile (the smallest compiles take about
     /// 0.2 s, most of it starting the child; the budget is checked every 50 ms).
-    #[arg(long, default_value_t = 60.0, value_name = "S", value_parser = crate::seconds(0.0, false))]
+    #[arg(long, default_value_t = COMPILE_BUDGET_S, value_name = "S", value_parser = crate::seconds(0.0, false))]
     pub compile_budget: f64,
     /// Resident memory one compile may take, in MiB (the child of a small compile peaks at
     /// about 8).
-    #[arg(long, default_value_t = 4096, value_name = "MIB", value_parser = crate::at_least::<u64>(1))]
+    #[arg(long, default_value_t = COMPILE_MEMORY_MIB, value_name = "MIB", value_parser = crate::at_least::<u64>(1))]
     pub compile_memory: u64,
     /// Keep every run's directory under DIR (default: a temporary directory, removed).
     #[arg(long, value_name = "DIR")]
     pub keep_runs: Option<PathBuf>,
     /// Write the page and figures from a result saved with --json, without measuring.
     /// Several files, comma-separated, are one page: the first one's runs are read as the
-    /// sweep, and the runs of the others join them (say, a sweep with `--link-delay`).
-    #[arg(long, value_name = "FILE", requires = "out", value_delimiter = ',')]
+    /// sweep, and the runs of the others join them (say, a sweep with `--link-delay`). It
+    /// draws what was measured, so it takes no option that measures, nor --json.
+    #[arg(long, value_name = "FILE", requires = "out", value_delimiter = ',',
+          conflicts_with_all = MEASURING)]
     pub from_json: Vec<PathBuf>,
     /// Ping-pongs per path and pacing for the round-trip measurement (before and after);
     /// at least 10.
-    #[arg(long, default_value_t = 200, value_parser = crate::at_least::<usize>(10))]
+    #[arg(long, default_value_t = PINGS, value_parser = crate::at_least::<usize>(10))]
     pub pings: usize,
     /// Delays, comma-separated, that every message between two agents (tables up, choices
     /// down) waits before it is sent, as on a slower network: `0`, or a duration such as
@@ -128,6 +130,34 @@ pub struct ScalingArgs {
     #[arg(long, value_delimiter = ',', default_value = "0", value_parser = parse_link_delay, value_name = "D")]
     pub link_delay: Vec<u64>,
 }
+
+/// The options of a sweep that measures (what it measures, and whether it prints or keeps
+/// it), which `--from-json` refuses: it draws what was measured already, and ignored them.
+const MEASURING: [&str; 17] = [
+    "agents",
+    "coupling",
+    "agent_tree",
+    "levels",
+    "family",
+    "ticks",
+    "tick_ms",
+    "quick",
+    "json",
+    "seed",
+    "links",
+    "tries",
+    "compile_budget",
+    "compile_memory",
+    "keep_runs",
+    "pings",
+    "link_delay",
+];
+
+/// Defaults of options that change what is measured, left out of the recorded command
+/// when they hold ([`command_line`]).
+const PINGS: usize = 200;
+const COMPILE_BUDGET_S: f64 = 60.0;
+const COMPILE_MEMORY_MIB: u64 = 4096;
 
 /// One configuration.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -295,7 +325,8 @@ pub fn parse_levels(s: &str) -> std::result::Result<Vec<u32>, String> {
     Ok(out)
 }
 
-/// The command line that reproduces this run, as the page quotes it.
+/// The command line that reproduces this run, as the page quotes it: every option that
+/// changes what is measured, when it is not the default.
 fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -> String {
     let mut s = String::from("uplan bench scaling");
     if a.quick {
@@ -305,6 +336,10 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
         s += &format!(" --agents {}", k.join(","));
         let n: Vec<String> = levels.iter().map(|n| n.to_string()).collect();
         s += &format!(" -n {} --ticks {ticks}", n.join(","));
+        // The round trip's pings set the yardstick every latency is put against.
+        if a.pings != PINGS {
+            s += &format!(" --pings {}", a.pings);
+        }
     }
     s += &format!(" --coupling {}", a.coupling.join(","));
     if a.agent_tree != [GroupSplit::Balanced] {
@@ -322,6 +357,14 @@ fn command_line(a: &ScalingArgs, agents: &[usize], levels: &[u32], ticks: u64) -
     }
     if a.tries != 4 {
         s += &format!(" --tries {}", a.tries);
+    }
+    // The budget and the cap decide which configurations compile, and where a series
+    // stops.
+    if a.compile_budget != COMPILE_BUDGET_S {
+        s += &format!(" --compile-budget {}", a.compile_budget);
+    }
+    if a.compile_memory != COMPILE_MEMORY_MIB {
+        s += &format!(" --compile-memory {}", a.compile_memory);
     }
     if a.link_delay != [0] {
         let d: Vec<String> = a.link_delay.iter().map(|&d| delay_name(d)).collect();
@@ -629,8 +672,109 @@ fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{delay_name, parse_levels, parse_link_delay, Config};
+    use super::{delay_name, parse_levels, parse_link_delay, Config, ScalingArgs};
+    use clap::Parser;
     use uplan_compiler::dtree::GroupSplit;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: ScalingArgs,
+    }
+
+    /// `bench scaling` with `options`, as the command line parses them.
+    fn parsed(options: &[&str]) -> Result<ScalingArgs, clap::Error> {
+        let mut all = vec!["scaling"];
+        all.extend_from_slice(options);
+        Cli::try_parse_from(all).map(|c| c.args)
+    }
+
+    /// The recorded command holds every option that changes the measurement when it is
+    /// not the default: the pings set the RTT yardstick, the budget and the cap decide
+    /// what compiles.
+    #[test]
+    fn the_recorded_command_holds_every_option_that_measures_otherwise() {
+        let line = |options: &[&str]| {
+            let a = parsed(options).unwrap();
+            super::command_line(&a, &[1, 2], &[1], 5)
+        };
+        assert_eq!(
+            line(&[]),
+            "uplan bench scaling --agents 1,2 -n 1 --ticks 5 --coupling none,chain,star \
+             --links direct"
+        );
+        assert_eq!(
+            line(&[
+                "--pings",
+                "50",
+                "--compile-budget",
+                "0.5",
+                "--compile-memory",
+                "512",
+                "--seed",
+                "3"
+            ]),
+            "uplan bench scaling --agents 1,2 -n 1 --ticks 5 --pings 50 --coupling \
+             none,chain,star --seed 3 --compile-budget 0.5 --compile-memory 512 --links direct"
+        );
+        // --quick sets the pings itself, and cannot be given them.
+        assert!(!line(&["--quick"]).contains("--pings"));
+        assert!(
+            line(&["--compile-budget", "60", "--compile-memory", "4096"])
+                .ends_with("--coupling none,chain,star --links direct")
+        );
+    }
+
+    /// `--from-json` draws what was measured: every option that measures is refused with
+    /// it (exit status 2, naming both), where it was ignored.
+    #[test]
+    fn from_json_refuses_the_options_that_measure() {
+        let from = ["--from-json", "a.json", "--out", "docs"];
+        assert!(parsed(&from).is_ok());
+        for option in [
+            &["--quick"][..],
+            &["--agents", "1"],
+            &["--coupling", "none"],
+            &["--agent-tree", "flat"],
+            &["-n", "2"],
+            &["--family", "rovers"],
+            &["--ticks", "5"],
+            &["--tick-ms", "50"],
+            &["--json"],
+            &["--seed", "1"],
+            &["--links", "router"],
+            &["--tries", "1"],
+            &["--compile-budget", "1"],
+            &["--compile-memory", "1"],
+            &["--keep-runs", "runs"],
+            &["--pings", "10"],
+            &["--link-delay", "2ms"],
+        ] {
+            let mut all = from.to_vec();
+            all.extend_from_slice(option);
+            let e = parsed(&all)
+                .err()
+                .unwrap_or_else(|| panic!("{option:?} accepted"));
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ArgumentConflict,
+                "{option:?}"
+            );
+            assert_eq!(e.exit_code(), 2);
+            let text = e.to_string();
+            let named = if option[0] == "-n" {
+                "--levels"
+            } else {
+                option[0]
+            };
+            assert!(
+                text.contains(&format!(
+                    "'--from-json <FILE>' cannot be used with '{named}"
+                )),
+                "{text}"
+            );
+        }
+    }
 
     #[test]
     fn link_delays_need_a_unit_and_are_written_back_as_given() {
@@ -674,14 +818,8 @@ mod tests {
     /// work (the sweep would otherwise start measuring).
     #[test]
     fn agent_counts_outside_their_limits_are_refused() {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct Cli {
-            #[command(flatten)]
-            args: super::ScalingArgs,
-        }
         for (agents, k) in [("1,300", 300), ("0,2", 0)] {
-            let a = Cli::parse_from(["scaling", "--agents", agents]).args;
+            let a = parsed(&["--agents", agents]).unwrap();
             let e = super::run(&a).unwrap_err();
             assert!(e.is_invalid_input(), "{e}");
             assert_eq!(
