@@ -665,7 +665,7 @@ fn write_docs(dir: &Path, s: &Scaling) -> Result<()> {
     let img = dir.join("img");
     let mut batch = crate::sink::Batch::default();
     let figures = figures::draw_all(&img, s, &mut batch)?;
-    let text = report::markdown(s, &figures);
+    let text = report::markdown(s, dir, &figures);
     batch.write(&dir.join("scaling.md"), text.as_bytes())?;
     batch.commit()
 }

@@ -10,9 +10,11 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap_or(f64::NAN)
 }
 
-/// `uplan bench scaling --from-json SAVED --out DIR`, which must succeed: the page.
+/// `uplan bench scaling --from-json SAVED --out DIR`, run in the workspace root (where
+/// docs/scaling.json is), which must succeed: the page.
 fn page_from_json(saved: &str, dir: &std::path::Path) -> String {
     let out = Command::new(bin("uplan"))
+        .current_dir(root())
         .args(["bench", "scaling", "--from-json", saved, "--out"])
         .arg(dir)
         .output()
@@ -241,11 +243,21 @@ fn quick_scaling_holds_its_structural_claims() {
     }
     let slow = scratch.file("slow.json", slow.to_string().as_bytes());
     let md5 = page_from_json(&format!("{saved},{slow}"), &scratch.path("slow"));
+    // The page says what was run, with the paths as given.
+    let slow_out = scratch.path("slow");
     assert!(
-        md5.contains(
-            "` and `uplan bench scaling --quick --link-delay 2ms --json > slow.json` \
-                      then `uplan bench scaling --from-json quick.json,slow.json --out "
-        ),
+        md5.contains(&format!(
+            "` and `uplan bench scaling --quick --link-delay 2ms --json > {slow}` then \
+             `uplan bench scaling --from-json {saved},{slow} --out {}` (",
+            slow_out.display()
+        )),
+        "{md5}"
+    );
+    assert!(
+        md5.contains(&format!(
+            "the figures in `{}/img/scaling-*` come from the same run",
+            slow_out.display()
+        )),
         "{md5}"
     );
     assert!(md5.contains("**Slow links: the same protocol when the network sets the pace.**"));
@@ -377,20 +389,20 @@ fn the_committed_scaling_page_is_what_its_saved_results_give() {
     let scratch = Scratch::new("scaling-page");
     let docs = root().join("docs");
     let committed = std::fs::read_to_string(docs.join("scaling.md")).expect("docs/scaling.md");
-    let saved = ["scaling.json", "scaling-slow.json"].map(|f| docs.join(f).display().to_string());
     let out = scratch.path("docs");
-    let again = page_from_json(&saved.join(","), &out);
+    let again = page_from_json("docs/scaling.json,docs/scaling-slow.json", &out);
     let text = |md: &str| -> String {
         let (head, tail) = md.split_once("## Figures").expect("a figures section");
         let tail = tail
             .split_once("## How it is measured")
             .expect("a methods section")
             .1;
-        // The command names the directory it wrote to.
-        head.replace(&format!("--out {}", out.display()), "--out docs") + tail
+        // The command and the figures name the directory it wrote to.
+        head.replace(&out.display().to_string(), "docs") + tail
     };
     assert!(committed.contains(
-        "then `uplan bench scaling --from-json scaling.json,scaling-slow.json --out docs`"
+        "then `uplan bench scaling --from-json docs/scaling.json,docs/scaling-slow.json --out \
+         docs` ("
     ));
     let (committed, again) = (text(&committed), text(&again));
     if committed != again {

@@ -53,7 +53,8 @@ fn parse(shown: &str, bytes: &[u8]) -> Result<Scaling> {
 /// The results of `parts` (each with its file) on one page written into `dir`.
 fn merge(parts: Vec<(&Path, Scaling)>, dir: &Path) -> Result<Scaling> {
     let mut result: Option<Scaling> = None;
-    let (mut made, mut names) = (Vec::new(), Vec::new());
+    // Each file's command and its path as given.
+    let mut made: Vec<(String, String)> = Vec::new();
     // Each configuration once on a page, with the file and the record that measured it.
     let mut seen: Vec<(Config, String)> = Vec::new();
     for (file, part) in parts {
@@ -68,15 +69,7 @@ fn merge(parts: Vec<(&Path, Scaling)>, dir: &Path) -> Result<Scaling> {
             }
             seen.push((r.config.clone(), format!("runs[{i}] of {shown}")));
         }
-        let name = file
-            .file_name()
-            .map_or(shown.clone(), |f| f.to_string_lossy().into());
-        // A command saved by `--out` already says how its page was made.
-        made.push(match part.command.contains(" --out ") {
-            true => part.command.clone(),
-            false => format!("{} --json > {name}", part.command),
-        });
-        names.push(name);
+        made.push((part.command.clone(), shown));
         match &mut result {
             None => result = Some(part),
             Some(r) => {
@@ -89,15 +82,24 @@ fn merge(parts: Vec<(&Path, Scaling)>, dir: &Path) -> Result<Scaling> {
     // A run measured its own round trip; older ones use their sweep's, and the first
     // file's stands for all.
     result.work_out();
-    // The page quotes how it was made: measured, then written from the saved results.
-    result.command = match (made.as_slice(), names.as_slice()) {
-        ([one], _) if one.contains(" --out ") => one.clone(),
-        _ => format!(
-            "{}` then `uplan bench scaling --from-json {} --out {}",
-            made.join("` and `"),
-            names.join(","),
-            uplan_compiler::error::path(dir)
-        ),
+    // The page quotes how it was made, with the paths as given: measured, then written
+    // from the saved results. A sweep that wrote its page into this same --out made the
+    // very same page, and its command alone says so.
+    let out = uplan_compiler::error::path(dir);
+    result.command = match made.as_slice() {
+        [(one, _)] if one.ends_with(&format!(" --out {}", dir.display())) => one.clone(),
+        _ => {
+            let measured: Vec<String> = made
+                .iter()
+                .map(|(command, file)| format!("{command} --json > {file}"))
+                .collect();
+            let files: Vec<&str> = made.iter().map(|(_, file)| file.as_str()).collect();
+            format!(
+                "{}` then `uplan bench scaling --from-json {} --out {out}",
+                measured.join("` and `"),
+                files.join(",")
+            )
+        }
     };
     Ok(result)
 }
@@ -395,6 +397,39 @@ mod tests {
         assert_eq!(from_json(&[a], &d.0).unwrap().runs.len(), 168);
     }
 
+    /// The page says what was run, with the paths as given: the measuring command, where
+    /// its JSON went, and the `--from-json` that wrote the page into this `--out` (not
+    /// `docs`, whatever it was); the figures are in that `--out`'s img. A sweep that wrote
+    /// its page into the same `--out` made this very page, and is quoted alone.
+    #[test]
+    fn the_page_quotes_what_was_run_with_the_paths_as_given() {
+        let d = Dir::new("saved-quoted");
+        let file = save(&d, "sweep.json", &committed());
+        let out = Path::new("site/pages");
+        let s = from_json(std::slice::from_ref(&file), out).unwrap();
+        let measured = committed()["command"].as_str().unwrap().to_string();
+        assert_eq!(
+            s.command,
+            format!(
+                "{measured} --json > {}` then `uplan bench scaling --from-json {} --out \
+                 site/pages",
+                file.display(),
+                file.display()
+            )
+        );
+        let page = crate::scaling::report::markdown(&s, out, &Ok(Vec::new()));
+        assert!(
+            page.contains("the figures in `site/pages/img/scaling-*` come from the same run"),
+            "{page}"
+        );
+        assert!(!page.contains("docs/img"), "{page}");
+        let mut own = committed();
+        own["command"] = format!("{measured} --out site/pages").into();
+        let own = save(&d, "own.json", &own);
+        let s = from_json(&[own], out).unwrap();
+        assert_eq!(s.command, format!("{measured} --out site/pages"));
+    }
+
     /// Every number of `v` but the ratios (worked out again) and the fits and limits (the
     /// same): the JSON pointer of each.
     fn numbers(v: &Value, at: String, out: &mut Vec<String>) {
@@ -455,7 +490,7 @@ mod tests {
                 }
                 false => Ok(Vec::new()),
             };
-            crate::scaling::report::markdown(&s, &drawn);
+            crate::scaling::report::markdown(&s, &d.0, &drawn);
         };
         for leaf in &leaves {
             for x in &values {
