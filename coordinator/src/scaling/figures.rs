@@ -22,32 +22,44 @@ fn colour_of(coupling: &str) -> RGBColor {
     }
 }
 
-/// Draw every figure into `img`; returns (file stem, caption) of each, or why none could
-/// be drawn (no font on this machine). Every figure but the comparison of agent trees
-/// (drawn when a flat tree ran) shows the balanced runs alone, and every one the
-/// undelayed runs (`--link-delay 0`).
+/// The figures of a page: those drawn, and a line for each that had no runs to show.
+pub struct Figures {
+    /// (file stem, caption) of each figure drawn.
+    pub drawn: Vec<(String, String)>,
+    /// What the page says instead of each figure left out.
+    pub left_out: Vec<&'static str>,
+}
+
+/// Draw every figure that has runs to show into `img`; returns them (and the lines that
+/// stand for the others), or why none could be drawn (no font on this machine). Every
+/// figure but the comparison of agent trees (drawn when a flat tree ran) shows the
+/// balanced runs alone, and every one the undelayed runs (`--link-delay 0`).
 pub fn draw_all(
     img: &Path,
     all: &Scaling,
     batch: &mut Batch,
-) -> Result<std::result::Result<Vec<(String, String)>, String>> {
+) -> Result<std::result::Result<Figures, String>> {
     type Draw<'a> = Box<dyn Fn(&Path, &mut Batch) -> Result<()> + 'a>;
     let plain = &all.undelayed();
     let s = &plain.balanced();
-    let mut figs: Vec<(&str, &str, Draw)> = vec![
+    let wanting = wanting(s);
+    let mut figs: Vec<(&str, &str, Option<&'static str>, Draw)> = vec![
         (
             "scaling-nodes",
             "DNNF nodes of independent agents (coupling none) against K, with the least-squares line; nodes per agent",
+            wanting[0],
             Box::new(|p, b| save_both(&Nodes(s), p, SIZE, b)),
         ),
         (
             "scaling-latency",
             "Tick latency against K with the 3 × depth × RTT bound, and against the depth of the agent tree",
+            wanting[1],
             Box::new(|p, b| save_both(&Latency(s), p, SIZE, b)),
         ),
         (
             "scaling-bytes",
             "Bytes per tick against the DPOP lower bound",
+            wanting[2],
             Box::new(|p, b| save_both(&Bytes(s), p, SIZE, b)),
         ),
     ];
@@ -55,18 +67,56 @@ pub fn draw_all(
         figs.push((
             "scaling-trees",
             "A flat agent tree (depth 2) against the balanced one at the same K: tick latency and DNNF nodes",
+            None,
             Box::new(|p, b| save_both(&trees::Trees(plain), p, SIZE, b)),
         ));
     }
     if let Err(e) = crate::plot::font() {
         return Ok(Err(e.to_string()));
     }
-    let mut out = Vec::new();
-    for (stem, caption, draw) in figs {
-        draw(&img.join(stem), batch)?;
-        out.push((stem.to_string(), caption.to_string()));
+    let mut out = Figures {
+        drawn: Vec::new(),
+        left_out: Vec::new(),
+    };
+    for (stem, caption, missing, draw) in figs {
+        match missing {
+            Some(line) => out.left_out.push(line),
+            None => {
+                draw(&img.join(stem), batch)?;
+                out.drawn.push((stem.to_string(), caption.to_string()));
+            }
+        }
     }
     Ok(Ok(out))
+}
+
+/// For the figures of DNNF nodes, latency and bytes, in that order, what the page says
+/// when `s` (the balanced, undelayed runs) has no runs for it: an empty figure would have
+/// axes and a legend of nothing.
+pub fn wanting(s: &Scaling) -> [Option<&'static str>; 3] {
+    let none = s
+        .runs
+        .iter()
+        .any(|r| r.config.coupling == "none" && r.sizes.is_some());
+    let bound = ran(s).any(|r| {
+        r.run
+            .as_ref()
+            .is_some_and(|m| m.dpop_bound_bytes_per_tick > 0.0)
+    });
+    [
+        (!none).then_some(
+            "No run of independent agents (coupling none) compiled: no figure of their DNNF \
+             nodes against K.",
+        ),
+        ran(s)
+            .next()
+            .is_none()
+            .then_some("No run ran: no figure of the tick latency."),
+        (!bound).then_some(
+            "No run with an agent-tree edge (K ≥ 2) ran: no figure of bytes per tick against \
+             the DPOP bound.",
+        ),
+    ]
 }
 
 fn ran<'a>(s: &'a Scaling) -> impl Iterator<Item = &'a Record> + 'a {

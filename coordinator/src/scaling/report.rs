@@ -350,7 +350,7 @@ fn ticks_per_run(all: &Scaling) -> String {
 pub fn markdown(
     all: &Scaling,
     out: &std::path::Path,
-    figures: &Result<Vec<(String, String)>, String>,
+    figures: &Result<super::figures::Figures, String>,
 ) -> String {
     let plain = &all.undelayed();
     let s = &plain.balanced();
@@ -414,17 +414,23 @@ pub fn markdown(
     t += "\n### Sizes\n\n";
     t += &size_rows(s);
     t += "\n### Runs\n\n";
-    t += &run_rows(s);
+    match s.runs.iter().any(|r| r.derived.is_some()) {
+        true => t += &run_rows(s),
+        false => t += "No configuration ran.\n",
+    }
     t += &limits_text(s);
     match figures {
         Ok(fs) => {
             t += "\n## Figures\n\n";
-            for (stem, caption) in fs {
+            for (stem, caption) in &fs.drawn {
                 writeln!(
                     t,
                     "![{caption}](img/{stem}.svg)\n\n*{caption}* ([PNG](img/{stem}.png))\n"
                 )
                 .unwrap();
+            }
+            for line in &fs.left_out {
+                writeln!(t, "{line}\n").unwrap();
             }
         }
         Err(why) => writeln!(t, "\n## Figures\n\nNot drawn: {why}\n").unwrap(),

@@ -417,7 +417,7 @@ mod tests {
                 file.display()
             )
         );
-        let page = crate::scaling::report::markdown(&s, out, &Ok(Vec::new()));
+        let page = crate::scaling::report::markdown(&s, out, &Err("not drawn".into()));
         assert!(
             page.contains("the figures in `site/pages/img/scaling-*` come from the same run"),
             "{page}"
@@ -428,6 +428,53 @@ mod tests {
         let own = save(&d, "own.json", &own);
         let s = from_json(&[own], out).unwrap();
         assert_eq!(s.command, format!("{measured} --out site/pages"));
+    }
+
+    /// A page leaves out what it has no runs for, and says so in a line: the figure of
+    /// independent agents without a run of coupling none (it was drawn with an empty
+    /// legend and the same K label over and over), the latency lines with too few runs
+    /// per coupling (a header without rows), and when nothing ran, the figures of latency
+    /// and bytes and the tables of runs.
+    #[test]
+    fn a_page_leaves_out_what_it_has_no_runs_for() {
+        let d = Dir::new("saved-left-out");
+        let page = |keep: fn(&Value) -> bool| {
+            let mut v = committed();
+            v["runs"].as_array_mut().unwrap().retain(keep);
+            let s = from_json(&[save(&d, "some.json", &v)], &d.0).unwrap();
+            let wanting = crate::scaling::figures::wanting(&s.undelayed().balanced());
+            let figures = crate::scaling::figures::Figures {
+                drawn: Vec::new(),
+                left_out: wanting.iter().flatten().copied().collect(),
+            };
+            let md = crate::scaling::report::markdown(&s, &d.0, &Ok(figures));
+            (wanting.map(|w| w.is_some()), md)
+        };
+        let lines = "Least-squares lines of the tick latency p50";
+        let (wanting, md) = page(|r| {
+            r["coupling"] == "chain" && r["agents"].as_u64() <= Some(2) && r["levels"] == 1
+        });
+        assert_eq!(wanting, [true, false, false]);
+        assert!(md.contains(
+            "No run of independent agents (coupling none) compiled: no figure of their DNNF \
+             nodes against K."
+        ));
+        assert!(!md.contains(lines), "{md}");
+        assert!(
+            md.contains("No coupling ran at three configurations or more: no least-squares lines")
+        );
+        assert!(md.contains("| chain | 2 | 2 |"), "{md}");
+        // Nothing ran: the two that did not compile, and the one skipped after them.
+        let (wanting, md) = page(|r| r["status"] != "ran");
+        assert_eq!(wanting, [true, true, true]);
+        assert!(md.contains("No run ran: no figure of the tick latency."));
+        assert!(md.contains("No run with an agent-tree edge (K ≥ 2) ran: no figure of bytes"));
+        assert!(md.contains("Per depth, the runs' median tick latency: no run ran.\n"));
+        assert!(md.contains("### Runs\n\nNo configuration ran.\n"), "{md}");
+        // With them all, all of it, as on the committed page.
+        let (wanting, md) = page(|_| true);
+        assert_eq!(wanting, [false; 3]);
+        assert!(md.contains(lines) && !md.contains("No run"), "{md}");
     }
 
     /// Every number of `v` but the ratios (worked out again) and the fits and limits (the
@@ -488,7 +535,7 @@ mod tests {
                     let mut batch = crate::sink::Batch::default();
                     crate::scaling::figures::draw_all(&d.0.join("img"), &s, &mut batch).unwrap()
                 }
-                false => Ok(Vec::new()),
+                false => Err("not drawn".to_string()),
             };
             crate::scaling::report::markdown(&s, &d.0, &drawn);
         };

@@ -114,8 +114,8 @@ pub(super) fn claims(s: &Scaling) -> String {
         None => t += "No chain or star run with K ≤ 16 ran.\n",
     }
     t += "\n**Does latency follow the depth of the agent tree, or K?** The agent tree is \
-          balanced (depth ≈ log₂ K + 1). Per depth, the runs' median tick latency:\n\n\
-          | coupling | depth | K | tick latency p50 µs | p50 ÷ RTT |\n|---|---|---|---|---|\n";
+          balanced (depth ≈ log₂ K + 1). Per depth, the runs' median tick latency";
+    let mut rows = String::new();
     for coupling in ["none", "chain", "star"] {
         let mut by_depth: Vec<(usize, Vec<usize>, Vec<f64>)> = Vec::new();
         for r in ran(s, coupling) {
@@ -139,12 +139,20 @@ pub(super) fn claims(s: &Scaling) -> String {
             let p50 = crate::scaling::rtt::pct(&mut lat, 50);
             let ks: Vec<String> = ks.iter().map(|k| k.to_string()).collect();
             writeln!(
-                t,
+                rows,
                 "| {coupling} | {depth} | {} | {p50:.0} | {:.1} |",
                 ks.join(", "),
                 p50 / s.rtt.p50_us
             )
             .unwrap();
+        }
+    }
+    match rows.is_empty() {
+        true => t += ": no run ran.\n",
+        false => {
+            t += ":\n\n| coupling | depth | K | tick latency p50 µs | p50 ÷ RTT |\n\
+                  |---|---|---|---|---|\n";
+            t += &rows;
         }
     }
     t += &latency_fits(s);
@@ -205,11 +213,7 @@ pub(super) fn claims(s: &Scaling) -> String {
 /// Does latency follow K or depth? Least-squares fits of the tick latency p50 against
 /// both, per coupling, and the CPU time of the largest run.
 fn latency_fits(s: &Scaling) -> String {
-    let mut t = String::from(
-        "\nLeast-squares lines of the tick latency p50 (all n) against K and against depth:\n\n\
-         | coupling | runs | µs per agent | R² against K | µs per level | R² against depth |\n\
-         |---|---|---|---|---|---|\n",
-    );
+    let mut rows = String::new();
     for coupling in ["none", "chain", "star"] {
         let pts: Vec<(f64, f64, f64)> = ran(s, coupling)
             .filter_map(|r| {
@@ -229,12 +233,23 @@ fn latency_fits(s: &Scaling) -> String {
         let (sk, _, rk) = least_squares(&by_k);
         let (sd, _, rd) = least_squares(&by_d);
         writeln!(
-            t,
+            rows,
             "| {coupling} | {} | {sk:.0} | {rk:.3} | {sd:.0} | {rd:.3} |",
             pts.len()
         )
         .unwrap();
     }
+    let mut t = match rows.is_empty() {
+        true => "\nNo coupling ran at three configurations or more: no least-squares lines of \
+                 the tick latency against K and depth.\n"
+            .to_string(),
+        false => format!(
+            "\nLeast-squares lines of the tick latency p50 (all n) against K and against \
+             depth:\n\n\
+             | coupling | runs | µs per agent | R² against K | µs per level | R² against depth |\n\
+             |---|---|---|---|---|---|\n{rows}"
+        ),
+    };
     t += &cpu_bound(s);
     let biggest = s
         .runs
