@@ -199,12 +199,11 @@ fn is_non_directory(p: &Path) -> bool {
     std::fs::metadata(p).is_ok_and(|m| !m.is_dir())
 }
 
-/// Make the output directory `dir` (named by `what`) and its subdirectories `subs`, before
-/// any work: made only once the results are in, a directory that cannot be made would
-/// lose them all. One of them that exists as something other than a directory is invalid
-/// input ([`refuse_non_directory`]); one that the system cannot make (`dir` under a
-/// regular file, say) is an I/O error that names it.
-pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
+/// Refuse, as invalid input, an output directory `dir` (named by `what`) or one of its
+/// subdirectories `subs` that exists as something other than a directory: the check of
+/// [`make_directories`], for a command that makes them only later, once its input is
+/// known to be good.
+pub fn refuse_non_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
     refuse_non_directory(what, dir)?;
     let shown = uplan_compiler::error::path;
     if let Some(sub) = subs.iter().find(|s| is_non_directory(&dir.join(s))) {
@@ -214,6 +213,16 @@ pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
             shown(&dir.join(sub))
         )));
     }
+    Ok(())
+}
+
+/// Make the output directory `dir` (named by `what`) and its subdirectories `subs`, before
+/// any work: made only once the results are in, a directory that cannot be made would
+/// lose them all. One of them that exists as something other than a directory is invalid
+/// input ([`refuse_non_directory`]); one that the system cannot make (`dir` under a
+/// regular file, say) is an I/O error that names it.
+pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
+    refuse_non_directories(what, dir, subs)?;
     let made: Vec<PathBuf> = match subs {
         [] => vec![dir.to_path_buf()],
         _ => subs.iter().map(|s| dir.join(s)).collect(),

@@ -467,6 +467,18 @@ fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
             "{args:?}"
         );
     }
+    // So is an --out of launch whose parts/ is a file, before the compile, not after it.
+    let with_file = s.path("with-file");
+    std::fs::create_dir_all(&with_file).unwrap();
+    std::fs::write(with_file.join("parts"), "keep me").unwrap();
+    let args = ["launch", rovers, "-n", "2", "--goal", "sent-r1=t", "--out"];
+    let o = uplan(&[&args[..], &[with_file.to_str().unwrap()]].concat(), "");
+    status(&o, 2, &["parts is not a directory"]);
+    assert_eq!(
+        std::fs::read_to_string(with_file.join("parts")).unwrap(),
+        "keep me"
+    );
+    assert!(!with_file.join("logs").exists(), "nothing made");
     // A directory still passes, and so does one that is yet to be made.
     let dir = s.path("new");
     let o = uplan(

@@ -308,7 +308,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         })?;
     }
     if let Some(dir) = &a.out {
-        crate::sink::refuse_non_directory("--out", dir)?;
+        crate::sink::refuse_non_directories("--out", dir, &rundir::SUBDIRECTORIES)?;
     }
     let dist = distribution(&a)?;
     let schedule = fault_schedule(&a, &dist)?;

@@ -18,6 +18,7 @@ pub const PIDS: &str = "agents.json";
 
 const PARTS: &str = "parts";
 const LOGS: &str = "logs";
+pub const SUBDIRECTORIES: [&str; 2] = [PARTS, LOGS];
 
 /// Where agent `a`'s part goes in the run directory `dir`.
 pub fn part_file(dir: &Path, a: usize) -> PathBuf {
@@ -45,7 +46,7 @@ pub fn run_files(dir: &Path, agents: &[usize]) -> Vec<PathBuf> {
 /// [`run_files`] that exist, for every agent number found under `parts/` and `logs/`.
 fn earlier_record(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut agents = Vec::new();
-    for (sub, ext) in [(PARTS, "part"), (LOGS, "log")] {
+    for (sub, ext) in SUBDIRECTORIES.into_iter().zip(["part", "log"]) {
         let d = dir.join(sub);
         let entries = match std::fs::read_dir(&d) {
             Ok(e) => e,
@@ -91,11 +92,7 @@ pub fn prepare(a: &LaunchArgs, dir: &Path, agents: &[usize]) -> Result<()> {
             Err(e) => return Err(Error::io(uplan_compiler::error::path(f), e)),
         }
     }
-    for sub in [PARTS, LOGS] {
-        let p = dir.join(sub);
-        std::fs::create_dir_all(&p).map_err(|e| Error::io(uplan_compiler::error::path(&p), e))?;
-    }
-    Ok(())
+    crate::sink::make_directories("--out", dir, &SUBDIRECTORIES)
 }
 
 /// Refuse a run whose `files` include one of its inputs (exit status 2).
