@@ -186,13 +186,13 @@ fn identity(path: &Path) -> Identity {
 /// is done, with a bare "File exists". A directory, or nothing yet, passes; what cannot be
 /// made is left to `create_dir_all` to report.
 pub fn refuse_non_directory(what: &str, dir: &Path) -> Result<()> {
-    match is_non_directory(dir) {
-        true => Err(Error::Invalid(format!(
+    if is_non_directory(dir) {
+        return Err(Error::Invalid(format!(
             "{what} {}: not a directory; {what} names a directory to write into (made if missing)",
             uplan_compiler::error::path(dir)
-        ))),
-        false => Ok(()),
+        )));
     }
+    Ok(())
 }
 
 fn is_non_directory(p: &Path) -> bool {
@@ -223,6 +223,7 @@ pub fn refuse_non_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<(
 /// regular file, say) is an I/O error that names it.
 pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
     refuse_non_directories(what, dir, subs)?;
+    let shown = uplan_compiler::error::path;
     let made: Vec<PathBuf> = match subs {
         [] => vec![dir.to_path_buf()],
         _ => subs.iter().map(|s| dir.join(s)).collect(),
@@ -230,7 +231,7 @@ pub fn make_directories(what: &str, dir: &Path, subs: &[&str]) -> Result<()> {
     for p in made {
         std::fs::create_dir_all(&p).map_err(|e| {
             Error::io(
-                format!("{what} {}: cannot make {}", dir.display(), p.display()),
+                format!("{what} {}: cannot make {}", shown(dir), shown(&p)),
                 e,
             )
         })?;
