@@ -128,7 +128,6 @@ pub fn stats(
     agent_tree: GroupSplit,
 ) -> Result<()> {
     let (domain, n, semantics, mut opts) = recompile_source(a)?;
-    need_agents(&a.input, &domain, "stats --agents")?;
     opts.dtree.group_split = agent_tree;
     let v = agent_stats(domain, n, semantics, &opts, compare_unaligned)?;
     if json_out {

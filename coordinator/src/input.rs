@@ -151,7 +151,7 @@ pub fn check_compiled_as(
     Ok(())
 }
 
-/// The input `a` names, read and checked against the options given with it.
+/// An input read and checked against the levels and semantics given with it.
 enum Opened {
     Plan(Box<UniversalPlan>),
     Domain {
@@ -161,40 +161,57 @@ enum Opened {
     },
 }
 
-fn open(a: &SourceArgs) -> Result<Opened> {
-    let sem = semantics(&a.semantics)?;
-    match kind(&a.input) {
+/// Read the domain or plan file at `path`: a plan file must have been compiled for the
+/// `levels` and `semantics` given, if any ([`check_compiled_as`]); a domain needs levels.
+fn open_at(path: &Path, levels: Option<u32>, semantics: Option<Semantics>) -> Result<Opened> {
+    match kind(path) {
         Source::PlanFile => {
-            refuse_compile_options(a)?;
-            let plan = planfile::read(&a.input)?;
-            check_compiled_as(&a.input, &plan, a.levels, sem)?;
+            let plan = planfile::read(path)?;
+            check_compiled_as(path, &plan, levels, semantics)?;
             Ok(Opened::Plan(Box::new(plan)))
         }
         Source::Domain => {
-            let Some(levels) = a.levels else {
+            let Some(levels) = levels else {
                 return Err(Error::Invalid(format!(
                     "{}: a domain needs -n LEVELS",
-                    uplan_compiler::error::path(&a.input)
+                    uplan_compiler::error::path(path)
                 )));
             };
             Ok(Opened::Domain {
-                domain: read_domain(&a.input)?,
+                domain: read_domain(path)?,
                 levels,
-                semantics: sem.unwrap_or_default(),
+                semantics: semantics.unwrap_or_default(),
             })
         }
     }
 }
 
-/// What to compile anew, per agent, for the input `a` names: a domain with the options
-/// given, or the domain inside a plan file with the levels, semantics and compile
-/// options it was compiled with (`stats --agents`; `launch` has its own arguments).
-pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, CompileOptions)> {
-    Ok(match open(a)? {
+/// The input `a` names; with a plan file, compile options are refused first.
+fn open(a: &SourceArgs) -> Result<Opened> {
+    let sem = semantics(&a.semantics)?;
+    if kind(&a.input) == Source::PlanFile {
+        refuse_compile_options(a)?;
+    }
+    open_at(&a.input, a.levels, sem)
+}
+
+/// What `what` (`launch`, `stats --agents`) compiles anew, per agent, for the input at
+/// `path`: a domain with `options`, or the domain inside a plan file for the levels,
+/// semantics, seed and leaves it was compiled with (only the tries of `options` apply).
+/// A domain without agents is refused ([`need_agents`]).
+pub fn to_distribute(
+    path: &Path,
+    levels: Option<u32>,
+    semantics: Option<Semantics>,
+    options: CompileOptions,
+    what: &str,
+) -> Result<(Domain, u32, Semantics, CompileOptions)> {
+    let (domain, levels, semantics, options) = match open_at(path, levels, semantics)? {
         Opened::Plan(plan) => {
             let opts = CompileOptions {
                 keep_zero_leaves: plan.keep_zero_leaves,
                 seed: plan.seed,
+                tries: options.tries,
                 ..Default::default()
             };
             let (levels, semantics) = (plan.levels(), plan.semantics());
@@ -204,8 +221,26 @@ pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, Compi
             domain,
             levels,
             semantics,
-        } => (domain, levels, semantics, compile_options(a)),
-    })
+        } => (domain, levels, semantics, options),
+    };
+    need_agents(path, &domain, what)?;
+    Ok((domain, levels, semantics, options))
+}
+
+/// [`to_distribute`] for `stats --agents`, whose compile options are a plan file's
+/// to refuse.
+pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, CompileOptions)> {
+    if kind(&a.input) == Source::PlanFile {
+        refuse_compile_options(a)?;
+    }
+    let sem = semantics(&a.semantics)?;
+    to_distribute(
+        &a.input,
+        a.levels,
+        sem,
+        compile_options(a),
+        "stats --agents",
+    )
 }
 
 /// Refuse a domain without agents for `what` (`launch`, `stats --agents`, ...), which

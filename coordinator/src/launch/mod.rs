@@ -56,7 +56,6 @@ use uplan_compiler::distribute::Distribution;
 use uplan_compiler::domain::Domain;
 use uplan_compiler::dtree::GroupSplit;
 use uplan_compiler::names;
-use uplan_compiler::planfile;
 use uplan_compiler::query::Query;
 use uplan_compiler::{Error, Result};
 use world::World;
@@ -212,41 +211,14 @@ fn run_id() -> String {
 
 /// The distribution to run, from a domain or from the domain inside a `.unp`.
 fn distribution(a: &LaunchArgs) -> Result<Distribution> {
-    let sem = input::semantics(&a.semantics)?;
-    let (domain, levels, semantics, mut opts) = match input::kind(&a.input) {
-        input::Source::PlanFile => {
-            let plan = planfile::read(&a.input)?;
-            input::check_compiled_as(&a.input, &plan, a.levels, sem)?;
-            let opts = CompileOptions {
-                keep_zero_leaves: plan.keep_zero_leaves,
-                seed: plan.seed,
-                tries: a.tries,
-                ..Default::default()
-            };
-            let sem = plan.semantics();
-            (plan.domain, plan.encoding.levels, sem, opts)
-        }
-        input::Source::Domain => {
-            let Some(n) = a.levels else {
-                return Err(Error::Invalid(format!(
-                    "{}: a domain needs -n LEVELS",
-                    uplan_compiler::error::path(&a.input)
-                )));
-            };
-            let opts = CompileOptions {
-                seed: a.seed,
-                tries: a.tries,
-                ..Default::default()
-            };
-            (
-                input::read_domain(&a.input)?,
-                n,
-                sem.unwrap_or_default(),
-                opts,
-            )
-        }
+    let given = CompileOptions {
+        seed: a.seed,
+        tries: a.tries,
+        ..Default::default()
     };
-    input::need_agents(&a.input, &domain, "launch")?;
+    let sem = input::semantics(&a.semantics)?;
+    let (domain, levels, semantics, mut opts) =
+        input::to_distribute(&a.input, a.levels, sem, given, "launch")?;
     opts.dtree.group_split = a.agent_tree;
     Distribution::compile(domain, levels, semantics, &opts)
 }
