@@ -148,19 +148,14 @@ pub fn check_parsed(g: &GenDomain, d: &Domain) -> Result<(), String> {
         if o.name != format!("op{i}") {
             return Err(format!("operator {i} parsed as {}", o.name));
         }
-        let mut a: Vec<String> = o.prec.iter().map(|a| name_of(a.var, a.value)).collect();
-        let mut b: Vec<String> = go.prec.iter().map(|&(v, c)| format!("v{v}=c{c}")).collect();
-        a.sort();
-        b.sort();
-        if a != b {
-            return Err(format!("op{i}: prec parsed as {a:?}, written {b:?}"));
-        }
-        let mut a: Vec<String> = o.post.iter().map(|a| name_of(a.var, a.value)).collect();
-        let mut b: Vec<String> = go.post.iter().map(|&(v, c)| format!("v{v}=c{c}")).collect();
-        a.sort();
-        b.sort();
-        if a != b {
-            return Err(format!("op{i}: post parsed as {a:?}, written {b:?}"));
+        for (what, parsed, written) in [("prec", &o.prec, &go.prec), ("post", &o.post, &go.post)] {
+            let mut a: Vec<String> = parsed.iter().map(|a| name_of(a.var, a.value)).collect();
+            let mut b: Vec<String> = written.iter().map(|&(v, c)| format!("v{v}=c{c}")).collect();
+            a.sort();
+            b.sort();
+            if a != b {
+                return Err(format!("op{i}: {what} parsed as {a:?}, written {b:?}"));
+            }
         }
         if o.cost != go.cost.unwrap_or(1) {
             return Err(format!(
