@@ -216,14 +216,50 @@ pub fn delay_name(us: u64) -> String {
 pub struct Record {
     #[serde(flatten)]
     pub config: Config,
-    /// `ran`, `compile-timeout`, `compile-memory`, `compile-error`, `run-failed`, `skipped`.
-    pub status: String,
+    pub status: Status,
     /// Why, when not `ran`.
     pub reason: Option<String>,
     pub sizes: Option<probe::Sizes>,
     pub run: Option<runner::Measured>,
     /// Ratios against this run's round-trip time and DPOP bound.
     pub derived: Option<Derived>,
+}
+
+/// How the measurement of one configuration ended; saved by these names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Status {
+    /// Compiled and launched: the record has its sizes and its run.
+    Ran,
+    /// The compile overstayed the budget (`--compile-budget`).
+    CompileTimeout,
+    /// The compile's resident memory passed the budget (`--compile-memory`).
+    CompileMemory,
+    /// The generator or the compiler refused the configuration.
+    CompileError,
+    /// It compiled, but the launch failed or overstayed; the record has its sizes.
+    RunFailed,
+    /// Not tried: a smaller K of its series failed already.
+    Skipped,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ran => "ran",
+            Status::CompileTimeout => "compile-timeout",
+            Status::CompileMemory => "compile-memory",
+            Status::CompileError => "compile-error",
+            Status::RunFailed => "run-failed",
+            Status::Skipped => "skipped",
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Ratios of a run that ran.
@@ -527,7 +563,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
             let record = match &stop {
                 Some(why) => Record {
                     config,
-                    status: "skipped".into(),
+                    status: Status::Skipped,
                     reason: Some(why.clone()),
                     sizes: None,
                     run: None,
@@ -543,7 +579,7 @@ pub fn run(a: &ScalingArgs) -> Result<ExitCode> {
                     let mut r = rt.block_on(runner::configuration(&env, config, coupling, &dir));
                     r.reason = r.reason.as_deref().map(short_reason);
                     say(&runner::line(&r));
-                    if r.status != "ran" {
+                    if r.status != Status::Ran {
                         stop = Some(format!("K = {k}: {}", r.status));
                     }
                     r

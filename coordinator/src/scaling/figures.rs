@@ -2,7 +2,7 @@
 //! fit), decision latency against K and depth (with the 3 × depth × RTT bound), and bytes
 //! per tick against the DPOP bound.
 
-use super::{Record, Scaling};
+use super::{Record, Scaling, Status};
 use crate::plot::{save_both, DrawResult, Figure, COLOURS};
 use crate::sink::Batch;
 use plotters::coord::Shift;
@@ -120,7 +120,7 @@ pub fn wanting(s: &Scaling) -> [Option<&'static str>; 3] {
 }
 
 fn ran<'a>(s: &'a Scaling) -> impl Iterator<Item = &'a Record> + 'a {
-    s.runs.iter().filter(|r| r.status == "ran")
+    s.runs.iter().filter(|r| r.status == Status::Ran)
 }
 
 fn levels_of(s: &Scaling, coupling: &str) -> Vec<u32> {

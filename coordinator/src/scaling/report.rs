@@ -2,7 +2,7 @@
 //! against K, the limits found, the text table, and the page `docs/scaling.md` (whose
 //! claims, each checked against the runs, are in [`claims()`]).
 
-use super::{Record, Scaling};
+use super::{Record, Scaling, Status};
 use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -42,7 +42,7 @@ pub struct Limit {
     pub largest_compiled: Option<usize>,
     pub largest_ran: Option<usize>,
     /// The first K that did not compile or run: K, status, reason.
-    pub first_failure: Option<(usize, String, String)>,
+    pub first_failure: Option<(usize, Status, String)>,
     pub largest_tried: usize,
 }
 
@@ -126,11 +126,11 @@ pub fn limits(runs: &[Record]) -> Vec<Limit> {
                 .collect();
             let first_failure = rs
                 .iter()
-                .find(|r| r.status != "ran" && r.status != "skipped")
+                .find(|r| r.status != Status::Ran && r.status != Status::Skipped)
                 .map(|r| {
                     (
                         r.config.agents,
-                        r.status.clone(),
+                        r.status,
                         r.reason.clone().unwrap_or_default(),
                     )
                 });
@@ -142,13 +142,13 @@ pub fn limits(runs: &[Record]) -> Vec<Limit> {
                     .max(),
                 largest_ran: rs
                     .iter()
-                    .filter(|r| r.status == "ran")
+                    .filter(|r| r.status == Status::Ran)
                     .map(|r| r.config.agents)
                     .max(),
                 first_failure,
                 largest_tried: rs
                     .iter()
-                    .filter(|r| r.status != "skipped")
+                    .filter(|r| r.status != Status::Skipped)
                     .map(|r| r.config.agents)
                     .max()
                     .unwrap_or(0),
@@ -183,7 +183,7 @@ fn size_rows(s: &Scaling) -> String {
         let c = &r.config;
         let status = match &r.reason {
             Some(why) => format!("**{}**: {why}", r.status),
-            None => r.status.clone(),
+            None => r.status.to_string(),
         };
         let Some(z) = &r.sizes else {
             writeln!(
@@ -303,7 +303,7 @@ fn ran<'a>(s: &'a Scaling, coupling: &str) -> impl Iterator<Item = &'a Record> +
     let coupling = coupling.to_string();
     s.runs
         .iter()
-        .filter(move |r| r.config.coupling == coupling && r.status == "ran")
+        .filter(move |r| r.config.coupling == coupling && r.status == Status::Ran)
 }
 
 /// Whether the runs linked parent and child directly (`--links direct`); results saved
@@ -440,15 +440,15 @@ pub fn markdown(
 }
 
 /// What a failure says bounds its series: a name, and what it means.
-fn bound_of(status: &str, why: &str) -> (&'static str, &'static str) {
+fn bound_of(status: Status, why: &str) -> (&'static str, &'static str) {
     match status {
-        "compile-timeout" => ("compile time", ""),
-        "compile-memory" => ("compile memory", ""),
-        "compile-error" if why.contains("entry points") => (
+        Status::CompileTimeout => ("compile time", ""),
+        Status::CompileMemory => ("compile memory", ""),
+        Status::CompileError if why.contains("entry points") => (
             "table size",
             "a part would need more than 65535 entries (its table to its parent)",
         ),
-        "compile-error" => ("the compiler refused it", ""),
+        Status::CompileError => ("the compiler refused it", ""),
         // Before a run's listening ports were chosen outside the ephemeral range, an
         // outgoing connection could take one: a port clash, not a limit of Zenoh.
         _ if why.contains("Address already in use") => (
@@ -462,7 +462,7 @@ fn bound_of(status: &str, why: &str) -> (&'static str, &'static str) {
 }
 
 /// A bound as the limits table shows it: its name, and what it means when that says more.
-fn bound_text(status: &str, why: &str) -> String {
+fn bound_text(status: Status, why: &str) -> String {
     match bound_of(status, why) {
         (name, "") => name.to_string(),
         (name, meaning) => format!("{name}: {meaning}"),
@@ -484,7 +484,7 @@ fn limits_text(s: &Scaling) -> String {
         let (fail, bound) = match &l.first_failure {
             Some((k, status, why)) => (
                 format!("K = {k}: {status} ({why})"),
-                bound_text(status, why),
+                bound_text(*status, why),
             ),
             None => (
                 format!("none up to K = {}", l.largest_tried),
@@ -536,7 +536,7 @@ fn limits_summary(s: &Scaling) -> String {
         let Some((k, status, why)) = &l.first_failure else {
             continue;
         };
-        let bound = bound_of(status, why).0.to_string();
+        let bound = bound_of(*status, why).0.to_string();
         let at = format!("{} n = {} at K = {k}", l.coupling, l.levels);
         match met.iter_mut().find(|(b, _)| *b == bound) {
             Some((_, v)) => v.push(at),
@@ -560,7 +560,7 @@ fn limits_summary(s: &Scaling) -> String {
     let most = s
         .runs
         .iter()
-        .filter(|r| r.status == "ran")
+        .filter(|r| r.status == Status::Ran)
         .map(|r| r.config.agents)
         .max()
         .unwrap_or(0);
@@ -698,16 +698,17 @@ const METHOD: &str = "## How it is measured
 #[cfg(test)]
 mod tests {
     use super::bound_of;
+    use crate::scaling::Status;
 
     #[test]
     fn a_failure_is_put_down_to_what_stopped_it() {
         let clash = "uplan launch: agent 'a41' exited before joining the run: cannot join \
                      Zenoh: Can not create a new TCP listener: Address already in use (os error 98)";
-        assert_eq!(bound_of("run-failed", clash).0, "a port clash");
+        assert_eq!(bound_of(Status::RunFailed, clash).0, "a port clash");
         let join = "uplan launch: agent a9 did not join within 42000 ms (log: logs/a9.log)";
-        assert_eq!(bound_of("run-failed", join).0, "Zenoh sessions");
+        assert_eq!(bound_of(Status::RunFailed, join).0, "Zenoh sessions");
         let table = "uplan: a part needs more than 65535 entry points";
-        assert_eq!(bound_of("compile-error", table).0, "table size");
-        assert_eq!(bound_of("compile-timeout", "").0, "compile time");
+        assert_eq!(bound_of(Status::CompileError, table).0, "table size");
+        assert_eq!(bound_of(Status::CompileTimeout, "").0, "compile time");
     }
 }

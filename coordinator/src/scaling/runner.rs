@@ -21,7 +21,7 @@
 //! *entry*, and instances whose DNNFs merged share one, so what is sent can be below it.
 
 use super::probe::{self, Failure, Sizes};
-use super::{Config, Record};
+use super::{Config, Record, Status};
 use crate::launch::Links;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -127,10 +127,10 @@ pub struct Measured {
     pub delayed_messages: u64,
 }
 
-fn failed(config: Config, status: &str, reason: String, sizes: Option<Sizes>) -> Record {
+fn failed(config: Config, status: Status, reason: String, sizes: Option<Sizes>) -> Record {
     Record {
         config,
-        status: status.into(),
+        status,
         reason: Some(reason),
         sizes,
         run: None,
@@ -149,7 +149,7 @@ pub async fn configuration(
     if let Err(e) = std::fs::create_dir_all(dir) {
         return failed(
             config,
-            "run-failed",
+            Status::RunFailed,
             format!("{}: {e}", uplan_compiler::error::path(dir)),
             None,
         );
@@ -157,31 +157,31 @@ pub async fn configuration(
     let domain = dir.join("domain.dom");
     if let Err(e) = probe::write_domain(&domain, &config.family, config.agents, coupling, env.seed)
     {
-        return failed(config, "compile-error", e.to_string(), None);
+        return failed(config, Status::CompileError, e.to_string(), None);
     }
     let budget_s = env.budget.as_secs_f64();
     let sizes = match probe::probe(env, &domain, config.levels, config.agent_tree).await {
         Ok(s) => s,
         Err(Failure::Timeout) => {
             let why = format!("did not compile within {budget_s} s");
-            return failed(config, "compile-timeout", why, None);
+            return failed(config, Status::CompileTimeout, why, None);
         }
         Err(Failure::Memory(kib)) => {
             let why = format!("compiling took more than {} MiB", kib / 1024);
-            return failed(config, "compile-memory", why, None);
+            return failed(config, Status::CompileMemory, why, None);
         }
-        Err(Failure::Error(e)) => return failed(config, "compile-error", e, None),
+        Err(Failure::Error(e)) => return failed(config, Status::CompileError, e, None),
     };
     match launch(env, &config, &sizes, dir).await {
         Ok(m) => Record {
             config,
-            status: "ran".into(),
+            status: Status::Ran,
             reason: None,
             sizes: Some(sizes),
             run: Some(m),
             derived: None,
         },
-        Err(e) => failed(config, "run-failed", e, Some(sizes)),
+        Err(e) => failed(config, Status::RunFailed, e, Some(sizes)),
     }
 }
 

@@ -10,21 +10,11 @@
 //! runs measured other agents. What follows from the runs (the ratios, fits and limits) is
 //! worked out again rather than read.
 
-use super::{Config, Record, Scaling};
+use super::{Config, Record, Scaling, Status};
 use crate::gen::Coupling;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use uplan_compiler::{names, Error, Result};
-
-/// What a record's `status` may be (`Record::status`).
-const STATUSES: [&str; 6] = [
-    "ran",
-    "compile-timeout",
-    "compile-memory",
-    "compile-error",
-    "run-failed",
-    "skipped",
-];
 
 /// No measurement of a real run comes near this (as µs, 31 years; as bytes or nodes, a
 /// petabyte), and below it nothing the page works out from one overflows to infinity.
@@ -164,14 +154,7 @@ fn check_record(r: &Record) -> std::result::Result<(), String> {
             super::MAX_LEVELS
         ));
     }
-    if !STATUSES.contains(&r.status.as_str()) {
-        return Err(format!(
-            "status '{}' is none of {}",
-            names::quote(&r.status),
-            STATUSES.join(", ")
-        ));
-    }
-    let ran = r.status == "ran";
+    let ran = r.status == Status::Ran;
     let missing = |what: &str| format!("status is '{}' but {what} is null", r.status);
     match (&r.sizes, &r.run) {
         (None, _) if ran => return Err(missing("sizes")),
@@ -182,7 +165,7 @@ fn check_record(r: &Record) -> std::result::Result<(), String> {
                 r.status
             ))
         }
-        (Some(_), _) if r.status == "skipped" => {
+        (Some(_), _) if r.status == Status::Skipped => {
             return Err(
                 "status is 'skipped' but it has sizes; a skipped one was not compiled".into(),
             )
@@ -351,7 +334,9 @@ mod tests {
             ),
             (
                 |v| v["runs"][1]["status"] = "done".into(),
-                "runs[1] (none K = 2 n = 1): status 'done' is none of ran, compile-timeout",
+                "not a bench scaling result: unknown variant `done`, expected one of `ran`, \
+                 `compile-timeout`, `compile-memory`, `compile-error`, `run-failed`, `skipped` \
+                 at line",
             ),
             (
                 |v| v["runs"][1]["coupling"] = "ring".into(),

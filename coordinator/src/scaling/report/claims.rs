@@ -5,6 +5,7 @@
 use super::{direct_links, least_squares, ran, Scaling};
 use crate::scaling::rtt::pct;
 use crate::scaling::runner::CLOCK_TICK_US;
+use crate::scaling::Status;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
@@ -254,7 +255,7 @@ fn latency_fits(s: &Scaling) -> String {
     let biggest = s
         .runs
         .iter()
-        .filter(|r| r.status == "ran")
+        .filter(|r| r.status == Status::Ran)
         .max_by_key(|r| (r.config.agents, std::cmp::Reverse(r.config.levels)));
     if let Some(r) = biggest {
         let m = r.run.as_ref().expect("ran");
@@ -290,7 +291,7 @@ fn cpu_bound(s: &Scaling) -> String {
     let points: Vec<(usize, f64, f64, u64)> = s
         .runs
         .iter()
-        .filter(|r| r.status == "ran")
+        .filter(|r| r.status == Status::Ran)
         .filter_map(|r| {
             let m = r.run.as_ref()?;
             let cpu = m.agent_cpu_us_per_tick? + m.launch_cpu_us_per_tick?;

@@ -9,7 +9,7 @@ use super::Scaling;
 use crate::scaling::probe::Sizes;
 use crate::scaling::rtt::pct;
 use crate::scaling::runner::Measured;
-use crate::scaling::{Derived, Record};
+use crate::scaling::{Derived, Record, Status};
 use std::fmt::Write as _;
 use uplan_compiler::dtree::GroupSplit;
 
@@ -24,7 +24,7 @@ pub(in crate::scaling) struct Side<'a> {
 
 impl<'a> Side<'a> {
     pub(super) fn of(r: &'a Record) -> Option<Side<'a>> {
-        if r.status != "ran" {
+        if r.status != Status::Ran {
             return None;
         }
         Some(Side {
@@ -101,10 +101,10 @@ pub(super) fn balanced_of<'a>(runs: &'a [Record], flat: &Record) -> Option<&'a R
 /// balanced one did not.
 fn flat_only(runs: &[Record]) -> Vec<String> {
     runs.iter()
-        .filter(|r| r.config.agent_tree == GroupSplit::Flat && r.status == "ran")
+        .filter(|r| r.config.agent_tree == GroupSplit::Flat && r.status == Status::Ran)
         .filter_map(|flat| {
             let (c, balanced) = (&flat.config, balanced_of(runs, flat)?);
-            (balanced.status != "ran").then(|| {
+            (balanced.status != Status::Ran).then(|| {
                 format!(
                     "{} n = {} K = {} (balanced: {})",
                     c.coupling, c.levels, c.agents, balanced.status
@@ -336,7 +336,7 @@ fn verdict(ratio: f64, saved: f64, predicted: f64) -> &'static str {
 mod tests {
     use super::*;
 
-    fn record(k: usize, tree: GroupSplit, status: &str) -> Record {
+    fn record(k: usize, tree: GroupSplit, status: Status) -> Record {
         Record {
             config: crate::scaling::Config {
                 family: "rovers".into(),
@@ -346,7 +346,7 @@ mod tests {
                 agent_tree: tree,
                 link_delay_us: 0,
             },
-            status: status.into(),
+            status,
             reason: None,
             sizes: None,
             run: None,
@@ -358,12 +358,12 @@ mod tests {
     fn flat_runs_where_the_balanced_did_not_are_named() {
         use GroupSplit::{Balanced, Flat};
         let runs = [
-            record(8, Balanced, "ran"),
-            record(16, Balanced, "compile-timeout"),
-            record(32, Balanced, "skipped"),
-            record(8, Flat, "ran"),
-            record(16, Flat, "ran"),
-            record(32, Flat, "compile-timeout"),
+            record(8, Balanced, Status::Ran),
+            record(16, Balanced, Status::CompileTimeout),
+            record(32, Balanced, Status::Skipped),
+            record(8, Flat, Status::Ran),
+            record(16, Flat, Status::Ran),
+            record(32, Flat, Status::CompileTimeout),
         ];
         assert_eq!(
             flat_only(&runs),
