@@ -494,13 +494,7 @@ impl<'a> World<'a> {
         if e.tick < t || got[a].is_some() {
             return self.counters.count(Reject::Stale);
         }
-        let dom = &self.dist.plan.domain;
-        let levels = self.dist.plan.levels();
-        if d.ops.iter().any(|&o| o as usize >= dom.operators.len())
-            || d.actions
-                .iter()
-                .any(|&(l, o)| l >= levels || o as usize >= dom.operators.len())
-        {
+        if !well_formed(&d, a, self.dist) {
             return self.counters.count(Reject::Malformed);
         }
         self.reported[a] = Some((d.counters, bytes.len() as u64));
@@ -521,6 +515,21 @@ impl<'a> World<'a> {
         }
         c
     }
+}
+
+/// Does agent `a`'s decision `d` name only what exists: operators, levels, and — among the
+/// children it stood in for — its own children in the agent tree? The record names them,
+/// so nothing else may get that far.
+fn well_formed(d: &Decision, a: usize, dist: &Distribution) -> bool {
+    let ops = dist.plan.domain.operators.len();
+    let levels = dist.plan.levels();
+    d.ops.iter().all(|&o| (o as usize) < ops)
+        && d.actions
+            .iter()
+            .all(|&(l, o)| l < levels && (o as usize) < ops)
+        && d.stale_children
+            .iter()
+            .all(|&c| dist.parts[a].children.contains(&(c as usize)))
 }
 
 /// Say once on stderr when an agent process ends during the run; the run goes on.
@@ -550,6 +559,46 @@ mod tests {
             stale_children: Vec::new(),
             counters: Counters::default(),
         }
+    }
+
+    /// A decision names operators, levels and children that the run's record then names
+    /// by index: anything out of range is refused, not written.
+    #[test]
+    fn a_decision_naming_what_does_not_exist_is_malformed() {
+        use uplan_compiler::compile::CompileOptions;
+        use uplan_compiler::domain::Semantics;
+        let path = format!("{}/../domains/workshop2.dom", env!("CARGO_MANIFEST_DIR"));
+        let d = parse_domain(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+        let opts = CompileOptions {
+            tries: 1,
+            ..Default::default()
+        };
+        let dist = Distribution::compile(d, 2, Semantics::Forall, &opts).unwrap();
+        let root = dist.root;
+        let child = dist.parts[root].children[0];
+        let ops = dist.plan.domain.operators.len();
+        let ok = decision(Mode::Coordinated, &[0]);
+        assert!(well_formed(&ok, root, &dist));
+        let with = |f: &dyn Fn(&mut Decision)| {
+            let mut d = ok.clone();
+            f(&mut d);
+            d
+        };
+        let stood_in = with(&|d| d.stale_children = vec![child as u32]);
+        assert!(well_formed(&stood_in, root, &dist));
+        // Not a child of the root's child, nor an agent at all.
+        assert!(!well_formed(&stood_in, child, &dist));
+        let no_agent = with(&|d| d.stale_children = vec![99]);
+        assert!(!well_formed(&no_agent, root, &dist));
+        let no_op = with(&|d| d.ops = vec![ops as u32]);
+        assert!(!well_formed(&no_op, root, &dist));
+        let no_level = with(&|d| d.actions = vec![(2, 0)]);
+        assert!(!well_formed(&no_level, root, &dist));
+        assert!(well_formed(
+            &with(&|d| d.actions = vec![(1, 0)]),
+            root,
+            &dist
+        ));
     }
 
     #[test]
