@@ -190,6 +190,13 @@ impl<'p> Agent<'p> {
 
     fn route(&mut self, e: Envelope, channel: Channel, now: Instant) -> Vec<Out> {
         match (channel, &e.body, e.sender) {
+            // The world sends Stop with the tick it would have started next, or the one
+            // it was in when interrupted: never an older one. An older Stop is a replay.
+            (Channel::Tick, Body::Stop, Peer::World)
+                if self.cur.as_ref().is_some_and(|c| e.tick < c.tick) =>
+            {
+                self.reject(Reject::Stale)
+            }
             (Channel::Tick, Body::Stop, Peer::World) => vec![Out::Exit],
             (Channel::Tick, Body::Tick { .. }, Peer::World) => self.on_tick(e, now),
             (Channel::Table, Body::Table { .. }, Peer::Agent(c))

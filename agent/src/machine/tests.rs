@@ -347,6 +347,26 @@ fn a_forged_far_future_tick_is_refused_once_the_period_is_known() {
         .is_empty());
 }
 
+/// A replayed `Stop` of an earlier tick would end every agent mid-run; only the world's
+/// Stop — of the tick it was in, or the next — ends one. Before any tick, any Stop does.
+#[test]
+fn a_stop_older_than_the_current_tick_is_stale() {
+    let d = dist("workshop2.dom", 2);
+    let leaf = d.parts.iter().position(|p| p.parent.is_some()).unwrap();
+    let mut a = Agent::new(&d.parts[leaf]);
+    let q = &queries(&d)[0];
+    let t0 = Instant::now();
+    let stop = |t| env(t, Peer::World, Body::Stop);
+    assert!(!a.handle(tick_msg(15, q), Channel::Tick, t0).is_empty());
+    assert!(a.handle(stop(0), Channel::Tick, t0).is_empty());
+    assert!(a.handle(stop(14), Channel::Tick, t0).is_empty());
+    assert_eq!(a.counters.stale, 2);
+    assert_eq!(a.handle(stop(15), Channel::Tick, t0), [Out::Exit]);
+    assert_eq!(a.handle(stop(16), Channel::Tick, t0), [Out::Exit]);
+    let mut fresh = Agent::new(&d.parts[leaf]);
+    assert_eq!(fresh.handle(stop(0), Channel::Tick, t0), [Out::Exit]);
+}
+
 /// A gone child's older table stands in for it, though the state has moved on since.
 /// Every operator's precondition is still checked against the current state, in its
 /// owner's part, so nothing inapplicable is chosen — and the last check before acting

@@ -1,8 +1,8 @@
 //! A foreign Zenoh client on the protocol keys of a live run: garbage, envelopes of
-//! another run or plan, stale and far-future ticks, oversized messages and tables, and a
-//! flood. Everything is dropped and counted, each kind is logged once per agent, and the
-//! agents keep deciding on time — coordinated, at the cost the centralized evaluation
-//! gives.
+//! another run or plan, stale and far-future ticks, a replayed Stop, oversized messages and
+//! tables, and a flood. Everything is dropped and counted, each kind is logged once per
+//! agent, and the agents keep deciding on time — coordinated, at the cost the centralized
+//! evaluation gives.
 //!
 //! The client knows the run id and the plan's fingerprint (an eavesdropper on an open
 //! router would), so its well-tagged messages reach the agents' state machines. What it
@@ -143,6 +143,8 @@ pub fn foreign_client_run() -> Value {
         // A stale tick and a far-future one, well tagged: stale and foreign.
         put(tick_key.clone(), tick(0)).await;
         put(tick_key.clone(), tick(1_000_000)).await;
+        // A replayed Stop of an old tick: stale, and the run goes on to its end.
+        put(tick_key.clone(), stop(1)).await;
         // A stale table, a far-future one, an oversized one, from r2 to r1.
         put(table0.clone(), table(1, vec![0; 3])).await;
         put(table0.clone(), table(1_000_000, vec![0; 3])).await;
@@ -159,7 +161,7 @@ pub fn foreign_client_run() -> Value {
             envelope(&run, &fp, 2, Peer::Agent(1), wrong),
         )
         .await;
-        n += 7;
+        n += 8;
         // A flood of junk on every key, as fast as the client can.
         let junk = b"\xa1junk".to_vec();
         let started = Instant::now();
@@ -191,7 +193,8 @@ pub fn foreign_client_run() -> Value {
     // Counted: the careful messages reach both agents (tick key), one agent (table,
     // choice) or the world (decision): at least 6 + 3 + 3 + 3 malformed; 4 + 2 + 2 + 2,
     // then 2 (far-future tick) + 1 (far-future table) + 2 (Stop from an agent) + 1
-    // (choice from a non-parent) foreign; 2 + 1 stale. The flood adds what got through.
+    // (choice from a non-parent) foreign; 2 + 2 (the old Stop) + 1 stale. The flood adds
+    // what got through.
     let (m, f, st) = (
         s["dropped_malformed"].as_u64().unwrap(),
         s["dropped_foreign"].as_u64().unwrap(),
@@ -199,7 +202,7 @@ pub fn foreign_client_run() -> Value {
     );
     assert!(m >= 15, "malformed {m}: {s}");
     assert!(f >= 16, "foreign {f}: {s}");
-    assert!(st >= 3, "stale {st}: {s}");
+    assert!(st >= 5, "stale {st}: {s}");
     assert!(m > 1000, "the flood got through to be counted: {s}");
     // Logged once per kind, not once per message.
     for i in 0..2 {
