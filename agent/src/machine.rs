@@ -65,8 +65,9 @@ pub enum Out {
 struct Child {
     id: PartId,
     alive: bool,
-    /// Learned from the first table; later tables of another length are malformed.
-    entries: Option<usize>,
+    /// The length of its table, from the part ([`Part::child_entries`]): a table of
+    /// another length is malformed.
+    entries: usize,
     /// The last table received, of any tick: the stand-in when the child is gone.
     last: Option<Vec<u64>>,
     /// This tick's table.
@@ -122,10 +123,11 @@ impl<'p> Agent<'p> {
             children: part
                 .children
                 .iter()
-                .map(|&id| Child {
+                .zip(&part.child_entries)
+                .map(|(&id, &entries)| Child {
                     id,
                     alive: true,
-                    entries: None,
+                    entries: entries as usize,
                     last: None,
                     now: None,
                 })
@@ -328,17 +330,13 @@ impl<'p> Agent<'p> {
             return self.reject(Reject::Foreign);
         };
         let child = &self.children[i];
-        if costs.is_empty() || costs.len() > u16::MAX as usize + 1 {
-            return self.reject(Reject::Malformed);
-        }
-        if child.entries.is_some_and(|n| n != costs.len()) {
+        if costs.len() != child.entries {
             return self.reject(Reject::Malformed);
         }
         if child.now.is_some() || late {
             return self.reject(Reject::Stale);
         }
         let child = &mut self.children[i];
-        child.entries = Some(costs.len());
         child.last = Some(costs.clone());
         child.now = Some(costs);
         self.progress(now)

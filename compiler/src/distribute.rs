@@ -58,6 +58,10 @@ pub struct Part {
     pub name: String,
     pub parent: Option<PartId>,
     pub children: Vec<PartId>,
+    /// The length of each child's table, in the order of `children`: its number of
+    /// entries. A table of another length is malformed; the parent knows it from the
+    /// compile rather than learning it from the first table, which could be forged.
+    pub child_entries: Vec<u16>,
     /// The distribution's fingerprint; every message carries it.
     pub fingerprint: String,
     pub domain: Domain,
@@ -97,9 +101,10 @@ const MAGIC: &str = "uplan agent part";
 /// 3: one instance per entry (`entry_instances`), not every instance. 4: write trees
 /// ([`crate::encode`]), and the encoding is checked against the part's domain. 5: the
 /// acting tree ([`crate::encode::acting`]). 6: a checksum of the whole file
-/// ([`crate::planfile::frame`]). Only this version is read: parts are compiled anew for
-/// every run, so an older one is refused with a request to compile it again.
-const VERSION: u32 = 6;
+/// ([`crate::planfile::frame`]). 7: the length of each child's table (`child_entries`).
+/// Only this version is read: parts are compiled anew for every run, so an older one is
+/// refused with a request to compile it again.
+const VERSION: u32 = 7;
 
 const FORMAT: Format = Format {
     magic: MAGIC,
@@ -191,8 +196,23 @@ impl Part {
         if p.encoding != encode(&p.domain, p.encoding.levels, p.encoding.semantics) {
             return Err("corrupt part: the encoding is not that of the part's domain".into());
         }
+        if p.child_entries.len() != p.children.len()
+            || p.child_entries.contains(&0)
+            || p.children
+                .iter()
+                .any(|&c| c >= p.domain.agents.len() || c == p.agent)
+        {
+            return Err("corrupt part: bad children".into());
+        }
+        // An entry literal names a child and one of its entries: of any other agent, or
+        // beyond the child's table, it names nothing.
         let mut sizes = p.encoding.domain_sizes.clone();
-        sizes.extend(std::iter::repeat_n(u16::MAX, p.domain.agents.len()));
+        sizes.extend(p.domain.agents.iter().enumerate().map(|(a, _)| {
+            p.children
+                .iter()
+                .position(|&c| c == a)
+                .map_or(0, |i| p.child_entries[i])
+        }));
         p.dnnf
             .validate(&sizes)
             .map_err(|e| format!("corrupt part: {e}"))?;
@@ -683,6 +703,7 @@ fn compile_parts(
             name: domain.agents[a].clone(),
             parent: if a == root_part { None } else { parent_part },
             children: Vec::new(),
+            child_entries: Vec::new(),
             fingerprint: String::new(),
             domain: domain.clone(),
             encoding: enc.clone(),
@@ -695,7 +716,9 @@ fn compile_parts(
     }
     for a in 0..agents {
         if let Some(p) = parts[a].parent {
+            let entries = u16::try_from(parts[a].entries.len()).expect("at most 65535 entries");
             parts[p].children.push(a);
+            parts[p].child_entries.push(entries);
         }
     }
     Ok(parts)

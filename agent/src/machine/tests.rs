@@ -347,6 +347,33 @@ fn a_forged_far_future_tick_is_refused_once_the_period_is_known() {
         .is_empty());
 }
 
+/// A parent knows each child's table length from its part: a forged table of another
+/// length is malformed even when it comes first, and the honest ones after it still count.
+#[test]
+fn a_table_of_the_wrong_length_is_malformed_even_first() {
+    let d = dist("workshop2.dom", 2);
+    let root = &d.parts[d.root];
+    let (child, entries) = (root.children[0], root.child_entries[0] as usize);
+    assert_eq!(entries, d.parts[child].entries());
+    let q = &queries(&d)[0];
+    let t0 = Instant::now();
+    let table = |t, n| {
+        let costs = vec![0; n];
+        env(t, Peer::Agent(child as u32), Body::Table { costs })
+    };
+    let mut a = Agent::new(root);
+    for t in 1..4 {
+        a.handle(tick_msg(t, q), Channel::Tick, t0);
+        assert!(a
+            .handle(table(t, entries + 1), Channel::Table, t0)
+            .is_empty());
+        assert!(a.handle(table(t, 0), Channel::Table, t0).is_empty());
+        assert_eq!(a.counters.malformed, 2 * t);
+        a.handle(table(t, entries), Channel::Table, t0);
+        assert_eq!(a.counters.malformed, 2 * t, "tick {t}: the honest table");
+    }
+}
+
 /// A replayed `Stop` of an earlier tick would end every agent mid-run; only the world's
 /// Stop — of the tick it was in, or the next — ends one. Before any tick, any Stop does.
 #[test]

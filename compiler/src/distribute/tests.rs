@@ -241,6 +241,39 @@ fn foreign_and_other_version_parts_are_refused_by_name() {
     );
 }
 
+/// A parent part says how long each child's table is, and its entry literals stay within
+/// it: a sealed part that says otherwise — well framed, checksum and all — is refused.
+#[test]
+fn a_part_whose_children_do_not_fit_its_entry_literals_is_refused() {
+    let (child, _) = small_part();
+    let dist = Distribution::compile(
+        child.domain.clone(),
+        2,
+        Semantics::Forall,
+        &Default::default(),
+    )
+    .unwrap();
+    let parent = &dist.parts[dist.root];
+    assert_eq!(parent.children, [1 - dist.root]);
+    assert_eq!(parent.child_entries, [child.entries() as u16]);
+    assert!(child.entries() > 1, "an entry literal above 0 to cut off");
+    type Edit = fn(&mut Part);
+    let edits: [(&str, Edit); 5] = [
+        ("no length", |p| p.child_entries.clear()),
+        ("an empty table", |p| p.child_entries[0] = 0),
+        ("itself as a child", |p| p.children[0] = p.agent),
+        ("no such agent", |p| p.children[0] = 7),
+        ("a shorter table", |p| p.child_entries[0] = 1),
+    ];
+    for (what, edit) in edits {
+        let mut p = parent.clone();
+        edit(&mut p);
+        let e = refused(&p.to_bytes(), what);
+        assert!(e.starts_with("corrupt part: "), "{what}: {e}");
+    }
+    assert!(Part::from_bytes(&parent.to_bytes()).is_ok());
+}
+
 #[test]
 fn bundled_multi_agent_domain_splits_exactly() {
     check_costs(bundled("rovers.dom"), 2);
