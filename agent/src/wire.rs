@@ -182,25 +182,19 @@ counters_wire!(
 );
 
 impl Counters {
+    /// Add `o`'s counts. They come from other processes' decisions, which a forger can
+    /// fill with anything: a sum stops at `u64::MAX` rather than wrapping (or panicking,
+    /// with overflow checks), and the digest wraps as it is defined to.
     pub fn add(&mut self, o: &Counters) {
-        self.sent_messages += o.sent_messages;
-        self.sent_bytes += o.sent_bytes;
-        self.sent_tables += o.sent_tables;
-        self.sent_table_bytes += o.sent_table_bytes;
-        self.sent_table_payload += o.sent_table_payload;
-        self.sent_table_digest = self.sent_table_digest.wrapping_add(o.sent_table_digest);
-        self.sent_choices += o.sent_choices;
-        self.sent_choice_bytes += o.sent_choice_bytes;
-        self.sent_decisions += o.sent_decisions;
-        self.sent_decision_bytes += o.sent_decision_bytes;
-        self.malformed += o.malformed;
-        self.foreign += o.foreign;
-        self.stale += o.stale;
-        self.withheld += o.withheld;
-        self.fault_dropped += o.fault_dropped;
-        self.fault_duplicated += o.fault_duplicated;
-        self.fault_delayed += o.fault_delayed;
-        self.fault_reordered += o.fault_reordered;
+        let mut sum = CountersWire::from(*self);
+        for (x, y) in sum.iter_mut().zip(CountersWire::from(*o)) {
+            *x = x.saturating_add(y);
+        }
+        let digest = self.sent_table_digest.wrapping_add(o.sent_table_digest);
+        *self = Counters {
+            sent_table_digest: digest,
+            ..sum.into()
+        };
     }
 
     /// One message of `bytes` went out.
@@ -481,6 +475,23 @@ mod tests {
             sender: Peer::Agent(1),
             body,
         }
+    }
+
+    /// A forged decision's counters near `u64::MAX` stop the world's totals there; the
+    /// digest wraps, as its definition says.
+    #[test]
+    fn counters_add_up_without_wrapping() {
+        let big = Counters::from([u64::MAX - 1; 18]);
+        let one = Counters::from([2; 18]);
+        let mut sum = Counters::default();
+        sum.add(&big);
+        sum.add(&one);
+        let mut want = Counters::from([u64::MAX; 18]);
+        want.sent_table_digest = 0;
+        assert_eq!(sum, want);
+        let mut small = one;
+        small.add(&one);
+        assert_eq!(small, Counters::from([4; 18]));
     }
 
     #[test]
