@@ -307,12 +307,15 @@ impl Core {
         };
         let State { agent, logged, .. } = &mut *state;
         logged.check(&agent.counters, |why| {
+            // Not the channel: a message kept for its tick is dropped, if at all, when that
+            // tick arrives, on the tick channel's callback.
+            let at = agent
+                .current_tick()
+                .map_or("before the first tick".into(), |t| format!("at tick {t}"));
             let msg = format!(
-                "{}: dropped a {} message on {channel:?} (tick {:?}); further ones are only \
-                 counted",
+                "{}: dropped a {} message {at}; further ones are only counted",
                 agent.part().name,
                 why.name(),
-                agent.current_tick()
             );
             if why == Reject::Stale {
                 info!("{msg}")
