@@ -227,11 +227,14 @@ pub(crate) struct Conditioner<'a> {
     leaf_kids: Vec<NodeId>,
     /// Live domains, narrowed by unit propagation ([`crate::propagate`]).
     units: Units<'a>,
-    /// The race this compilation runs in against other tries, if any (`tries` module).
-    race: Option<&'a Race>,
-    /// Set once the race has left this compilation behind: from then on every node
-    /// compiles to False at once, and the result means nothing.
+    /// The race this compilation runs in against other tries, if any (`tries` module),
+    /// and the nodes it may make while no try has finished.
+    race: Option<(&'a Race, usize)>,
+    /// Set once the race has left this compilation behind, or it passed its cap: from then
+    /// on every node compiles to False at once, and the result means nothing.
     pub(crate) abandoned: bool,
+    /// Abandoned at its cap, with no try finished: not left behind, only not yet done.
+    pub(crate) capped: bool,
     /// How often each internal node was asked for (cache hits included).
     #[cfg(test)]
     calls: Vec<usize>,
@@ -286,6 +289,7 @@ impl<'a> Conditioner<'a> {
             units: Units::new(enc, dtree),
             race: None,
             abandoned: false,
+            capped: false,
             #[cfg(test)]
             calls: vec![0; dtree.nodes.len()],
         }
@@ -306,18 +310,23 @@ impl<'a> Conditioner<'a> {
     }
 
     /// The same conditioner, run in `race`: abandoned once it has made more nodes than the
-    /// race allows.
-    pub(crate) fn racing(mut self, race: &'a Race) -> Self {
-        self.race = Some(race);
+    /// race allows, or, while no try has finished, more than `cap`.
+    pub(crate) fn racing(mut self, race: &'a Race, cap: usize) -> Self {
+        self.race = Some((race, cap));
         self
     }
 
-    /// Has this compilation made more nodes than its race allows? If so it is abandoned,
-    /// for good: the nodes made only grow and the limit only falls.
+    /// Has this compilation made more nodes than its race allows? If so it is abandoned:
+    /// the nodes made only grow. Left behind by a finished try, for good, as that limit
+    /// only falls; at its cap ([`Self::capped`]), until it is run again with a larger one.
     fn fell_behind(&mut self) -> bool {
-        if let Some(race) = self.race {
+        if let Some((race, cap)) = self.race {
             let made: usize = self.builders.iter().map(DnnfBuilder::made).sum();
-            self.abandoned = made > race.limit();
+            let (limit, capped) = race.limit_for(cap);
+            if made > limit {
+                self.abandoned = true;
+                self.capped = capped;
+            }
         }
         self.abandoned
     }

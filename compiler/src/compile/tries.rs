@@ -26,6 +26,12 @@
 //! compared are therefore exactly those that make at most `FACTOR · m` nodes, whichever
 //! finished first. The nodes *made* (reachable or not) are the yardstick because they only
 //! grow while a try compiles.
+//!
+//! **Caps.** Until some try has finished there is no limit to abandon by, and the first
+//! tries would run unchecked: on one core, a hopeless try 0 alone. So while none has
+//! finished, a try is also stopped at a cap of nodes made and resumed later with four
+//! times the cap, after the tries not yet begun ([`race_on_every_core`]). Resuming
+//! compiles the same dtree again, so caps change the work, never the result.
 
 use super::{CompileOptions, CompileStats, Compiled, Conditioner};
 use crate::dnnf::Dnnf;
@@ -70,10 +76,18 @@ impl Race {
     }
 
     /// The nodes a try may make before it is abandoned, as far as the finished tries tell.
+    #[cfg(test)]
     pub(crate) fn limit(&self) -> usize {
-        self.least_made
-            .load(Ordering::Relaxed)
-            .saturating_mul(Self::FACTOR)
+        self.limit_for(usize::MAX).0
+    }
+
+    /// The nodes a try with `cap` may make, and whether that is its cap: until some try
+    /// has finished, the cap; from then on [`Race::FACTOR`] times the fewest made.
+    pub(crate) fn limit_for(&self, cap: usize) -> (usize, bool) {
+        match self.least_made.load(Ordering::Relaxed) {
+            usize::MAX => (cap, true),
+            least => (least.saturating_mul(Self::FACTOR), false),
+        }
     }
 
     /// A try finished having made `made` nodes.
@@ -103,37 +117,62 @@ pub fn compile_with_agents(enc: &Encoding, opts: &CompileOptions, groups: Vec<u3
 }
 
 fn compile_tries(enc: &Encoding, opts: &CompileOptions, groups: Option<Vec<u32>>) -> Compiled {
+    compile_on(enc, opts, groups, Schedule::for_tries(opts.tries.max(1)))
+}
+
+fn compile_on(
+    enc: &Encoding,
+    opts: &CompileOptions,
+    groups: Option<Vec<u32>>,
+    schedule: Schedule,
+) -> Compiled {
     let start = Instant::now();
     let tries = opts.tries.max(1);
     let aligned_tries = if groups.is_some() { tries / 2 } else { 0 };
-    let mut make = candidates(enc, opts, groups);
     let (chosen, chosen_aligned, dtree, dnnf, cache_entries, nodes_made, abandoned_tries) =
         match opts.selection {
             Selection::Size => {
                 let race = Race::new();
                 let best = Mutex::new(Best::default());
-                stream_on_every_core(
+                // With one try there is nothing to race, and a cap would only redo it.
+                let schedule = Schedule {
+                    first_cap: if tries > 1 {
+                        schedule.first_cap
+                    } else {
+                        usize::MAX
+                    },
+                    ..schedule
+                };
+                let makers = Makers::new(enc, opts, groups);
+                race_on_every_core(
                     tries,
-                    make,
-                    |i, (tree, aligned): (Dtree, bool)| {
-                        let mut c =
-                            Conditioner::new(enc, &tree, opts.keep_zero_leaves).racing(&race);
-                        let result = c.compile_whole();
-                        if c.abandoned {
-                            tracing::debug!(try_ = i, made = result.2, "abandoned a dtree");
+                    schedule,
+                    &makers,
+                    StdRng::seed_from_u64(opts.seed),
+                    |origin, tree, cap| {
+                        let (result, abandoned, capped) = {
+                            let mut c = Conditioner::new(enc, &tree, opts.keep_zero_leaves)
+                                .racing(&race, cap);
+                            (c.compile_whole(), c.abandoned, c.capped)
+                        };
+                        if capped {
                             return None;
                         }
+                        if abandoned {
+                            tracing::debug!(try_ = origin.i, made = result.2, "abandoned a dtree");
+                            return Some(None);
+                        }
                         race.finished(result.2);
-                        Some(Finished {
-                            i,
+                        Some(Some(Finished {
+                            i: origin.i,
                             tree,
-                            aligned,
+                            aligned: origin.aligned,
                             dnnf: result.0,
                             cache: result.1,
                             made: result.2,
-                        })
+                        }))
                     },
-                    |_, r| best.lock().expect("no compile thread panics").add(r),
+                    |r| best.lock().expect("no compile thread panics").add(r),
                 );
                 let (f, abandoned) = best.into_inner().expect("no compile thread panics").take();
                 (f.i, f.aligned, f.tree, f.dnnf, f.cache, f.made, abandoned)
@@ -144,6 +183,7 @@ fn compile_tries(enc: &Encoding, opts: &CompileOptions, groups: Option<Vec<u32>>
                     let w: DtreeWidth = t.width(enc);
                     (w.log2_max_instances, w.max_context)
                 };
+                let mut make = candidates(enc, opts, groups);
                 let mut best: Option<(usize, Dtree, bool)> = None;
                 for i in 0..tries {
                     let (tree, aligned) = make(i);
@@ -262,23 +302,180 @@ impl Best {
     }
 }
 
-/// The maker of the `opts.tries` dtrees to try, each with whether it is agent-aligned:
-/// with `groups`, tries 1, 3, ... are. Called for tries 0, 1, 2, ... in turn, from one
-/// seeded stream, so that a try's dtree does not depend on the number of cores.
+/// What makes the dtrees to try: with agent groups, tries 1, 3, ... are agent-aligned.
+struct Makers<'a> {
+    enc: &'a Encoding,
+    plain: &'a DtreeOptions,
+    aligned: Option<DtreeOptions>,
+}
+
+/// Where a try's dtree came from: the state of the seeded stream before it was drawn.
+/// Made again from there, it is the same dtree, so a try can be put aside and resumed
+/// without holding its dtree.
+struct Origin {
+    i: usize,
+    aligned: bool,
+    rng: StdRng,
+}
+
+impl<'a> Makers<'a> {
+    fn new(enc: &'a Encoding, opts: &'a CompileOptions, groups: Option<Vec<u32>>) -> Self {
+        let aligned = groups.map(|groups| DtreeOptions {
+            groups: Some(groups),
+            ..opts.dtree.clone()
+        });
+        Makers {
+            enc,
+            plain: &opts.dtree,
+            aligned,
+        }
+    }
+
+    fn options(&self, aligned: bool) -> &DtreeOptions {
+        self.aligned
+            .as_ref()
+            .filter(|_| aligned)
+            .unwrap_or(self.plain)
+    }
+
+    /// Try `i`'s dtree, drawn from `rng`, and its origin. Tries are drawn 0, 1, 2, ... in
+    /// turn from one seeded stream, so that a try's dtree does not depend on the cores.
+    fn next(&self, rng: &mut StdRng, i: usize) -> (Dtree, Origin) {
+        let origin = Origin {
+            i,
+            aligned: self.aligned.is_some() && i % 2 == 1,
+            rng: rng.clone(),
+        };
+        (
+            Dtree::build(self.enc, self.options(origin.aligned), rng),
+            origin,
+        )
+    }
+
+    /// The dtree of `origin`, made again.
+    fn again(&self, origin: &Origin) -> Dtree {
+        let options = self.options(origin.aligned);
+        Dtree::build(self.enc, options, &mut origin.rng.clone())
+    }
+}
+
+/// The maker of the `opts.tries` dtrees to try, each with whether it is agent-aligned
+/// ([`Makers`]), for tries 0, 1, 2, ... in turn.
 fn candidates<'a>(
     enc: &'a Encoding,
     opts: &'a CompileOptions,
     groups: Option<Vec<u32>>,
 ) -> impl FnMut(usize) -> (Dtree, bool) + Send + 'a {
+    let makers = Makers::new(enc, opts, groups);
     let mut rng = StdRng::seed_from_u64(opts.seed);
-    let aligned = groups.map(|groups| DtreeOptions {
-        groups: Some(groups),
-        ..opts.dtree.clone()
-    });
-    move |i| match &aligned {
-        Some(aligned) if i % 2 == 1 => (Dtree::build(enc, aligned, &mut rng), true),
-        _ => (Dtree::build(enc, &opts.dtree, &mut rng), false),
+    move |i| {
+        let (tree, origin) = makers.next(&mut rng, i);
+        (tree, origin.aligned)
     }
+}
+
+/// How a race is run: on how many threads, and how many nodes a try may make while no
+/// try has finished ([`race_on_every_core`]).
+#[derive(Clone, Copy, Debug)]
+struct Schedule {
+    threads: usize,
+    first_cap: usize,
+}
+
+impl Schedule {
+    /// A try's first cap, in nodes made: a few milliseconds of compiling. Small, so that
+    /// a hopeless try holds up little while no try has finished; not so small that a
+    /// compile of a few hundred thousand nodes is redone many times.
+    const FIRST_CAP: usize = 1 << 16;
+
+    fn for_tries(tries: usize) -> Schedule {
+        Schedule {
+            threads: threads_for(tries),
+            first_cap: Self::FIRST_CAP,
+        }
+    }
+}
+
+/// Run `count` tries on `schedule.threads` threads. `attempt(origin, dtree, cap)`
+/// compiles one; `None` means it passed `cap` while no try had finished. Such a try is put
+/// back in the queue with four times the cap, behind every try not yet begun, and made
+/// again from its origin when its turn comes.
+///
+/// Without caps, the first tries would run with no limit until one finished: on one
+/// core, a hopeless try 0 set the compile time alone (a 16-agent rovers star at n = 2:
+/// over a minute and growing memory, against half a second on two cores). With them, the
+/// tries climb the caps together, so the first to finish is one of the cheapest, within
+/// four times the nodes of the fewest; after that the race's own limit holds. The kept
+/// DNNF is the same (module docs): a capped try is not abandoned, only resumed later, and
+/// each attempt compiles the same dtree to the same DNNF. Each try redoes at most a third
+/// of its final attempt's work.
+fn race_on_every_core<T>(
+    count: usize,
+    schedule: Schedule,
+    makers: &Makers,
+    rng: StdRng,
+    attempt: impl Fn(&Origin, Dtree, usize) -> Option<T> + Sync,
+    keep: impl Fn(T) + Sync,
+) {
+    struct Queue {
+        next: usize,
+        rng: StdRng,
+        capped: std::collections::VecDeque<(Origin, usize)>,
+        running: usize,
+    }
+    let queue = Mutex::new(Queue {
+        next: 0,
+        rng,
+        capped: Default::default(),
+        running: 0,
+    });
+    let changed = std::sync::Condvar::new();
+    let (queue, changed, attempt, keep) = (&queue, &changed, &attempt, &keep);
+    std::thread::scope(|scope| {
+        for _ in 0..schedule.threads.max(1) {
+            scope.spawn(move || loop {
+                let job = {
+                    let mut q = queue.lock().expect("no compile thread panics");
+                    loop {
+                        if q.next < count {
+                            let i = q.next;
+                            q.next += 1;
+                            q.running += 1;
+                            let (tree, origin) = makers.next(&mut q.rng, i);
+                            break Some((Some(tree), origin, schedule.first_cap));
+                        }
+                        if let Some((origin, cap)) = q.capped.pop_front() {
+                            q.running += 1;
+                            break Some((None, origin, cap));
+                        }
+                        // A try still running may yet come back capped.
+                        if q.running == 0 {
+                            break None;
+                        }
+                        q = changed.wait(q).expect("no compile thread panics");
+                    }
+                };
+                let Some((tree, origin, cap)) = job else {
+                    changed.notify_all();
+                    break;
+                };
+                let tree = tree.unwrap_or_else(|| makers.again(&origin));
+                let done = attempt(&origin, tree, cap);
+                {
+                    let mut q = queue.lock().expect("no compile thread panics");
+                    q.running -= 1;
+                    if done.is_none() {
+                        tracing::debug!(try_ = origin.i, cap, "resumes later, with a larger cap");
+                        q.capped.push_back((origin, cap.saturating_mul(4)));
+                    }
+                }
+                changed.notify_all();
+                if let Some(t) = done {
+                    keep(t);
+                }
+            });
+        }
+    });
 }
 
 /// `work(i, make(i))` for `i` in `0..count` on the available cores, each result handed to
@@ -378,22 +575,24 @@ mod tests {
         (best, full.swap_remove(best).0, contenders)
     }
 
+    /// Bundled domains with agents whose tries differ: the race's test cases.
+    const RACED: [(&str, &str); 3] = [
+        ("rovers.dom", include_str!("../../../domains/rovers.dom")),
+        (
+            "satellites.dom",
+            include_str!("../../../domains/satellites.dom"),
+        ),
+        (
+            "workshop2.dom",
+            include_str!("../../../domains/workshop2.dom"),
+        ),
+    ];
+
     #[test]
     fn the_race_keeps_what_compiling_every_try_to_the_end_keeps() {
         // The module docs' claim: abandoning tries changes the time, not the result.
-        let domains = [
-            ("rovers.dom", include_str!("../../../domains/rovers.dom")),
-            (
-                "satellites.dom",
-                include_str!("../../../domains/satellites.dom"),
-            ),
-            (
-                "workshop2.dom",
-                include_str!("../../../domains/workshop2.dom"),
-            ),
-        ];
         let mut abandoned = 0;
-        for (name, text) in domains {
+        for (name, text) in RACED {
             let domain = parse_domain(name, text).unwrap();
             for semantics in [Semantics::Forall, Semantics::Sequential] {
                 for levels in [2, 3] {
@@ -416,6 +615,54 @@ mod tests {
             abandoned > 0,
             "no try was abandoned: the race went untested"
         );
+    }
+
+    #[test]
+    fn caps_change_the_work_not_the_result() {
+        // On one thread and on two, with caps from one node up and with none: the try and
+        // the DNNF that compiling every try to the end keeps. On one thread without caps
+        // try 0 always finishes, as it runs with no limit; with them, a try 0 that is no
+        // contender is left behind like any other.
+        let mut hopeless_first = 0;
+        for (name, text) in RACED {
+            let domain = parse_domain(name, text).unwrap();
+            for semantics in [Semantics::Forall, Semantics::Sequential] {
+                for levels in [2, 3] {
+                    let enc = encode(&domain, levels, semantics);
+                    let groups = clause_groups(&domain, &enc);
+                    let opts = CompileOptions::default();
+                    let (best, dnnf, contenders) =
+                        every_try_to_the_end(&enc, &opts, groups.clone());
+                    let mut abandoned = Vec::new();
+                    for threads in [1, 2] {
+                        for first_cap in [usize::MAX, 1, 1 << 10] {
+                            let what = format!(
+                                "{name} {semantics:?} n={levels}, {threads} threads, cap \
+                                 {first_cap}"
+                            );
+                            let schedule = Schedule { threads, first_cap };
+                            let c = compile_on(&enc, &opts, Some(groups.clone()), schedule);
+                            assert_eq!(c.stats.chosen_try, best, "{what}");
+                            assert_eq!(c.dnnf, dnnf, "{what}");
+                            abandoned.push(c.stats.abandoned_tries);
+                        }
+                    }
+                    if !contenders[0] {
+                        hopeless_first += 1;
+                        // One thread: with no cap, with caps.
+                        assert!(
+                            abandoned[1] > abandoned[0],
+                            "{name} n={levels}: {abandoned:?}"
+                        );
+                        assert!(
+                            abandoned[2] > abandoned[0],
+                            "{name} n={levels}: {abandoned:?}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(hopeless_first > 0, "no first try to leave behind");
     }
 
     #[test]
