@@ -5,7 +5,11 @@
 //! state at level i < n, every admissible set of actions (applicable, and pairwise
 //! compatible under the semantics, the empty set included) leads to a state at level i + 1.
 //! Costs are the same [`CostModel`] the evaluator minimises, so both engines agree on the
-//! optimal cost and tie-break, and the first goal state popped at level n is optimal.
+//! optimal combined cost — the plan's cost and the early-and-few tie-break in one number —
+//! and the first goal state popped at level n is optimal. Plans that tie on that number
+//! too (two operators alike but for their names) may differ between the engines: search
+//! takes the first in its heap's order, the evaluator the first in the compiled order
+//! (docs/design.md, *Costs and ties*).
 
 use crate::domain::{Domain, OpId, Semantics, ValueId};
 use crate::query::{apply, Answer, CostModel, Plan, Query};
