@@ -21,7 +21,9 @@
 //!   child in the agent tree. Without a link, a message fault acts on every link.
 //! - `TICKS` is `T` (one tick), `T1..T2` (inclusive) or `T1..` (to the end of the run);
 //!   without it, the fault lasts the whole run. A message is faulted by the tick it
-//!   belongs to, so a fault window is exact in ticks however slow the run is.
+//!   belongs to, so a fault window is exact in ticks however slow the run is. A window
+//!   may end after the run's last tick (any tick up to 18446744073709551615): the fault
+//!   then lasts to the end.
 //! - `P` is a probability in [0, 1]; `D` is a duration with a unit: `20ms`, `1.5s`, `500us`.
 //! - Agents are named as in the domain. A backslash takes the next character literally
 //!   (`uplan_compiler::names`), so a name that holds one of the spec's separators
@@ -85,9 +87,10 @@ impl Ticks {
         t >= self.from && self.to.is_none_or(|to| t <= to)
     }
 
-    /// The first tick after the range, if it ends.
+    /// The first tick after the range, if it ends. A range to `u64::MAX`, the last tick
+    /// there is, never does: `to + 1` would wrap to tick 0.
     pub fn end(&self) -> Option<u64> {
-        self.to.map(|t| t + 1)
+        self.to.and_then(|t| t.checked_add(1))
     }
 }
 

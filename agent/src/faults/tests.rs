@@ -389,3 +389,30 @@ fn faults_after_the_last_tick_are_refused() {
         assert!(check(spec).is_ok(), "{spec}");
     }
 }
+
+/// A window to u64::MAX, the last tick there is, is accepted, holds that tick, and never
+/// ends: its end does not wrap to tick 0.
+#[test]
+fn a_window_may_end_at_the_last_tick_there_is() {
+    let max = u64::MAX;
+    let s = Spec::parse(&format!("drop=1@5..{max}")).unwrap();
+    let w = s.messages[0].ticks;
+    assert_eq!(
+        w,
+        Ticks {
+            from: 5,
+            to: Some(max)
+        }
+    );
+    assert!(w.contains(max) && !w.contains(0));
+    assert_eq!(w.end(), None);
+    assert_eq!(
+        Ticks {
+            from: 5,
+            to: Some(9)
+        }
+        .end(),
+        Some(10)
+    );
+    assert_eq!(Ticks { from: 5, to: None }.end(), None);
+}

@@ -39,7 +39,8 @@ impl Schedule {
         let mut out = Vec::new();
         for p in &self.spec.processes {
             if let ProcessFault::Stop { agent, to, .. } = p {
-                if to + 1 == t {
+                // A stop to u64::MAX is never continued (`to + 1` would wrap to 0).
+                if to.checked_add(1) == Some(t) {
                     out.push(Action::Cont(*agent));
                 }
             }
@@ -95,7 +96,8 @@ impl Schedule {
             .collect();
         for p in &self.spec.processes {
             match *p {
-                ProcessFault::Stop { to, .. } => ends.push(to + 1),
+                // A stop to u64::MAX never ends, like a message fault's window to it.
+                ProcessFault::Stop { to, .. } => ends.extend(to.checked_add(1)),
                 ProcessFault::Restart { at, .. } | ProcessFault::RouterRestart { at } => {
                     ends.push(at)
                 }
@@ -221,6 +223,20 @@ mod tests {
         let mut c = vec![true; 10];
         c[2..7].fill(false);
         assert_eq!(recovery(&s, &c)[0].coordinated_at, None);
+    }
+
+    /// A window to u64::MAX, the last tick there is, never ends: its end is not tick 0.
+    #[test]
+    fn a_window_to_the_last_tick_never_ends() {
+        let s = schedule(&format!("stop=b@3..{}", u64::MAX));
+        // No SIGCONT at tick 0 for an agent not yet stopped, and none ever after.
+        assert!(s.actions(0).is_empty());
+        assert_eq!(s.actions(3), vec![Action::Stop(1)]);
+        assert!(s.heal_points(20).is_empty());
+        // Nor a heal point at tick 0 for a message fault that starts at 5.
+        let d = schedule(&format!("drop=1@5..{}", u64::MAX));
+        assert!(d.heal_points(20).is_empty());
+        assert!(recovery(&d, &[true; 20]).is_empty());
     }
 
     #[test]

@@ -428,6 +428,8 @@ router-restart@T               close the Zenoh router and open it again at tick 
 
 `LINK` is `A>B` (what A sends B) or `A<>B`, between a parent and its child; `TICKS` is \
 `T`, `T1..T2` (inclusive) or `T1..`; without them a fault acts on every link, all run long. \
+A window may end after the run's last tick, at any tick up to 18446744073709551615: the \
+fault then lasts to the end. \
 Agents are named as in the domain; a backslash takes the next character literally, so \
 a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash before it \
 (`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
