@@ -25,6 +25,9 @@
 //!   may end after the run's last tick (any tick up to 18446744073709551615): the fault
 //!   then lasts to the end.
 //! - `P` is a probability in [0, 1]; `D` is a duration with a unit: `20ms`, `1.5s`, `500us`.
+//! - Message faults may overlap, and then compose: each item draws for itself, so a
+//!   message is lost if any drop says so, and overlapping delays add up. Two stops of one
+//!   agent may not overlap (one window says it): such a spec is refused, naming both.
 //! - Agents are named as in the domain. A backslash takes the next character literally
 //!   (`uplan_compiler::names`), so a name that holds one of the spec's separators
 //!   `,` `=` `:` `@` `<` `>`, or a backslash, is written with a backslash before it:
@@ -346,6 +349,49 @@ fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, S
     })
 }
 
+/// Two stops of one agent whose windows share a tick are refused, naming both: the
+/// first to end would continue the agent while the other says it is stopped
+/// (`stop=a@1..1,stop=a@1..3` stopped `a` twice at tick 1 and continued it at 2). One
+/// window says the same unambiguously. Windows that only touch (`stop=a@1..2,stop=a@3..4`)
+/// are fine: the continue and the stop of tick 3 come in that order, at its start.
+/// (Message faults may overlap: they compose, see [`inject`].)
+fn refuse_overlapping_stops(
+    processes: &[ProcessFault<String>],
+    typed: &[&str],
+) -> Result<(), SpecError> {
+    for (j, later) in processes.iter().enumerate() {
+        let ProcessFault::Stop { agent, from, to } = later else {
+            continue;
+        };
+        for (i, earlier) in processes[..j].iter().enumerate() {
+            let ProcessFault::Stop {
+                agent: other,
+                from: f,
+                to: t,
+            } = earlier
+            else {
+                continue;
+            };
+            if other == agent && f <= to && from <= t {
+                let a = show(agent);
+                return err(
+                    typed[j],
+                    format!(
+                        "it overlaps '{}' (both stop agent '{a}' in tick {}): the first to \
+                         end would continue '{a}' while the other says it is stopped; write \
+                         one window, stop={a}@{}..{}",
+                        names::quote(typed[i]),
+                        from.max(f),
+                        from.min(f),
+                        to.max(t)
+                    ),
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 impl Spec<String> {
     /// Parse a spec; agents stay names until [`Spec::resolve`].
     pub fn parse(text: &str) -> Result<Spec<String>, SpecError> {
@@ -353,6 +399,8 @@ impl Spec<String> {
         if text.trim().is_empty() || text.trim() == "none" {
             return Ok(spec);
         }
+        // The item of each process fault, as typed, for messages that name two items.
+        let mut typed = Vec::new();
         for item in names::split(text, ',').map_err(SpecError)? {
             let item = names::trim(item);
             if item.is_empty() {
@@ -369,6 +417,7 @@ impl Spec<String> {
                 spec.processes.push(ProcessFault::RouterRestart {
                     at: tick(item, at)?,
                 });
+                typed.push(item);
                 continue;
             }
             let Some((kind, rest)) = names::split_once(item, "=") else {
@@ -385,7 +434,8 @@ impl Spec<String> {
             match (m, &*kind) {
                 (Some(k), _) => spec.messages.push(message(item, k, rest)?),
                 (None, k @ ("kill" | "restart" | "stop")) => {
-                    spec.processes.push(process(item, k, rest)?)
+                    spec.processes.push(process(item, k, rest)?);
+                    typed.push(item);
                 }
                 (None, k) => {
                     return err(
@@ -395,6 +445,7 @@ impl Spec<String> {
                 }
             }
         }
+        refuse_overlapping_stops(&spec.processes, &typed)?;
         Ok(spec)
     }
 

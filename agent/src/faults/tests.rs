@@ -416,3 +416,56 @@ fn a_window_may_end_at_the_last_tick_there_is() {
     );
     assert_eq!(Ticks { from: 5, to: None }.end(), None);
 }
+
+/// Two stops of one agent that share a tick are refused, naming both items and the one
+/// window that says it: executed, the first to end continued the agent while the other
+/// said it was stopped.
+#[test]
+fn overlapping_stops_of_one_agent_are_refused_naming_both() {
+    let e = Spec::parse("stop=r1@1..1,stop=r1@1..3").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--faults: 'stop=r1@1..3': it overlaps 'stop=r1@1..1' (both stop agent 'r1' in tick \
+         1): the first to end would continue 'r1' while the other says it is stopped; write \
+         one window, stop=r1@1..3"
+    );
+    for (spec, needle) in [
+        ("stop=r1@2..5,stop=r1@4..9", "tick 4): "),
+        ("stop=r1@4..9,stop=r1@2..5", "window, stop=r1@2..9"),
+        (
+            "stop=r1@1..9,kill=r2@3,stop=r1@3..4",
+            "overlaps 'stop=r1@1..9'",
+        ),
+        // Named as typed, and the window escaped as it is typed.
+        (r"stop=a\,b@1..2, stop=a\,b@2..3", r"stop=a\,b@1..3"),
+    ] {
+        let e = Spec::parse(spec).unwrap_err().to_string();
+        assert!(e.contains(needle), "{spec}: {e}");
+    }
+    // Windows that only touch, stops of different agents, and overlapping message
+    // faults (which compose) are fine.
+    for spec in [
+        "stop=r1@1..2,stop=r1@3..4",
+        "stop=r1@1..5,stop=r2@1..5",
+        "drop=0.5@1..5,drop=0.5@3..8",
+        "delay=1ms@1..5,delay=2ms@3..8",
+    ] {
+        assert!(Spec::parse(spec).is_ok(), "{spec}");
+    }
+}
+
+/// Overlapping message faults compose, as the language's docs say: a message is lost
+/// if any drop says so, and delays add up.
+#[test]
+fn overlapping_message_faults_compose() {
+    let (out, _) = inject(
+        "delay=20ms@0..1,delay=5ms@1..2",
+        1,
+        0,
+        &[(0, 0, 1), (0, 1, 2), (0, 2, 3)],
+    );
+    let after: Vec<u64> = out.iter().map(|s| s[0].after.as_millis() as u64).collect();
+    assert_eq!(after, vec![20, 25, 5]);
+    let (out, c) = inject("drop=0@0..1,drop=1@1..2", 1, 0, &[(0, 0, 1), (0, 1, 2)]);
+    assert_eq!((out[0].len(), out[1].len(), c.fault_dropped), (1, 0, 1));
+}

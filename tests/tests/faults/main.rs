@@ -151,6 +151,10 @@ fn bad_fault_specs_are_refused_before_anything_starts() {
         ),
         ("drop=1:s2>s3", "exchange no messages"),
         ("stop=s2@5", "stop needs a closed range"),
+        (
+            "stop=s2@1..1,stop=s2@1..3",
+            "'stop=s2@1..3': it overlaps 'stop=s2@1..1'",
+        ),
         ("explode=s1@1", "unknown fault 'explode'"),
     ] {
         let o = std::process::Command::new(uplan_tests::bin("uplan"))
@@ -429,7 +433,8 @@ router-restart@T               close the Zenoh router and open it again at tick 
 `LINK` is `A>B` (what A sends B) or `A<>B`, between a parent and its child; `TICKS` is \
 `T`, `T1..T2` (inclusive) or `T1..`; without them a fault acts on every link, all run long. \
 A window may end after the run's last tick, at any tick up to 18446744073709551615: the \
-fault then lasts to the end. \
+fault then lasts to the end. Message faults may overlap, and then compose: each item draws \
+for itself, and overlapping delays add up; two stops of one agent may not overlap. \
 Agents are named as in the domain; a backslash takes the next character literally, so \
 a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash before it \
 (`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
