@@ -26,8 +26,10 @@
 //!   then lasts to the end.
 //! - `P` is a probability in [0, 1]; `D` is a duration with a unit: `20ms`, `1.5s`, `500us`.
 //! - Message faults may overlap, and then compose: each item draws for itself, so a
-//!   message is lost if any drop says so, and overlapping delays add up. Two stops of one
-//!   agent may not overlap (one window says it): such a spec is refused, naming both.
+//!   message is lost if any drop says so, and overlapping delays add up. Process faults
+//!   of one agent may not contradict each other: two of its stops may not overlap (one
+//!   window says it), nor may it be killed or restarted within its stop (end the stop
+//!   first), nor stopped while it is killed. Such a spec is refused, naming both items.
 //! - Agents are named as in the domain. A backslash takes the next character literally
 //!   (`uplan_compiler::names`), so a name that holds one of the spec's separators
 //!   `,` `=` `:` `@` `<` `>`, or a backslash, is written with a backslash before it:
@@ -349,47 +351,121 @@ fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, S
     })
 }
 
-/// Two stops of one agent whose windows share a tick are refused, naming both: the
-/// first to end would continue the agent while the other says it is stopped
-/// (`stop=a@1..1,stop=a@1..3` stopped `a` twice at tick 1 and continued it at 2). One
-/// window says the same unambiguously. Windows that only touch (`stop=a@1..2,stop=a@3..4`)
-/// are fine: the continue and the stop of tick 3 come in that order, at its start.
+/// Process faults of one agent that contradict each other are refused, naming both
+/// items as typed:
+///
+/// - two stops whose windows share a tick: the first to end would continue the agent
+///   while the other says it is stopped (`stop=a@1..1,stop=a@1..3` stopped `a` twice at
+///   tick 1 and continued it at 2). One window says the same unambiguously. Windows that
+///   only touch (`stop=a@1..2,stop=a@3..4`) are fine: the continue and the stop of tick 3
+///   come in that order, at its start;
+/// - a kill or restart within a stop's window: the process the stop holds is gone, and
+///   the stop's SIGCONT would go to none (a kill) or to a new process that was never
+///   stopped (a restart), which decides while the window says it is stopped. Ending the
+///   stop first says it: at the tick after the window, the continue comes first;
+/// - a stop of an agent that is killed then (and not restarted since): there is no
+///   process to stop, and none to continue.
+///
 /// (Message faults may overlap: they compose, see [`inject`].)
-fn refuse_overlapping_stops(
-    processes: &[ProcessFault<String>],
-    typed: &[&str],
-) -> Result<(), SpecError> {
+fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Result<(), SpecError> {
     for (j, later) in processes.iter().enumerate() {
-        let ProcessFault::Stop { agent, from, to } = later else {
+        for (i, earlier) in processes[..j].iter().enumerate() {
+            conflict((earlier, typed[i]), (later, typed[j]))?;
+        }
+    }
+    for (j, p) in processes.iter().enumerate() {
+        let ProcessFault::Stop { agent, from, .. } = p else {
             continue;
         };
-        for (i, earlier) in processes[..j].iter().enumerate() {
-            let ProcessFault::Stop {
-                agent: other,
-                from: f,
-                to: t,
-            } = earlier
-            else {
-                continue;
-            };
-            if other == agent && f <= to && from <= t {
-                let a = show(agent);
-                return err(
-                    typed[j],
-                    format!(
-                        "it overlaps '{}' (both stop agent '{a}' in tick {}): the first to \
-                         end would continue '{a}' while the other says it is stopped; write \
-                         one window, stop={a}@{}..{}",
-                        names::quote(typed[i]),
-                        from.max(f),
-                        from.min(f),
-                        to.max(t)
-                    ),
-                );
-            }
+        // What happened to the agent last before the stop (in spec order within a tick,
+        // as the schedule does it).
+        let last = processes
+            .iter()
+            .enumerate()
+            .filter_map(|(i, q)| match q {
+                ProcessFault::Kill { agent: b, at } | ProcessFault::Restart { agent: b, at }
+                    if b == agent && at < from =>
+                {
+                    Some((*at, i))
+                }
+                _ => None,
+            })
+            .max();
+        if let Some((_, i)) =
+            last.filter(|&(_, i)| matches!(processes[i], ProcessFault::Kill { .. }))
+        {
+            let (first, second) = (typed[i.min(j)], typed[i.max(j)]);
+            return Err(SpecError(format!(
+                "'{}' and '{}': agent '{}' is stopped at tick {from} while it is killed: \
+                 there is no process to stop; restart it before tick {from}, or leave the \
+                 stop out",
+                names::quote(first),
+                names::quote(second),
+                show(agent)
+            )));
         }
     }
     Ok(())
+}
+
+/// Refuse `later` if it contradicts `earlier` (each with its item as typed).
+fn conflict(
+    (earlier, earlier_typed): (&ProcessFault<String>, &str),
+    (later, later_typed): (&ProcessFault<String>, &str),
+) -> Result<(), SpecError> {
+    use ProcessFault::{Kill, Restart, Stop};
+    match (earlier, later) {
+        (
+            Stop {
+                agent: a,
+                from: f1,
+                to: t1,
+            },
+            Stop {
+                agent: b,
+                from: f2,
+                to: t2,
+            },
+        ) if a == b && f1 <= t2 && f2 <= t1 => {
+            let a = show(a);
+            err(
+                later_typed,
+                format!(
+                    "it overlaps '{}' (both stop agent '{a}' in tick {}): the first to end \
+                     would continue '{a}' while the other says it is stopped; write one \
+                     window, stop={a}@{}..{}",
+                    names::quote(earlier_typed),
+                    f1.max(f2),
+                    f1.min(f2),
+                    t1.max(t2)
+                ),
+            )
+        }
+        (Stop { agent, from, to }, Kill { agent: b, at } | Restart { agent: b, at })
+        | (Kill { agent: b, at } | Restart { agent: b, at }, Stop { agent, from, to })
+            if agent == b && (from..=to).contains(&at) =>
+        {
+            let a = show(agent);
+            let killed = matches!(earlier, Kill { .. }) || matches!(later, Kill { .. });
+            let (what, then) = if killed {
+                ("killed", "no process to continue")
+            } else {
+                (
+                    "restarted",
+                    "a new process that was never stopped, and decides while the stop says \
+                     it is stopped",
+                )
+            };
+            Err(SpecError(format!(
+                "'{}' and '{}': agent '{a}' is {what} at tick {at}, within its stop: the \
+                 stop's SIGCONT would find {then}; end the stop before tick {at}, or strike \
+                 after tick {to}",
+                names::quote(earlier_typed),
+                names::quote(later_typed),
+            )))
+        }
+        _ => Ok(()),
+    }
 }
 
 impl Spec<String> {
@@ -445,7 +521,7 @@ impl Spec<String> {
                 }
             }
         }
-        refuse_overlapping_stops(&spec.processes, &typed)?;
+        refuse_conflicts(&spec.processes, &typed)?;
         Ok(spec)
     }
 

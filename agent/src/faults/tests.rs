@@ -469,3 +469,52 @@ fn overlapping_message_faults_compose() {
     let (out, c) = inject("drop=0@0..1,drop=1@1..2", 1, 0, &[(0, 0, 1), (0, 1, 2)]);
     assert_eq!((out[0].len(), out[1].len(), c.fault_dropped), (1, 0, 1));
 }
+
+/// A kill or restart of an agent within its own stop, or a stop of a killed agent, is
+/// refused, naming both items. Executed, the stop's SIGCONT went to a process that was
+/// gone, or to a new one that was never stopped and decided while the window said it was
+/// stopped; a stop of a killed agent was logged as a SIGSTOP and a SIGCONT of no process.
+#[test]
+fn a_stop_that_outlives_its_process_or_has_none_is_refused() {
+    let e = Spec::parse("stop=r1@1..3,kill=r1@2").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--faults: 'stop=r1@1..3' and 'kill=r1@2': agent 'r1' is killed at tick 2, within its \
+         stop: the stop's SIGCONT would find no process to continue; end the stop before \
+         tick 2, or strike after tick 3"
+    );
+    for (spec, needle) in [
+        // Either order; the window's ends are within it.
+        (
+            "restart=r1@3,stop=r1@1..3",
+            "'restart=r1@3' and 'stop=r1@1..3': agent 'r1' is restarted at tick 3",
+        ),
+        ("stop=r1@1..3,restart=r1@1", "never stopped"),
+        ("kill=r2@9,stop=r2@4..9", "killed at tick 9"),
+    ] {
+        let e = Spec::parse(spec).unwrap_err().to_string();
+        assert!(e.contains(needle), "{spec}: {e}");
+    }
+    // A stop of an agent killed before it and not restarted since.
+    let e = Spec::parse("kill=r1@1,stop=r1@3..5").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--faults: 'kill=r1@1' and 'stop=r1@3..5': agent 'r1' is stopped at tick 3 while it \
+         is killed: there is no process to stop; restart it before tick 3, or leave the stop \
+         out"
+    );
+    let e = Spec::parse("stop=r1@6..7,restart=r1@1,kill=r1@4").unwrap_err();
+    assert!(e.0.contains("'stop=r1@6..7' and 'kill=r1@4'"), "{e}");
+    // After the stop (its continue comes first at that tick), before it, or another
+    // agent's: fine.
+    for spec in [
+        "stop=r1@1..3,kill=r1@4",
+        "stop=r1@1..3,restart=r1@4",
+        "kill=r1@1,restart=r1@2,stop=r1@3..5",
+        "stop=r1@6..7,kill=r1@1,restart=r1@4",
+        "stop=r1@1..3,kill=r2@2,restart=r2@3",
+        "stop=r1@1..3,router-restart@2",
+    ] {
+        assert!(Spec::parse(spec).is_ok(), "{spec}");
+    }
+}

@@ -155,6 +155,10 @@ fn bad_fault_specs_are_refused_before_anything_starts() {
             "stop=s2@1..1,stop=s2@1..3",
             "'stop=s2@1..3': it overlaps 'stop=s2@1..1'",
         ),
+        (
+            "stop=s2@2..4,restart=s2@3",
+            "agent 's2' is restarted at tick 3, within its stop",
+        ),
         ("explode=s1@1", "unknown fault 'explode'"),
     ] {
         let o = std::process::Command::new(uplan_tests::bin("uplan"))
@@ -434,7 +438,8 @@ router-restart@T               close the Zenoh router and open it again at tick 
 `T`, `T1..T2` (inclusive) or `T1..`; without them a fault acts on every link, all run long. \
 A window may end after the run's last tick, at any tick up to 18446744073709551615: the \
 fault then lasts to the end. Message faults may overlap, and then compose: each item draws \
-for itself, and overlapping delays add up; two stops of one agent may not overlap. \
+for itself, and overlapping delays add up; two stops of one agent may not overlap, nor may \
+it be killed or restarted within its stop, or stopped while it is killed. \
 Agents are named as in the domain; a backslash takes the next character literally, so \
 a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash before it \
 (`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
