@@ -6,7 +6,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
-use uplan_agent::run::{run, Links, Options};
+use uplan_agent::run::{endpoint, run, Links, Options};
 
 #[derive(Parser)]
 #[command(
@@ -25,15 +25,17 @@ struct Cli {
     /// Refuse a part that is not of this plan fingerprint.
     #[arg(long)]
     fingerprint: Option<String>,
-    /// Zenoh endpoint of the router (repeatable).
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    /// Zenoh endpoint of the router, tcp/HOST:PORT (repeatable).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447", value_parser = endpoint)]
     connect: Vec<String>,
     /// Be a Zenoh peer with direct links on the agent tree, listening here for this
-    /// agent's children (as `uplan launch` starts agents unless told `--links router`).
-    #[arg(long, value_name = "ENDPOINT")]
+    /// agent's children (as `uplan launch` starts agents unless told `--links router`);
+    /// tcp/HOST:PORT.
+    #[arg(long, value_name = "ENDPOINT", value_parser = endpoint)]
     listen: Option<String>,
-    /// Be a Zenoh peer with a direct link to the parent agent listening here.
-    #[arg(long, value_name = "ENDPOINT")]
+    /// Be a Zenoh peer with a direct link to the parent agent listening here;
+    /// tcp/HOST:PORT.
+    #[arg(long, value_name = "ENDPOINT", value_parser = endpoint)]
     parent: Option<String>,
     /// A JSON5 Zenoh configuration to start from (mode and connect are set from the flags).
     #[arg(long, value_name = "FILE")]

@@ -36,7 +36,7 @@ const PONG: &str = "uplan-rtt/pong";
 #[derive(clap::Args, Debug, Clone)]
 pub struct RttEchoArgs {
     /// The router's endpoint, e.g. tcp/127.0.0.1:7447.
-    #[arg(long)]
+    #[arg(long, value_parser = uplan_agent::run::endpoint)]
     pub connect: String,
 }
 
@@ -320,7 +320,29 @@ where
 
 #[cfg(test)]
 mod tests {
-    use super::pct;
+    use super::{pct, RttEchoArgs};
+
+    /// A bad `--connect` is a usage error that names the option and the value, not
+    /// Zenoh's debug dump of its configuration error.
+    #[test]
+    fn the_echo_refuses_a_bad_endpoint_by_name() {
+        use clap::Parser;
+        #[derive(Parser, Debug)]
+        struct Cli {
+            #[command(flatten)]
+            args: RttEchoArgs,
+        }
+        let e = Cli::try_parse_from(["rtt-echo", "--connect", "bogus"]).unwrap_err();
+        assert_eq!(e.kind(), clap::error::ErrorKind::ValueValidation);
+        let e = e.to_string();
+        assert!(
+            e.contains("'bogus' for '--connect <CONNECT>'") && e.contains("tcp/HOST:PORT"),
+            "{e}"
+        );
+        assert!(!e.contains("Json5Err"), "{e}");
+        let a = Cli::try_parse_from(["rtt-echo", "--connect", "tcp/127.0.0.1:7447"]).unwrap();
+        assert_eq!(a.args.connect, "tcp/127.0.0.1:7447");
+    }
 
     #[test]
     fn nearest_rank() {
