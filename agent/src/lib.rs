@@ -112,9 +112,14 @@ pub fn without_source_locations(text: &str) -> String {
 }
 
 /// How long the `/.../FILE.rs:LINE` that `token` starts with is, with the full stop that
-/// may end its sentence, when what follows only closes brackets (`]`, `)`).
+/// may end its sentence, when what follows only closes brackets (`]`, `)`, `}`) or a
+/// quoted string (`"`, as in a debug dump: `msg: "... at /z/endpoint.rs:615.",`), and
+/// perhaps a comma after that.
 fn source_location_len(token: &str) -> Option<usize> {
-    let body = token.trim_end_matches([']', ')']);
+    let body = token
+        .strip_suffix(',')
+        .unwrap_or(token)
+        .trim_end_matches([']', ')', '}', '"']);
     let location = body.strip_suffix('.').unwrap_or(body);
     let (file, line) = location.rsplit_once(':')?;
     let is_location =
@@ -122,9 +127,123 @@ fn source_location_len(token: &str) -> Option<usize> {
     is_location.then_some(body.len())
 }
 
+/// A Zenoh configuration error as a user reads it. Zenoh 1.10 shows what JSON5 said of a
+/// configuration file, or of a value inserted into one, as a debug dump: `JSON error:
+/// Message { msg: "unknown field `foo`, ...", location: Some(Location { line: 1, column:
+/// 3 }) }` (or `Json5Err(Message { ... })`); each such dump becomes `line 1, column 3:
+/// unknown field `foo`, ...`. Source locations go too ([`without_source_locations`]).
+/// What the file's own syntax errors say (a pest report with a caret) stays as it is.
+pub fn zenoh_config_error(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find("Message { msg: \"") {
+        let Some((readable, len)) = json5_message(&rest[i..]) else {
+            out.push_str(&rest[..i + 1]);
+            rest = &rest[i + 1..];
+            continue;
+        };
+        // What wrapped the dump goes with it.
+        let mut head = &rest[..i];
+        let mut tail = &rest[i + len..];
+        if let (Some(h), Some(t)) = (head.strip_suffix("Json5Err("), tail.strip_prefix(')')) {
+            (head, tail) = (h, t);
+        }
+        out.push_str(head.strip_suffix("JSON error: ").unwrap_or(head));
+        out.push_str(&readable);
+        rest = tail;
+    }
+    out.push_str(rest);
+    without_source_locations(&out)
+}
+
+/// `Message { msg: "M", location: Some(Location { line: L, column: C }) }` (or
+/// `location: None`) at the start of `text`, as `line L, column C: M` (or `M`), and how
+/// long the dump was; `None` if `text` does not start with one.
+fn json5_message(text: &str) -> Option<(String, usize)> {
+    let body = text.strip_prefix("Message { msg: \"")?;
+    // The message, a Rust debug string: escapes up to the closing quote.
+    let mut msg = String::new();
+    let mut chars = body.char_indices();
+    let end = loop {
+        match chars.next()? {
+            (i, '"') => break i + 1,
+            (_, '\\') => match chars.next()?.1 {
+                'n' => msg.push('\n'),
+                't' => msg.push('\t'),
+                'r' => msg.push('\r'),
+                '0' => msg.push('\0'),
+                'u' => {
+                    let hex: String = chars
+                        .by_ref()
+                        .map(|(_, c)| c)
+                        .skip_while(|&c| c == '{')
+                        .take_while(|&c| c != '}')
+                        .collect();
+                    msg.push(char::from_u32(u32::from_str_radix(&hex, 16).ok()?)?);
+                }
+                c => msg.push(c),
+            },
+            (_, c) => msg.push(c),
+        }
+    };
+    let after = body[end..].strip_prefix(", location: ")?;
+    let (place, after) = if let Some(a) = after.strip_prefix("None") {
+        (None, a)
+    } else {
+        let a = after.strip_prefix("Some(Location { line: ")?;
+        let (line, a) = a.split_once(", column: ")?;
+        let (column, a) = a.split_once(" })")?;
+        let number = |s: &str| s.parse::<u64>().ok();
+        (Some((number(line)?, number(column)?)), a)
+    };
+    let after = after.strip_prefix(" }")?;
+    let msg = msg.trim_end().to_string();
+    let readable = match place {
+        Some((line, column)) => format!("line {line}, column {column}: {msg}"),
+        None => msg,
+    };
+    Some((readable, text.len() - after.len()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::without_source_locations as strip;
+    use super::zenoh_config_error;
+
+    /// What Zenoh 1.10 says of configuration files and values, as captured from
+    /// `uplan launch --zenoh-config` and `uplan-agent --connect bogus` before this was
+    /// cleaned up.
+    #[test]
+    fn zenoh_configuration_errors_read_as_messages() {
+        let registry = "/root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f";
+        assert_eq!(
+            zenoh_config_error(&format!(
+                "JSON error: Message {{ msg: \"Endpoints must be of the form \
+                 <protocol>/<address>[?<metadata>][#<config>]: bogus at {registry}/\
+                 zenoh-protocol-1.10.2/src/core/endpoint.rs:615.\", location: Some(Location \
+                 {{ line: 1, column: 26 }}) }}"
+            )),
+            "line 1, column 26: Endpoints must be of the form \
+             <protocol>/<address>[?<metadata>][#<config>]: bogus"
+        );
+        assert_eq!(
+            zenoh_config_error(
+                "Zenoh configuration connect/endpoints=[\"a\\\"b\"]: Json5Err(Message { msg: \
+                 \"unknown field `foo`, expected `id`\\n\\u{e9}\", location: None })"
+            ),
+            "Zenoh configuration connect/endpoints=[\"a\\\"b\"]: unknown field `foo`, \
+             expected `id`\n\u{e9}"
+        );
+        // Anything else stays, a syntax error's report too.
+        for kept in [
+            " --> 1:9\n  |\n1 | { mode: \"x\" \n  |         ^---\n  |\n  = expected boolean",
+            "Message { msg: \"unterminated",
+            "Message { msg: \"x\", location: Some(Location { line: a, column: 1 }) }",
+            "",
+        ] {
+            assert_eq!(zenoh_config_error(kept), kept);
+        }
+    }
 
     #[test]
     fn zenoh_source_locations_are_stripped_and_nothing_else() {
@@ -152,6 +271,12 @@ mod tests {
             "listener: [127.0.0.1:9: Address in use (os error 98)]"
         );
         assert_eq!(strip("(x at /z/a.rs:1)"), "(x)");
+        // Inside a debug dump's quoted string, before the next field.
+        assert_eq!(
+            strip(r#"Message { msg: "bogus at /z/endpoint.rs:615.", location: None }"#),
+            r#"Message { msg: "bogus", location: None }"#
+        );
+        assert_eq!(strip(r#"{ msg: "x at /z/a.rs:1" }"#), r#"{ msg: "x" }"#);
         // Anything else after " at /" is kept.
         for kept in [
             "cannot join Zenoh at tcp/127.0.0.1:1",

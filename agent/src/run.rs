@@ -208,8 +208,9 @@ pub fn agent_config(
     let mut c = match base {
         Some(p) => zenoh::Config::from_file(p).map_err(|e| {
             format!(
-                "{}: bad Zenoh configuration: {e}",
-                uplan_compiler::error::path(p)
+                "{}: bad Zenoh configuration: {}",
+                uplan_compiler::error::path(p),
+                crate::zenoh_config_error(&e.to_string())
             )
         })?,
         None => zenoh::Config::default(),
@@ -260,8 +261,12 @@ pub fn agent_config(
         set.push(("transport/link/tx/lease", l.to_string()));
     }
     for (k, v) in set {
-        c.insert_json5(k, &v)
-            .map_err(|e| format!("Zenoh configuration {k}={v}: {e}"))?;
+        c.insert_json5(k, &v).map_err(|e| {
+            format!(
+                "Zenoh configuration {k}={v}: {}",
+                crate::zenoh_config_error(&e.to_string())
+            )
+        })?;
     }
     Ok(c)
 }

@@ -364,8 +364,20 @@ fn zenoh_configurations_unreadable_or_bad() {
     let unreadable = text(&o).1;
     let o = launch(&bad);
     status(&o, 2, &["bad.json5: bad Zenoh configuration"]);
-    for err in [unreadable, text(&o).1] {
+    // What Zenoh says of a value: the message and its place, not a debug dump.
+    let endpoint = s.file("endpoint.json5", r#"{ connect: { endpoints: ["bogus"] } }"#);
+    let dumped = launch(&endpoint);
+    status(
+        &dumped,
+        2,
+        &[
+            "endpoint.json5: bad Zenoh configuration: line 1, column 26: Endpoints must be \
+           of the form <protocol>/<address>[?<metadata>][#<config>]: bogus\n",
+        ],
+    );
+    for err in [unreadable, text(&o).1, text(&dumped).1] {
         assert!(!err.contains(".rs:"), "a source location: {err}");
+        assert!(!err.contains("Message {"), "a debug dump: {err}");
     }
 }
 

@@ -275,7 +275,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         zenoh::Config::from_file(p).map_err(|e| {
             Error::Invalid(format!(
                 "{shown}: bad Zenoh configuration: {}",
-                uplan_agent::without_source_locations(&e.to_string())
+                uplan_agent::zenoh_config_error(&e.to_string())
             ))
         })?;
     }

@@ -52,8 +52,9 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
     let mut c = match base {
         Some(p) => Config::from_file(p).map_err(|e| {
             format!(
-                "{}: bad Zenoh configuration: {e}",
-                uplan_compiler::error::path(p)
+                "{}: bad Zenoh configuration: {}",
+                uplan_compiler::error::path(p),
+                uplan_agent::zenoh_config_error(&e.to_string())
             )
         })?,
         None => Config::default(),
@@ -67,8 +68,12 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
     .into_iter()
     .chain(lease_ms.map(|l| ("transport/link/tx/lease", l.to_string())))
     {
-        c.insert_json5(k, &v)
-            .map_err(|e| format!("Zenoh configuration {k}={v}: {e}"))?;
+        c.insert_json5(k, &v).map_err(|e| {
+            format!(
+                "Zenoh configuration {k}={v}: {}",
+                uplan_agent::zenoh_config_error(&e.to_string())
+            )
+        })?;
     }
     Ok(c)
 }

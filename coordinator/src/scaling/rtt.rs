@@ -151,8 +151,12 @@ pub fn client_config(endpoint: &str) -> Result<zenoh::Config> {
         ("connect/endpoints", format!("[{endpoint:?}]")),
         ("scouting/multicast/enabled", "false".to_string()),
     ] {
-        c.insert_json5(k, &v)
-            .map_err(|e| Error::Invalid(format!("Zenoh configuration {k}: {e}")))?;
+        c.insert_json5(k, &v).map_err(|e| {
+            Error::Invalid(format!(
+                "Zenoh configuration {k}: {}",
+                uplan_agent::zenoh_config_error(&e.to_string())
+            ))
+        })?;
     }
     Ok(c)
 }
