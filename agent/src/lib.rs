@@ -72,6 +72,7 @@
 //! when its standard input (a pipe the coordinator holds) closes — so no agent outlives
 //! its run.
 
+pub mod endpoints;
 pub mod faults;
 pub mod keys;
 pub mod machine;

@@ -6,7 +6,8 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
-use uplan_agent::run::{endpoint, run, Links, Options};
+use uplan_agent::endpoints::endpoint;
+use uplan_agent::run::{run, Links, Options};
 
 #[derive(Parser)]
 #[command(

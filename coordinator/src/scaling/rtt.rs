@@ -36,7 +36,7 @@ const PONG: &str = "uplan-rtt/pong";
 #[derive(clap::Args, Debug, Clone)]
 pub struct RttEchoArgs {
     /// The router's endpoint, e.g. tcp/127.0.0.1:7447.
-    #[arg(long, value_parser = uplan_agent::run::endpoint)]
+    #[arg(long, value_parser = uplan_agent::endpoints::endpoint)]
     pub connect: String,
 }
 
