@@ -84,6 +84,9 @@ pub fn run(cmd: &ExportCommand) -> Result<()> {
         .filter_map(|(what, p)| Some((what, p?)))
         .collect();
     crate::sink::refuse_same_files(&[("the input", &source.input)], &outputs)?;
+    for (what, path) in &outputs {
+        crate::sink::refuse_unwritable_file(what, path)?;
+    }
     let plan = load(source)?;
     let text = match cmd {
         ExportCommand::Cnf(_) => export::dimacs(&plan.domain, &plan.encoding),
@@ -104,15 +107,21 @@ pub fn run(cmd: &ExportCommand) -> Result<()> {
             _ => export::dot(&plan.domain, &plan.encoding, &plan.dnnf, None),
         },
     };
+    // The .nnf and its labels are replaced together or not at all.
+    let mut batch = crate::sink::Batch::default();
     if let Some(path) = labels {
-        crate::sink::write(
-            path,
-            export::labels_json(&plan.domain, &plan.encoding).as_bytes(),
-        )?;
+        let json = export::labels_json(&plan.domain, &plan.encoding);
+        batch.write(path, json.as_bytes())?;
     }
     match output {
-        Some(path) => crate::sink::write(path, text.as_bytes()),
-        None => crate::sink::print(text),
+        Some(path) => {
+            batch.write(path, text.as_bytes())?;
+            batch.commit()
+        }
+        None => {
+            batch.commit()?;
+            crate::sink::print(text)
+        }
     }
 }
 

@@ -56,8 +56,8 @@ enum Command {
     Compile {
         #[command(flatten)]
         source: SourceArgs,
-        /// Where to write the plan (default: the domain's name with -N.unp); not the
-        /// domain itself.
+        /// Where to write the plan (default: the domain file's name, its extension
+        /// replaced by -N.unp, in the current directory); not the domain itself.
         #[arg(short, long)]
         output: Option<PathBuf>,
         /// Print the compile statistics as JSON.
@@ -249,18 +249,17 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                     uplan_compiler::error::path(&source.input)
                 )));
             }
+            // The file's name as it is, bytes and all, not a lossy rendering of it.
             let default_out = |n: u32| {
-                let stem = source
-                    .input
-                    .file_stem()
-                    .unwrap_or_default()
-                    .to_string_lossy();
-                PathBuf::from(format!("{stem}-{n}.unp"))
+                let mut name = source.input.file_stem().unwrap_or_default().to_os_string();
+                name.push(format!("-{n}.unp"));
+                PathBuf::from(name)
             };
             // Without -n the domain is refused below; with it, the output is known now.
             let out = output.or_else(|| source.levels.map(default_out));
             if let Some(out) = &out {
                 sink::refuse_same_files(&[("the input", &source.input)], &[("-o", out)])?;
+                sink::refuse_unwritable_file("-o", out)?;
             }
             let plan = load(&source)?;
             let out = out.unwrap_or_else(|| default_out(plan.levels()));
@@ -270,7 +269,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             } else {
                 sink::println(format_args!(
                     "wrote {} ({} nodes, {} edges, {:.1} ms)",
-                    out.display(),
+                    uplan_compiler::error::path(&out),
                     plan.stats.nodes,
                     plan.stats.edges,
                     plan.stats.compile_ms

@@ -199,6 +199,30 @@ fn is_non_directory(p: &Path) -> bool {
     std::fs::metadata(p).is_ok_and(|m| !m.is_dir())
 }
 
+/// Refuse, before any work, an output file `path` (named by `what`) that cannot be
+/// written: checked only when written, a compile's result would be lost. A directory, or
+/// a name that ends in `/`, is invalid input; a directory to hold the file that is
+/// missing or not a directory is the I/O error that the write would meet.
+pub fn refuse_unwritable_file(what: &str, path: &Path) -> Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let target = resolve(path)?;
+    let is_dir = std::fs::metadata(&target).is_ok_and(|m| m.is_dir());
+    if is_dir || path.as_os_str().as_bytes().ends_with(b"/") {
+        return Err(Error::Invalid(format!(
+            "{what} {}: a directory; {what} names a file to write",
+            uplan_compiler::error::path(path)
+        )));
+    }
+    let dir = target
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    // `dir/.` exists only for a directory, and fails with the system's own error else.
+    std::fs::metadata(dir.join("."))
+        .map(drop)
+        .map_err(|e| Error::io(shown(path), e))
+}
+
 /// Refuse, as invalid input, an output directory `dir` (named by `what`) or one of its
 /// subdirectories `subs` that exists as something other than a directory: the check of
 /// [`make_directories`], for a command that makes them only later, once its input is
@@ -338,6 +362,43 @@ mod tests {
         // Different files are fine.
         let y = d.0.join("y.json");
         refuse_same_files(&[("the input", &a)], &[("-o", &x), ("--labels", &y)]).unwrap();
+    }
+
+    #[test]
+    fn an_output_file_that_cannot_be_one_is_refused_before_any_work() {
+        let d = Dir::new("sink-unwritable");
+        let sub = d.0.join("sub");
+        std::fs::create_dir(&sub).unwrap();
+        let file = d.0.join("file");
+        std::fs::write(&file, "x").unwrap();
+        let to_sub = d.0.join("to-sub");
+        std::os::unix::fs::symlink("sub", &to_sub).unwrap();
+        let slash = |p: &Path| PathBuf::from(format!("{}/", p.display()));
+        // A directory, by name, with a slash, through a link, or yet to be made: invalid.
+        for out in [sub.clone(), slash(&sub), to_sub, slash(&d.0.join("new"))] {
+            let e = refuse_unwritable_file("-o", &out).unwrap_err();
+            assert!(e.is_invalid_input(), "{}: {e}", out.display());
+            let want = format!("-o {}: a directory; -o names a file", out.display());
+            assert!(e.to_string().contains(&want), "{e}");
+        }
+        // Nowhere to put it: the write's own I/O error, not invalid input.
+        for (out, why) in [
+            (d.0.join("missing/x.unp"), "No such file or directory"),
+            (file.join("x.unp"), "Not a directory"),
+        ] {
+            let e = refuse_unwritable_file("-o", &out).unwrap_err();
+            assert!(!e.is_invalid_input(), "{e}");
+            assert!(e.to_string().contains(why), "{e}");
+        }
+        // A file to replace, one to make, a device.
+        for out in [
+            file.clone(),
+            d.0.join("new.unp"),
+            PathBuf::from("/dev/null"),
+        ] {
+            refuse_unwritable_file("-o", &out).unwrap();
+        }
+        assert_eq!(names(&d.0), ["file", "sub", "to-sub"], "nothing made");
     }
 
     /// The names in `dir`, sorted: what a failed write might have left behind.

@@ -1,9 +1,10 @@
 //! Where outputs go, and that nothing a user gave is lost or half-written (SPEC §3, the
 //! brief): an output path that is an input is refused before any work, an output goes
-//! into a FIFO or through a link as a shell's `>` would, an `--out` that is a file is
-//! refused, an interrupted `run` keeps its record whole, a launch whose record cannot
-//! grow ends it in whole lines, and a launch into an earlier run's directory leaves no
-//! file of that run's record beside its own.
+//! into a FIFO or through a link as a shell's `>` would, an `--out` that is a file and an
+//! `-o` that is a directory or has nowhere to go are refused, an interrupted `run` keeps
+//! its record whole, a launch whose record cannot grow ends it in whole lines, and a
+//! launch into an earlier run's directory leaves no file of that run's record beside its
+//! own.
 
 use std::fs::File;
 use std::os::unix::fs::FileTypeExt;
@@ -498,6 +499,87 @@ fn an_out_that_is_a_file_is_refused_as_not_a_directory() {
     );
     status(&o, 0, &[]);
     assert!(dir.join("trace.jsonl").is_file());
+}
+
+/// An `-o` that cannot be written as a file is refused before the compile — before the
+/// domain is even read, so a broken one is not what the error is about — and an export's
+/// `.nnf` and labels are written together or not at all.
+#[test]
+fn an_output_file_that_cannot_be_one_is_refused_before_the_compile() {
+    let s = Scratch::new("out-unwritable");
+    let broken = s.file("broken.dom", "(make-var :name x");
+    let dir = s.path("dir");
+    std::fs::create_dir(&dir).unwrap();
+    let dir = dir.to_str().unwrap();
+    let missing = s.path("missing/x.unp");
+    let missing = missing.to_str().unwrap();
+    let slash = format!("{}/", s.path("new").display());
+    for (out, code, why) in [
+        (
+            dir,
+            2,
+            format!("-o {dir}: a directory; -o names a file to write"),
+        ),
+        (&slash, 2, format!("-o {slash}: a directory")),
+        (missing, 1, format!("{missing}: No such file or directory")),
+    ] {
+        let o = uplan(&["compile", &broken, "-n", "1", "-o", out], "");
+        status(&o, code, &[&why]);
+        assert!(!text(&o).1.contains("broken.dom"), "{}", text(&o).1);
+    }
+    let paper = domain("paper.dom");
+    let nnf = s.path("p.nnf");
+    let nnf = nnf.to_str().unwrap();
+    let labels = s.path("missing/labels.json");
+    let export = [
+        "export",
+        "nnf",
+        paper.to_str().unwrap(),
+        "-n",
+        "1",
+        "-o",
+        nnf,
+    ];
+    let o = uplan(
+        &[&export[..], &["--labels", labels.to_str().unwrap()]].concat(),
+        "",
+    );
+    status(&o, 1, &["labels.json: No such file or directory"]);
+    assert!(!Path::new(nnf).exists(), "the .nnf went without its labels");
+    let labels = s.path("labels.json");
+    let o = uplan(
+        &[&export[..], &["--labels", labels.to_str().unwrap()]].concat(),
+        "",
+    );
+    status(&o, 0, &[]);
+    assert!(Path::new(nnf).is_file() && labels.is_file());
+    // The default output keeps the domain file's name byte for byte, in the current
+    // directory, and the line that names it escapes what a terminal would act on.
+    use std::os::unix::ffi::OsStrExt;
+    let name = std::ffi::OsStr::from_bytes(b"\xff\x1b.dom");
+    std::fs::copy(&paper, s.path("x").with_file_name(name)).unwrap();
+    let o = Command::new(bin("uplan"))
+        .current_dir(&s.0)
+        .args([
+            std::ffi::OsStr::new("compile"),
+            name,
+            "-n".as_ref(),
+            "1".as_ref(),
+        ])
+        .output()
+        .unwrap();
+    status(&o, 0, &[]);
+    let out = text(&o).0;
+    assert!(
+        out.contains("-1.unp (11 nodes") && !out.contains('\x1b'),
+        "{out}"
+    );
+    let made = std::ffi::OsStr::from_bytes(b"\xff\x1b-1.unp");
+    assert!(
+        s.0.join(made).is_file(),
+        "{:?}",
+        std::fs::read_dir(&s.0).unwrap().collect::<Vec<_>>()
+    );
 }
 
 /// The smallest sweep of `bench scaling` (a few seconds: one run of one agent and one
