@@ -669,7 +669,8 @@ fn launch_refuses_bad_input_before_starting_anything() {
     }
 }
 
-/// A compiled plan file is distributed anew from the domain it holds.
+/// A compiled plan file is distributed anew from the domain it holds (and the run's
+/// summary says which link lease it ran with: its Zenoh configuration's).
 #[test]
 fn launch_from_a_plan_file() {
     let s = Scratch::new("launch-unp");
@@ -686,6 +687,11 @@ fn launch_from_a_plan_file() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // With a Zenoh configuration that sets the link lease, which the summary reports.
+    let config = s.file(
+        "lease.json5",
+        "{ transport: { link: { tx: { lease: 3000 } } } }",
+    );
     let mut l = Launch::start(
         "launch-unp-run",
         &[
@@ -696,6 +702,8 @@ fn launch_from_a_plan_file() {
             "3",
             "--tick-ms",
             "250",
+            "--zenoh-config",
+            &config,
         ],
         &[],
     );
@@ -706,6 +714,7 @@ fn launch_from_a_plan_file() {
     }
     assert_eq!(l.summary()["levels"], 3);
     assert_eq!(l.summary()["semantics"], "forall");
+    assert_eq!(l.summary()["lease_ms"], 3000);
     l.assert_nothing_left();
     // The file holds one compile: another -n or --semantics is refused before any agent
     // starts, not run as a plan the file does not hold.

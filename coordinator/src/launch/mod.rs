@@ -128,8 +128,9 @@ pub struct LaunchArgs {
     pub faults: Option<String>,
     /// The Zenoh link lease in ms, for the router and the agents: a hung agent is noticed
     /// (its liveliness token goes) within about this long. Zenoh sends a keep-alive every
-    /// quarter lease on an idle link. Default: Zenoh's own, 10 s, which a starved process
-    /// on a crowded host does not exceed by accident.
+    /// quarter lease on an idle link. Default: the --zenoh-config file's, else Zenoh's
+    /// own, 10 s, which a starved process on a crowded host does not exceed by accident.
+    /// `summary.json` says which the run had.
     #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
     pub lease_ms: Option<u64>,
     /// How tables and choices travel between agents: on direct Zenoh peer links along the
@@ -518,8 +519,9 @@ impl Ctx<'_> {
         extra.insert("stdout_error".into(), json!(stdout_error));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));
-        // Zenoh's default when not given.
-        extra.insert("lease_ms".into(), json!(a.lease_ms.unwrap_or(10_000)));
+        // What the router was made with (the file's, or Zenoh's default, when not given).
+        let lease = router::lease_ms(a.zenoh_config.as_deref(), a.lease_ms)?;
+        extra.insert("lease_ms".into(), json!(lease));
         extra.insert("agent_peak_rss_kib".into(), Value::Object(peak));
         let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
         let summary = stats.summary(&world, &recovery, extra);

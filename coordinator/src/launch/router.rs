@@ -79,6 +79,17 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
 }
 
 /// Open the router on `port`, or on a free port.
+/// The link lease the router and the agents run with, ms: `--lease-ms`, else the user's
+/// configuration file's, else Zenoh's default — as the router's configuration has it,
+/// so that `summary.json` says what the run used rather than what the default is.
+pub fn lease_ms(base: Option<&Path>, lease_ms: Option<u64>) -> Result<u64, String> {
+    let c = config(base, 0, lease_ms)?;
+    c.get_json("transport/link/tx/lease")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| "the Zenoh configuration has no link lease".to_string())
+}
+
 pub async fn open(
     base: Option<&Path>,
     port: Option<u16>,
@@ -273,5 +284,26 @@ impl Net {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
         Err(format!("router restart: {last}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lease_is_the_option_then_the_file_then_zenoh_default() {
+        let dir = std::env::temp_dir().join(format!("uplan-lease-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("zenoh.json5");
+        std::fs::write(&file, "{ transport: { link: { tx: { lease: 2500 } } } }").unwrap();
+        let got = [
+            lease_ms(None, None),
+            lease_ms(Some(&file), None),
+            lease_ms(Some(&file), Some(300)),
+            lease_ms(None, Some(300)),
+        ];
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(got, [Ok(10_000), Ok(2500), Ok(300), Ok(300)]);
     }
 }

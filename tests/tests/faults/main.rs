@@ -445,8 +445,9 @@ a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash befo
 (`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
 `\\` at the end — is refused with exit status 2 before anything starts. Each agent draws its \
 message faults from its own stream, seeded by `--seed` and its index, so a run replays. \
-`--lease-ms` (default: Zenoh's, 10 s) is the Zenoh link lease of the router and the \
-agents: how long a hung agent goes unnoticed.
+`--lease-ms` (default: the `--zenoh-config` file's, else Zenoh's, 10 s; `summary.json` \
+says which) is the Zenoh link lease of the router and the agents: how long a hung agent \
+goes unnoticed.
 
 ## What summary.json counts
 
