@@ -423,6 +423,21 @@ fn race_on_every_core<T>(
         capped: std::collections::VecDeque<(Origin, usize)>,
         running: usize,
     }
+    /// A try out of `running` however its attempt ends, a panic included: else the
+    /// other threads would wait for ever for it to come back capped, and the panic would
+    /// never reach the caller.
+    struct Running<'q> {
+        queue: &'q Mutex<Queue>,
+        changed: &'q std::sync::Condvar,
+    }
+    impl Drop for Running<'_> {
+        fn drop(&mut self) {
+            let mut q = self.queue.lock().unwrap_or_else(|p| p.into_inner());
+            q.running -= 1;
+            drop(q);
+            self.changed.notify_all();
+        }
+    }
     let queue = Mutex::new(Queue {
         next: 0,
         rng,
@@ -459,17 +474,16 @@ fn race_on_every_core<T>(
                     changed.notify_all();
                     break;
                 };
+                let running = Running { queue, changed };
                 let tree = tree.unwrap_or_else(|| makers.again(&origin));
                 let done = attempt(&origin, tree, cap);
-                {
+                if done.is_none() {
+                    tracing::debug!(try_ = origin.i, cap, "resumes later, with a larger cap");
                     let mut q = queue.lock().expect("no compile thread panics");
-                    q.running -= 1;
-                    if done.is_none() {
-                        tracing::debug!(try_ = origin.i, cap, "resumes later, with a larger cap");
-                        q.capped.push_back((origin, cap.saturating_mul(4)));
-                    }
+                    // Queued before it is counted out, so that no thread sees neither.
+                    q.capped.push_back((origin, cap.saturating_mul(4)));
                 }
-                changed.notify_all();
+                drop(running);
                 if let Some(t) = done {
                     keep(t);
                 }
@@ -543,203 +557,4 @@ pub(crate) fn on_every_core<T: Send>(count: usize, f: impl Fn(usize) -> T + Sync
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::compile::compile_dtree;
-    use crate::distribute::clause_groups;
-    use crate::domain::Semantics;
-    use crate::encode::encode;
-    use crate::parse::parse_domain;
-
-    /// The oracle for the race: every try compiled to the end, then the smallest of the
-    /// contenders kept. Returns that try, its DNNF, and which tries contended.
-    fn every_try_to_the_end(
-        enc: &Encoding,
-        opts: &CompileOptions,
-        groups: Vec<u32>,
-    ) -> (usize, Dnnf, Vec<bool>) {
-        let mut make = candidates(enc, opts, Some(groups));
-        let mut full: Vec<(Dnnf, usize)> = (0..opts.tries)
-            .map(|i| {
-                let (dtree, _) = make(i);
-                let (dnnf, _, made) = compile_dtree(enc, &dtree, false);
-                (dnnf, made)
-            })
-            .collect();
-        let made: Vec<Option<usize>> = full.iter().map(|(_, m)| Some(*m)).collect();
-        let contenders = Race::contenders(&made);
-        let best = (0..full.len())
-            .filter(|&i| contenders[i])
-            .min_by_key(|&i| (full[i].0.node_count() + full[i].0.edge_count(), i))
-            .unwrap();
-        (best, full.swap_remove(best).0, contenders)
-    }
-
-    /// Bundled domains with agents whose tries differ: the race's test cases.
-    const RACED: [(&str, &str); 3] = [
-        ("rovers.dom", include_str!("../../../domains/rovers.dom")),
-        (
-            "satellites.dom",
-            include_str!("../../../domains/satellites.dom"),
-        ),
-        (
-            "workshop2.dom",
-            include_str!("../../../domains/workshop2.dom"),
-        ),
-    ];
-
-    #[test]
-    fn the_race_keeps_what_compiling_every_try_to_the_end_keeps() {
-        // The module docs' claim: abandoning tries changes the time, not the result.
-        let mut abandoned = 0;
-        for (name, text) in RACED {
-            let domain = parse_domain(name, text).unwrap();
-            for semantics in [Semantics::Forall, Semantics::Sequential] {
-                for levels in [2, 3] {
-                    let what = format!("{name} {semantics:?} n={levels}");
-                    let enc = encode(&domain, levels, semantics);
-                    let groups = clause_groups(&domain, &enc);
-                    let opts = CompileOptions::default();
-                    let raced = compile_with_agents(&enc, &opts, groups.clone());
-                    let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups);
-                    assert_eq!(raced.stats.chosen_try, best, "{what}");
-                    assert_eq!(raced.dnnf, dnnf, "{what}");
-                    assert_eq!(raced.stats.aligned_tries, opts.tries / 2, "{what}");
-                    let outsiders = contenders.iter().filter(|&&c| !c).count();
-                    assert!(raced.stats.abandoned_tries <= outsiders, "{what}");
-                    abandoned += raced.stats.abandoned_tries;
-                }
-            }
-        }
-        assert!(
-            abandoned > 0,
-            "no try was abandoned: the race went untested"
-        );
-    }
-
-    #[test]
-    fn caps_change_the_work_not_the_result() {
-        // On one thread and on two, with caps from one node up and with none: the try and
-        // the DNNF that compiling every try to the end keeps. On one thread without caps
-        // try 0 always finishes, as it runs with no limit; with them, a try 0 that is no
-        // contender is left behind like any other.
-        let mut hopeless_first = 0;
-        for (name, text) in RACED {
-            let domain = parse_domain(name, text).unwrap();
-            for semantics in [Semantics::Forall, Semantics::Sequential] {
-                for levels in [2, 3] {
-                    let enc = encode(&domain, levels, semantics);
-                    let groups = clause_groups(&domain, &enc);
-                    let opts = CompileOptions::default();
-                    let (best, dnnf, contenders) =
-                        every_try_to_the_end(&enc, &opts, groups.clone());
-                    let mut abandoned = Vec::new();
-                    for threads in [1, 2] {
-                        for first_cap in [usize::MAX, 1, 1 << 10] {
-                            let what = format!(
-                                "{name} {semantics:?} n={levels}, {threads} threads, cap \
-                                 {first_cap}"
-                            );
-                            let schedule = Schedule { threads, first_cap };
-                            let c = compile_on(&enc, &opts, Some(groups.clone()), schedule);
-                            assert_eq!(c.stats.chosen_try, best, "{what}");
-                            assert_eq!(c.dnnf, dnnf, "{what}");
-                            abandoned.push(c.stats.abandoned_tries);
-                        }
-                    }
-                    if !contenders[0] {
-                        hopeless_first += 1;
-                        // One thread: with no cap, with caps.
-                        assert!(
-                            abandoned[1] > abandoned[0],
-                            "{name} n={levels}: {abandoned:?}"
-                        );
-                        assert!(
-                            abandoned[2] > abandoned[0],
-                            "{name} n={levels}: {abandoned:?}"
-                        );
-                    }
-                }
-            }
-        }
-        assert!(hopeless_first > 0, "no first try to leave behind");
-    }
-
-    #[test]
-    fn contenders_are_the_tries_within_the_factor_of_the_cheapest() {
-        let f = Race::FACTOR;
-        let made = [Some(10 * f + 1), None, Some(10), Some(10 * f), None];
-        assert_eq!(
-            Race::contenders(&made),
-            vec![false, false, true, true, false]
-        );
-        assert_eq!(Race::contenders(&[None, Some(3)]), vec![false, true]);
-    }
-
-    #[test]
-    fn the_limit_follows_the_cheapest_finished_try() {
-        let race = Race::new();
-        assert_eq!(race.limit(), usize::MAX, "nothing finished: no limit");
-        race.finished(100);
-        race.finished(300);
-        assert_eq!(race.limit(), 100 * Race::FACTOR);
-        race.finished(50);
-        assert_eq!(race.limit(), 50 * Race::FACTOR);
-    }
-
-    #[test]
-    fn streamed_tries_hold_only_the_ones_in_progress() {
-        // What `--tries 100000` needs: every try made in order and worked on once, with
-        // no more alive at a time than there are threads.
-        struct Item<'a>(&'a AtomicUsize);
-        impl Drop for Item<'_> {
-            fn drop(&mut self) {
-                self.0.fetch_sub(1, Ordering::SeqCst);
-            }
-        }
-        let (live, peak) = (AtomicUsize::new(0), AtomicUsize::new(0));
-        let mut order = Vec::new();
-        let seen = Mutex::new(vec![0u32; 1000]);
-        stream_on_every_core(
-            1000,
-            |i| {
-                order.push(i);
-                let now = live.fetch_add(1, Ordering::SeqCst) + 1;
-                peak.fetch_max(now, Ordering::SeqCst);
-                Item(&live)
-            },
-            |i, item| {
-                drop(item);
-                2 * i
-            },
-            |i, r| {
-                assert_eq!(r, 2 * i);
-                seen.lock().unwrap()[i] += 1;
-            },
-        );
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        assert!(peak.load(Ordering::SeqCst) <= threads);
-        assert_eq!(order, (0..1000).collect::<Vec<_>>());
-        assert!(seen.into_inner().unwrap().iter().all(|&n| n == 1));
-    }
-
-    #[test]
-    fn many_tries_keep_what_compiling_them_all_keeps() {
-        // The kept try, found while the others' DNNFs are dropped as they finish, is the
-        // one that comparing all of them at the end finds.
-        let domain =
-            parse_domain("rovers.dom", include_str!("../../../domains/rovers.dom")).unwrap();
-        let enc = encode(&domain, 2, Semantics::Sequential);
-        let groups = clause_groups(&domain, &enc);
-        let opts = CompileOptions {
-            tries: 40,
-            ..Default::default()
-        };
-        let raced = compile_with_agents(&enc, &opts, groups.clone());
-        let (best, dnnf, _) = every_try_to_the_end(&enc, &opts, groups);
-        assert_eq!(raced.stats.chosen_try, best);
-        assert_eq!(raced.dnnf, dnnf);
-        assert_eq!(raced.stats.tries, 40);
-        assert_eq!(raced.stats.aligned_tries, 20);
-    }
-}
+mod tests;
