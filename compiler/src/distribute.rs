@@ -207,7 +207,7 @@ impl Part {
         // An entry literal names a child and one of its entries: of any other agent, or
         // beyond the child's table, it names nothing.
         let mut sizes = p.encoding.domain_sizes.clone();
-        sizes.extend(p.domain.agents.iter().enumerate().map(|(a, _)| {
+        sizes.extend((0..p.domain.agents.len()).map(|a| {
             p.children
                 .iter()
                 .position(|&c| c == a)

@@ -31,41 +31,48 @@ fn every_try_to_the_end(
     (best, full.swap_remove(best).0, contenders)
 }
 
-/// Bundled domains with agents whose tries differ: the race's test cases.
-const RACED: [(&str, &str); 3] = [
-    ("rovers.dom", include_str!("../../../../domains/rovers.dom")),
-    (
-        "satellites.dom",
-        include_str!("../../../../domains/satellites.dom"),
-    ),
-    (
-        "workshop2.dom",
-        include_str!("../../../../domains/workshop2.dom"),
-    ),
-];
+/// The race's test cases: bundled domains with agents whose tries differ, in both
+/// semantics at n = 2 and 3, each named, encoded and with its clauses' agents.
+fn raced() -> Vec<(String, Encoding, Vec<u32>)> {
+    let domains = [
+        ("rovers.dom", include_str!("../../../../domains/rovers.dom")),
+        (
+            "satellites.dom",
+            include_str!("../../../../domains/satellites.dom"),
+        ),
+        (
+            "workshop2.dom",
+            include_str!("../../../../domains/workshop2.dom"),
+        ),
+    ];
+    let mut cases = Vec::new();
+    for (name, text) in domains {
+        let domain = parse_domain(name, text).unwrap();
+        for semantics in [Semantics::Forall, Semantics::Sequential] {
+            for levels in [2, 3] {
+                let enc = encode(&domain, levels, semantics);
+                let groups = clause_groups(&domain, &enc);
+                cases.push((format!("{name} {semantics:?} n={levels}"), enc, groups));
+            }
+        }
+    }
+    cases
+}
 
 #[test]
 fn the_race_keeps_what_compiling_every_try_to_the_end_keeps() {
     // The module docs' claim: abandoning tries changes the time, not the result.
     let mut abandoned = 0;
-    for (name, text) in RACED {
-        let domain = parse_domain(name, text).unwrap();
-        for semantics in [Semantics::Forall, Semantics::Sequential] {
-            for levels in [2, 3] {
-                let what = format!("{name} {semantics:?} n={levels}");
-                let enc = encode(&domain, levels, semantics);
-                let groups = clause_groups(&domain, &enc);
-                let opts = CompileOptions::default();
-                let raced = compile_with_agents(&enc, &opts, groups.clone());
-                let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups);
-                assert_eq!(raced.stats.chosen_try, best, "{what}");
-                assert_eq!(raced.dnnf, dnnf, "{what}");
-                assert_eq!(raced.stats.aligned_tries, opts.tries / 2, "{what}");
-                let outsiders = contenders.iter().filter(|&&c| !c).count();
-                assert!(raced.stats.abandoned_tries <= outsiders, "{what}");
-                abandoned += raced.stats.abandoned_tries;
-            }
-        }
+    for (what, enc, groups) in raced() {
+        let opts = CompileOptions::default();
+        let raced = compile_with_agents(&enc, &opts, groups.clone());
+        let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups);
+        assert_eq!(raced.stats.chosen_try, best, "{what}");
+        assert_eq!(raced.dnnf, dnnf, "{what}");
+        assert_eq!(raced.stats.aligned_tries, opts.tries / 2, "{what}");
+        let outsiders = contenders.iter().filter(|&&c| !c).count();
+        assert!(raced.stats.abandoned_tries <= outsiders, "{what}");
+        abandoned += raced.stats.abandoned_tries;
     }
     assert!(
         abandoned > 0,
@@ -80,41 +87,26 @@ fn caps_change_the_work_not_the_result() {
     // try 0 always finishes, as it runs with no limit; with them, a try 0 that is no
     // contender is left behind like any other.
     let mut hopeless_first = 0;
-    for (name, text) in RACED {
-        let domain = parse_domain(name, text).unwrap();
-        for semantics in [Semantics::Forall, Semantics::Sequential] {
-            for levels in [2, 3] {
-                let enc = encode(&domain, levels, semantics);
-                let groups = clause_groups(&domain, &enc);
-                let opts = CompileOptions::default();
-                let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups.clone());
-                let mut abandoned = Vec::new();
-                for threads in [1, 2] {
-                    for first_cap in [usize::MAX, 1, 1 << 10] {
-                        let what = format!(
-                            "{name} {semantics:?} n={levels}, {threads} threads, cap \
-                             {first_cap}"
-                        );
-                        let schedule = Schedule { threads, first_cap };
-                        let c = compile_on(&enc, &opts, Some(groups.clone()), schedule);
-                        assert_eq!(c.stats.chosen_try, best, "{what}");
-                        assert_eq!(c.dnnf, dnnf, "{what}");
-                        abandoned.push(c.stats.abandoned_tries);
-                    }
-                }
-                if !contenders[0] {
-                    hopeless_first += 1;
-                    // One thread: with no cap, with caps.
-                    assert!(
-                        abandoned[1] > abandoned[0],
-                        "{name} n={levels}: {abandoned:?}"
-                    );
-                    assert!(
-                        abandoned[2] > abandoned[0],
-                        "{name} n={levels}: {abandoned:?}"
-                    );
-                }
-            }
+    for (what, enc, groups) in raced() {
+        let opts = CompileOptions::default();
+        let (best, dnnf, contenders) = every_try_to_the_end(&enc, &opts, groups.clone());
+        // One thread without caps, then with them; then two threads.
+        let mut abandoned = Vec::new();
+        for (threads, first_cap) in [1, 2]
+            .into_iter()
+            .flat_map(|t| [usize::MAX, 1, 1 << 10].map(|cap| (t, cap)))
+        {
+            let with = format!("{what}, {threads} threads, cap {first_cap}");
+            let schedule = Schedule { threads, first_cap };
+            let c = compile_on(&enc, &opts, Some(groups.clone()), schedule);
+            assert_eq!(c.stats.chosen_try, best, "{with}");
+            assert_eq!(c.dnnf, dnnf, "{with}");
+            abandoned.push(c.stats.abandoned_tries);
+        }
+        if !contenders[0] {
+            hopeless_first += 1;
+            assert!(abandoned[1] > abandoned[0], "{what}: {abandoned:?}");
+            assert!(abandoned[2] > abandoned[0], "{what}: {abandoned:?}");
         }
     }
     assert!(hopeless_first > 0, "no first try to leave behind");
