@@ -185,3 +185,13 @@ fn levels_lists_and_ranges() {
     assert!(parse_levels("x").is_err());
     assert!(parse_levels("").is_err());
 }
+
+/// A status reads in the page as it is saved in the JSON: `Status::name` and serde's
+/// names are one list.
+#[test]
+fn a_status_is_named_as_it_is_saved() {
+    use super::Status::*;
+    for s in [Ran, CompileTimeout, CompileMemory, CompileError, RunFailed, Skipped] {
+        assert_eq!(serde_json::to_value(s).unwrap(), s.name(), "{s:?}");
+    }
+}
