@@ -60,6 +60,20 @@ pub fn query_count(domain: &Domain) -> Option<u64> {
     })
 }
 
+/// The queries that pruning `domain`'s plan runs, or the error that refuses it when they
+/// are more than [`MAX_QUERIES`]. It depends on the domain alone, so a caller can refuse
+/// before compiling rather than after.
+pub fn queries_to_run(domain: &Domain) -> Result<u64> {
+    query_count(domain)
+        .filter(|&q| q <= MAX_QUERIES)
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "pruning runs every query and this domain has more than {MAX_QUERIES} \
+                 (states × partial goals); compile without --prune-unselected"
+            ))
+        })
+}
+
 /// Each variable's number of values.
 pub(crate) fn domain_sizes(domain: &Domain) -> Vec<usize> {
     domain.variables.iter().map(|v| v.values.len()).collect()
@@ -173,14 +187,7 @@ fn mark(plan: &UniversalPlan, sizes: &[usize], t: u64, step: u64) -> Marks {
 /// Remove from `plan`'s DNNF every node and OR edge that no query's drill-down takes
 /// (module docs). Every query's answer — cost and plan — is unchanged.
 pub fn prune_unselected(plan: &mut UniversalPlan) -> Result<Pruning> {
-    let queries = query_count(&plan.domain)
-        .filter(|&q| q <= MAX_QUERIES)
-        .ok_or_else(|| {
-            Error::Invalid(format!(
-                "pruning runs every query and this domain has more than {MAX_QUERIES} \
-                 (states × partial goals); compile without --prune-unselected"
-            ))
-        })?;
+    let queries = queries_to_run(&plan.domain)?;
     let sizes = domain_sizes(&plan.domain);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let marks = on_every_core(threads, |t| mark(plan, &sizes, t as u64, threads as u64))

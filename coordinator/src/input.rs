@@ -259,10 +259,24 @@ pub fn need_agents(path: &Path, domain: &Domain, what: &str) -> Result<()> {
 pub fn load(a: &SourceArgs) -> Result<UniversalPlan> {
     let mut plan = load_unpruned(a)?;
     if a.prune_unselected && plan.stats.pruned.is_none() {
+        refuse_unprunable(a, &plan.domain)?;
         let _spinner = Spinner::start("pruning: running every query".into());
         prune::prune_unselected(&mut plan)?;
     }
     Ok(plan)
+}
+
+/// Refuse `--prune-unselected` for a domain with too many queries to run them all,
+/// naming the file it came from.
+fn refuse_unprunable(a: &SourceArgs, domain: &Domain) -> Result<()> {
+    match prune::queries_to_run(domain) {
+        Ok(_) => Ok(()),
+        Err(Error::Invalid(m)) => Err(Error::Invalid(format!(
+            "{}: {m}",
+            uplan_compiler::error::path(&a.input)
+        ))),
+        Err(e) => Err(e),
+    }
 }
 
 fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
@@ -273,6 +287,10 @@ fn load_unpruned(a: &SourceArgs) -> Result<UniversalPlan> {
             levels,
             semantics,
         } => {
+            if a.prune_unselected {
+                // Refuse before the compile, which can take minutes, not after it.
+                refuse_unprunable(a, &domain)?;
+            }
             let _spinner = Spinner::start(format!(
                 "compiling {} for n = {levels}",
                 uplan_compiler::error::path(&a.input)

@@ -451,7 +451,9 @@ fn pruned_plans_answer_the_same_and_say_so() {
     let o = uplan(&["stats", &dom, "-n", "3", "--json"], "");
     let st: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(st["pruned"].is_null(), "{st}");
-    // Too many queries to run them all: refused as invalid input, nothing written.
+    // Too many queries to run them all: refused as invalid input, naming the domain,
+    // before the compile (which can take minutes; it was refused only after it), and
+    // nothing written.
     let wide: String = (0..16)
         .map(|i| format!("(make-op :name o{i} :prec (v{i}=a) :post (v{i}=b))\n"))
         .collect();
@@ -470,9 +472,19 @@ fn pruned_plans_answer_the_same_and_say_so() {
             ],
             "",
         ),
-        &["every query"],
+        &["wide.dom: pruning runs every query"],
     );
     assert!(!out.exists());
+    // The same for a plan file compiled without it, naming that file.
+    let o = uplan(
+        &["compile", &wide, "-n", "1", "-o", out.to_str().unwrap()],
+        "",
+    );
+    assert!(o.status.success(), "{:?}", text(&o));
+    invalid(
+        uplan(&["stats", out.to_str().unwrap(), "--prune-unselected"], ""),
+        &["wide.unp: pruning runs every query"],
+    );
 }
 
 /// `uplan stats --agents` of a plan file distributes the domain it holds, for its levels,
