@@ -204,7 +204,7 @@ fn parse_link_delay(s: &str) -> std::result::Result<u64, String> {
 
 /// A delay as `--link-delay` and `--faults` write it: `2ms`, `500us`.
 pub fn delay_name(us: u64) -> String {
-    if us % 1000 == 0 {
+    if us.is_multiple_of(1000) {
         format!("{}ms", us / 1000)
     } else {
         format!("{us}us")
@@ -244,6 +244,17 @@ pub enum Status {
 }
 
 impl Status {
+    /// Every status, in declaration order.
+    #[cfg(test)]
+    pub const ALL: [Status; 6] = [
+        Status::Ran,
+        Status::CompileTimeout,
+        Status::CompileMemory,
+        Status::CompileError,
+        Status::RunFailed,
+        Status::Skipped,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Status::Ran => "ran",

@@ -99,7 +99,9 @@ fn queries(d: &Distribution) -> Vec<Query> {
             .iter()
             .enumerate()
             .map(|(v, x)| {
-                ((v + s as usize) % 3 == 0).then(|| ((s as usize + v) % x.values.len()) as u16)
+                (v + s as usize)
+                    .is_multiple_of(3)
+                    .then(|| ((s as usize + v) % x.values.len()) as u16)
             })
             .collect();
         out.push(Query { state, goal });

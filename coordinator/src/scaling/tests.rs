@@ -190,8 +190,7 @@ fn levels_lists_and_ranges() {
 /// names are one list.
 #[test]
 fn a_status_is_named_as_it_is_saved() {
-    use super::Status::*;
-    for s in [Ran, CompileTimeout, CompileMemory, CompileError, RunFailed, Skipped] {
+    for s in super::Status::ALL {
         assert_eq!(serde_json::to_value(s).unwrap(), s.name(), "{s:?}");
     }
 }
