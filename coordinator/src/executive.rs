@@ -98,21 +98,79 @@ pub struct Tick {
     pub achieved: bool,
 }
 
-/// What a run measured.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// What a run measured. Its size does not grow with the ticks: `--ticks` may be as
+/// large as a soak test wants.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Outcome {
     pub ticks: u64,
     pub failures: u64,
     /// Achievements of each goal.
     pub achieved: Vec<u64>,
     /// Ticks each achievement took, from the tick its goal became current.
-    pub durations: Vec<u64>,
+    pub durations: Durations,
     pub actions: u64,
     /// Variable changes made by disturbances.
     pub disturbances: u64,
     /// Evaluation time of each tick, nanoseconds.
-    pub eval_ns: Vec<u64>,
+    pub eval_ns: EvalTimes,
     pub final_state: Vec<ValueId>,
+}
+
+/// The ticks each achievement took: their count, sum and maximum.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Durations {
+    pub count: u64,
+    pub sum: u64,
+    pub max: Option<u64>,
+}
+
+impl Durations {
+    fn push(&mut self, ticks: u64) {
+        self.count += 1;
+        self.sum = self.sum.saturating_add(ticks);
+        self.max = self.max.max(Some(ticks));
+    }
+}
+
+/// The evaluation times of a run's ticks: the exact count, mean and maximum, and the
+/// quantiles from a histogram of three significant digits (0.1 %), in memory that grows
+/// with the logarithm of the range, not with the ticks. (Keeping every time made a
+/// billion-tick run need 24 GB.)
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvalTimes {
+    histogram: hdrhistogram::Histogram<u64>,
+    sum: u128,
+    max: u64,
+}
+
+impl Default for EvalTimes {
+    fn default() -> Self {
+        EvalTimes {
+            histogram: hdrhistogram::Histogram::new(3).expect("3 significant digits are valid"),
+            sum: 0,
+            max: 0,
+        }
+    }
+}
+
+impl EvalTimes {
+    pub fn record(&mut self, ns: u64) {
+        // The histogram grows its range to take the value (`saturating_record` would clamp
+        // it to the range so far instead); only past its largest range is one clamped.
+        if self.histogram.record(ns).is_err() {
+            self.histogram.saturating_record(ns);
+        }
+        self.sum += u128::from(ns);
+        self.max = self.max.max(ns);
+    }
+
+    pub fn len(&self) -> u64 {
+        self.histogram.len()
+    }
+
+    pub fn max(&self) -> u64 {
+        self.max
+    }
 }
 
 impl Outcome {
@@ -126,21 +184,24 @@ impl Outcome {
 
     /// Mean ticks per achieved goal; `None` when none was achieved.
     pub fn ticks_per_goal(&self) -> Option<f64> {
-        (!self.durations.is_empty())
-            .then(|| self.durations.iter().sum::<u64>() as f64 / self.durations.len() as f64)
+        let d = &self.durations;
+        (d.count > 0).then(|| d.sum as f64 / d.count as f64)
     }
 
     pub fn mean_eval_ns(&self) -> f64 {
-        self.eval_ns.iter().sum::<u64>() as f64 / self.eval_ns.len().max(1) as f64
+        self.eval_ns.sum as f64 / self.eval_ns.len().max(1) as f64
     }
 
-    /// The q-quantile of the evaluation times (0 ≤ q ≤ 1).
+    /// The q-quantile of the evaluation times (0 < q ≤ 1), to 0.1 %; 0 for no ticks.
     pub fn eval_quantile_ns(&self, q: f64) -> u64 {
-        let mut v = self.eval_ns.clone();
-        v.sort_unstable();
-        match v.len() {
+        match self.eval_ns.len() {
             0 => 0,
-            n => v[((n as f64 * q) as usize).min(n - 1)],
+            // The histogram reports its bucket's highest value; the maximum is exact.
+            _ => self
+                .eval_ns
+                .histogram
+                .value_at_quantile(q)
+                .min(self.eval_ns.max),
         }
     }
 }
@@ -168,9 +229,13 @@ pub fn simulate_until(
     };
     let mut out = Outcome {
         ticks: s.ticks,
+        failures: 0,
         achieved: vec![0; s.goals.len()],
-        eval_ns: Vec::with_capacity(s.ticks.min(1 << 24) as usize),
-        ..Default::default()
+        durations: Durations::default(),
+        actions: 0,
+        disturbances: 0,
+        eval_ns: EvalTimes::default(),
+        final_state: Vec::new(),
     };
     let mut current = 0usize;
     let mut since = 0u64;
@@ -187,7 +252,7 @@ pub fn simulate_until(
         if cost != INFINITE {
             eval.drill_down();
         }
-        out.eval_ns.push(t.elapsed().as_nanos() as u64);
+        out.eval_ns.record(t.elapsed().as_nanos() as u64);
         // 2. act
         let acted = if cost == INFINITE {
             out.failures += 1;
@@ -352,13 +417,13 @@ pub fn summary(plan: &UniversalPlan, s: &Scenario, o: &Outcome) -> Value {
         "failures_per_1000_ticks": o.failures_per_1000(),
         "goals_achieved": o.goals_achieved(),
         "ticks_per_goal": o.ticks_per_goal(),
-        "max_ticks_per_goal": o.durations.iter().max(),
+        "max_ticks_per_goal": o.durations.max,
         "actions": o.actions,
         "disturbances": o.disturbances,
         "eval_ns_mean": o.mean_eval_ns(),
         "eval_ns_p50": o.eval_quantile_ns(0.5),
         "eval_ns_p99": o.eval_quantile_ns(0.99),
-        "eval_ns_max": o.eval_ns.iter().max().copied().unwrap_or(0),
+        "eval_ns_max": o.eval_ns.max(),
         "final_state": show_state(domain, &o.final_state),
         "release_build": !cfg!(debug_assertions),
     })
@@ -518,6 +583,45 @@ mod tests {
         }
     }
 
+    /// The histogram's quantiles against sorting every time (the old, exact way, whose
+    /// memory grew with the ticks): within its 0.1 %, over six orders of magnitude, with
+    /// the count, mean and maximum exact.
+    #[test]
+    fn evaluation_quantiles_agree_with_sorting_every_time() {
+        let mut rng = StdRng::seed_from_u64(7);
+        let times: Vec<u64> = (0..20_000)
+            .map(|_| 10f64.powf(rng.gen_range(1.0..7.0)) as u64)
+            .collect();
+        let mut o = Outcome {
+            ticks: times.len() as u64,
+            failures: 0,
+            achieved: vec![],
+            durations: Durations::default(),
+            actions: 0,
+            disturbances: 0,
+            eval_ns: EvalTimes::default(),
+            final_state: vec![],
+        };
+        assert_eq!((o.eval_quantile_ns(0.5), o.mean_eval_ns()), (0, 0.0));
+        for &t in &times {
+            o.eval_ns.record(t);
+        }
+        let mut sorted = times.clone();
+        sorted.sort_unstable();
+        for q in [0.001, 0.01, 0.5, 0.9, 0.99, 1.0] {
+            let exact = sorted[((sorted.len() as f64 * q) as usize).min(sorted.len() - 1)];
+            let got = o.eval_quantile_ns(q);
+            assert!(
+                got.abs_diff(exact) as f64 <= exact as f64 * 1e-3 + 1.0,
+                "q {q}: {got} vs {exact}"
+            );
+        }
+        assert_eq!(o.eval_ns.len(), times.len() as u64);
+        assert_eq!(o.eval_ns.max(), *sorted.last().unwrap());
+        let mean = times.iter().sum::<u64>() as f64 / times.len() as f64;
+        assert_eq!(o.mean_eval_ns(), mean);
+    }
+
     #[test]
     fn alternating_goals_in_the_paper_domain_take_one_tick_each() {
         // at starts at a; do[a->b] and do[b->a] each reach the other goal in one level.
@@ -526,6 +630,14 @@ mod tests {
         assert_eq!(o.failures, 0);
         assert_eq!(o.achieved, vec![50, 50]);
         assert_eq!(o.ticks_per_goal(), Some(1.0));
+        assert_eq!(
+            o.durations,
+            Durations {
+                count: 100,
+                sum: 100,
+                max: Some(1)
+            }
+        );
         assert_eq!(o.actions, 100);
         assert_eq!(o.eval_ns.len(), 100);
     }
