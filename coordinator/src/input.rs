@@ -17,14 +17,32 @@ pub enum Source {
     PlanFile,
 }
 
-/// By its name: `*.unp` is a plan file, anything else a domain. In any case (`P.UNP`),
-/// as a user on a case-insensitive file system names it.
+/// By its name: `*.unp` is a plan file, in any case (`P.UNP`), as a user on a
+/// case-insensitive file system names it. A regular file of another name that begins
+/// with a plan file's magic tag is one too: `compile -o plan.bin` writes what any name
+/// holds, and reading it back as a domain said "a domain needs -n" or "not valid UTF-8".
+/// Anything else is a domain. (Only a regular file is looked into: reading from a FIFO
+/// would take the bytes from the reader after it.)
 pub fn kind(path: &Path) -> Source {
-    if has_extension(path, "unp") {
+    if has_extension(path, "unp") || (!is_sas(path) && begins_like_plan_file(path)) {
         Source::PlanFile
     } else {
         Source::Domain
     }
+}
+
+fn begins_like_plan_file(path: &Path) -> bool {
+    use std::io::Read;
+    if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
+        return false;
+    }
+    let mut prefix = Vec::with_capacity(planfile::MAGIC_PREFIX_LEN);
+    std::fs::File::open(path)
+        .and_then(|f| {
+            f.take(planfile::MAGIC_PREFIX_LEN as u64)
+                .read_to_end(&mut prefix)
+        })
+        .is_ok_and(|_| planfile::begins_like_plan_file(&prefix))
 }
 
 /// Is `path` Fast Downward's translator output (`*.sas`, in any case)?
@@ -110,11 +128,18 @@ pub fn compile_options(a: &SourceArgs) -> CompileOptions {
 /// The compile options given with a plan file: they would change nothing, since it is
 /// compiled already, so they are refused rather than ignored.
 fn refuse_compile_options(a: &SourceArgs) -> Result<()> {
-    let given = [
-        ("--seed", a.seed.is_some()),
-        ("--tries", a.tries.is_some()),
-        ("--keep-zero-leaves", a.keep_zero_leaves),
-    ];
+    refuse_given(
+        a,
+        &[
+            ("--seed", a.seed.is_some()),
+            ("--tries", a.tries.is_some()),
+            ("--keep-zero-leaves", a.keep_zero_leaves),
+        ],
+    )
+}
+
+/// Refuse the first of `given`'s options that was given with the plan file `a.input`.
+fn refuse_given(a: &SourceArgs, given: &[(&str, bool)]) -> Result<()> {
     match given.iter().find(|(_, given)| *given) {
         Some((option, _)) => Err(Error::Invalid(format!(
             "{option} shapes a compile, and {} is compiled already: give it with the \
@@ -227,11 +252,18 @@ pub fn to_distribute(
     Ok((domain, levels, semantics, options))
 }
 
-/// [`to_distribute`] for `stats --agents`, whose compile options are a plan file's
-/// to refuse.
+/// [`to_distribute`] for `stats --agents`. Of a plan file's compile options, the seed and
+/// the leaves are the file's to refuse; `--tries` applies to the parts, which are compiled
+/// anew and of which the file records nothing, as it does for `launch`.
 pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, CompileOptions)> {
     if kind(&a.input) == Source::PlanFile {
-        refuse_compile_options(a)?;
+        refuse_given(
+            a,
+            &[
+                ("--seed", a.seed.is_some()),
+                ("--keep-zero-leaves", a.keep_zero_leaves),
+            ],
+        )?;
     }
     let sem = semantics(&a.semantics)?;
     to_distribute(

@@ -245,7 +245,8 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             // A plan file is compiled already (`<INPUT>` of compile is a domain).
             if source_kind(&source) == Source::PlanFile {
                 return Err(Error::Invalid(format!(
-                    "{}: compile needs a domain file, not a .unp (it is compiled already)",
+                    "{}: compile needs a domain file, not a plan file (.unp, or one that begins \
+                     as one does: it is compiled already)",
                     uplan_compiler::error::path(&source.input)
                 )));
             }

@@ -520,6 +520,13 @@ fn stats_per_agent_of_a_plan_file_distributes_its_domain() {
         uplan(&["stats", unp, "--seed", "1", "--agents"], ""),
         &["--seed shapes a compile"],
     );
+    // --tries shapes the parts, compiled anew, as it does for `launch` of a plan file
+    // (it was refused here and taken there).
+    let from_domain = json(&[d, "-n", "2", "--seed", "3", "--tries", "1"]);
+    let from_file = json(&[unp, "--tries", "1"]);
+    for key in ["agents", "total_nodes", "aligned", "table_entries_sent"] {
+        assert_eq!(from_file[key], from_domain[key], "--tries 1 {key}");
+    }
 }
 
 /// `uplan stats --agents` reports every agent's part, and the aligned dtree's DPOP tables

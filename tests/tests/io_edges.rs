@@ -32,10 +32,41 @@ fn compile_takes_a_domain_never_a_plan_file() {
         status(
             &uplan(&args, ""),
             2,
-            &["compile needs a domain file, not a .unp"],
+            &["compile needs a domain file, not a plan file (.unp"],
         );
     }
     assert!(!x.exists());
+    // A plan file under another name is read as one by what it begins with: `plan`
+    // answers from it (it said "a domain needs -n LEVELS", and with -n "not valid
+    // UTF-8"), and `compile` refuses it. Its first bytes alone, without the whole tag,
+    // are read as a domain, and refused as one.
+    let bin = s.path("paper-2.bin");
+    std::fs::copy(unp, &bin).unwrap();
+    let bin = bin.to_str().unwrap();
+    let o = uplan(&["plan", bin, "--state", "at=a", "--goal", "at=b"], "");
+    status(&o, 0, &[]);
+    assert!(
+        text(&o).0.starts_with("plan of cost 1 in 2 levels"),
+        "{:?}",
+        text(&o)
+    );
+    status(
+        &uplan(&["compile", bin, "-n", "2"], ""),
+        2,
+        &["compile needs a domain file, not a plan file"],
+    );
+    let bytes = std::fs::read(unp).unwrap();
+    let head = s.path("head.bin");
+    std::fs::write(&head, &bytes[..30]).unwrap();
+    let head = head.to_str().unwrap();
+    status(
+        &uplan(
+            &["plan", head, "-n", "2", "--state", "at=a", "--goal", "at=b"],
+            "",
+        ),
+        2,
+        &["head.bin:1:1: not valid UTF-8"],
+    );
     let help = text(&uplan(&["compile", "--help"], "")).0;
     let input = help.lines().find(|l| l.contains("<INPUT>  ")).unwrap_or("");
     assert!(input.contains("not a .unp"), "{help}");

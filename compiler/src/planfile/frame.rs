@@ -87,16 +87,29 @@ pub(crate) struct Opened {
     pub version: u32,
 }
 
+/// The bytes that follow the map's head in every file of format `f`: the key `magic` and
+/// its value.
+fn magic_tag(f: &Format) -> Vec<u8> {
+    let mut tag = text_head(5);
+    tag.extend_from_slice(b"magic");
+    tag.extend(text_head(f.magic.len()));
+    tag.extend_from_slice(f.magic.as_bytes());
+    tag
+}
+
+/// Do `bytes` begin as a file of format `f` does, map head and magic tag whole?
+pub(crate) fn begins_with_magic(bytes: &[u8], f: &Format) -> bool {
+    let tag = magic_tag(f);
+    bytes.len() > tag.len() && bytes[0] & 0xe0 == 0xa0 && bytes[1..=tag.len()] == tag[..]
+}
+
 /// Check the frame of `bytes` and decode its map; the error says what is wrong.
 pub(crate) fn open(bytes: &[u8], f: &Format) -> Result<Opened, String> {
     let what = f.what;
     if bytes.is_empty() {
         return Err(format!("empty file, not a uplan {what} file"));
     }
-    let mut tag = text_head(5);
-    tag.extend_from_slice(b"magic");
-    tag.extend(text_head(f.magic.len()));
-    tag.extend_from_slice(f.magic.as_bytes());
+    let tag = magic_tag(f);
     let after_head = &bytes[1..];
     let common = after_head.len().min(tag.len());
     if bytes[0] & 0xe0 != 0xa0 || after_head[..common] != tag[..common] {
