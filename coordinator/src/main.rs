@@ -16,7 +16,7 @@ mod plot;
 mod scaling;
 mod sink;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use input::{load, Source};
 use std::io::{BufRead, Write};
 use std::path::PathBuf;
@@ -184,7 +184,10 @@ fn main() -> ExitCode {
         // No colour codes where standard error is a file.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = match Cli::try_parse() {
+    let parsed = negative_numbers_as_values(Cli::command())
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m));
+    let cli = match parsed {
         Ok(cli) => cli,
         Err(e) => return clap_exit(&e),
     };
@@ -203,6 +206,17 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// Let every option's value be a negative number, here and in every subcommand, so that
+/// `--disturb -0.1` or `--ticks -1` reaches the option's own check ("--disturb must be a
+/// probability between 0 and 1, not -0.1") rather than clap's "unexpected argument '-0'".
+fn negative_numbers_as_values(cmd: clap::Command) -> clap::Command {
+    cmd.mut_args(|a| match a.get_action().takes_values() {
+        true => a.allow_negative_numbers(true),
+        false => a,
+    })
+    .mut_subcommands(negative_numbers_as_values)
 }
 
 /// What clap's own outcome exits with. Help and version go to standard output, exit

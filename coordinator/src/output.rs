@@ -39,14 +39,20 @@ pub fn error_json(e: &Error) -> String {
     json!({"status": "error", "error": e.to_string()}).to_string()
 }
 
+/// `n` and its noun, in the singular for one: "1 level", "2 levels".
+pub fn counted(n: impl Into<u64>, noun: &str) -> String {
+    match n.into() {
+        1 => format!("1 {noun}"),
+        n => format!("{n} {noun}s"),
+    }
+}
+
 pub fn answer_text(plan: &UniversalPlan, a: &Answer) -> String {
+    let levels = counted(plan.levels(), "level");
     match a {
-        Answer::Unreachable => format!(
-            "unreachable: no plan of {} levels reaches the goal\n",
-            plan.levels()
-        ),
+        Answer::Unreachable => format!("unreachable: no plan of {levels} reaches the goal\n"),
         Answer::Plan(p) => {
-            let mut s = format!("plan of cost {} in {} levels:\n", p.cost, plan.levels());
+            let mut s = format!("plan of cost {} in {levels}:\n", p.cost);
             for (i, ops) in p.levels(plan.levels()).into_iter().enumerate() {
                 // For a terminal: control characters in a name are shown escaped.
                 let names: Vec<_> = ops
@@ -201,25 +207,25 @@ pub fn stats_json(plan: &UniversalPlan) -> String {
 pub fn stats_text(plan: &UniversalPlan) -> String {
     let s = &plan.stats;
     format!(
-        "domain        {} ({} variables, {} operators)\n\
+        "domain        {} ({}, {})\n\
          levels        {} ({})\n\
          nodes         {}\n\
          edges         {}\n\
          clauses       {} over {} CNF variables\n\
-         max separator {} variables (max context {}, widest node 2^{} instances)\n\
+         max separator {} (max context {}, widest node 2^{} instances)\n\
          cache entries {}\n\
          compile       {:.1} ms, best of {} dtrees{} (try {}{})\n\
          peak memory   {}\n",
         names::quote(plan.domain.name.as_deref().unwrap_or("-")),
-        plan.domain.variables.len(),
-        plan.domain.operators.len(),
+        counted(plan.domain.variables.len() as u64, "variable"),
+        counted(plan.domain.operators.len() as u64, "operator"),
         plan.levels(),
         plan.semantics().name(),
         s.nodes,
         s.edges,
         s.clauses,
         s.cnf_vars,
-        s.max_separator,
+        counted(s.max_separator as u64, "variable"),
         s.max_context,
         s.log2_max_instances,
         s.cache_entries,
@@ -256,6 +262,27 @@ mod tests {
             Ok(q) => panic!("{line} was accepted: {q:?}"),
             Err(e) => e.to_string(),
         }
+    }
+
+    /// One of a thing is singular ("plan of cost 1 in 1 levels" was not English).
+    #[test]
+    fn answers_and_statistics_count_in_english() {
+        let d = parse_domain("one.dom", "(make-op :name go :prec (x=a) :post (x=b))").unwrap();
+        let plan = uplan_compiler::universal::UniversalPlan::compile(
+            d,
+            1,
+            Default::default(),
+            &Default::default(),
+        )
+        .unwrap();
+        let q =
+            parse_query_line(&plan.domain, r#"{"state": {"x": "a"}, "goal": {"x": "b"}}"#).unwrap();
+        let text = super::answer_text(&plan, &plan.evaluator().evaluate(&q));
+        assert!(text.starts_with("plan of cost 1 in 1 level:\n"), "{text}");
+        let stats = super::stats_text(&plan);
+        assert!(stats.contains("(1 variable, 1 operator)"), "{stats}");
+        assert_eq!(super::counted(2u64, "level"), "2 levels");
+        assert_eq!(super::counted(0u64, "level"), "0 levels");
     }
 
     #[test]

@@ -76,6 +76,7 @@ fn compile_takes_a_domain_never_a_plan_file() {
 fn counts_of_zero_are_refused() {
     let paper = domain("paper.dom");
     let paper = paper.to_str().unwrap();
+    let rovers = domain("rovers.dom").to_str().unwrap().to_string();
     for args in [
         vec!["bench", "eval", paper, "-n", "2", "--queries", "0"],
         vec!["bench", "eval", paper, "-n", "2", "--tries", "0"],
@@ -86,12 +87,54 @@ fn counts_of_zero_are_refused() {
         vec!["bench", "coverage", "--ticks", "0"],
         vec!["bench", "scaling", "--tries", "0"],
         vec!["compile", paper, "-n", "2", "--tries", "0"],
+        // Accepted, it failed after the agents had started, with exit status 1.
+        vec![
+            "launch",
+            &rovers,
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--join-timeout-ms",
+            "0",
+        ],
     ] {
         let o = uplan(&args, "");
         status(&o, 2, &["invalid value '0'", "must be at least 1"]);
     }
     let o = uplan(&["bench", "scaling", "--pings", "5"], "");
     status(&o, 2, &["--pings", "must be at least 10"]);
+}
+
+/// A negative number given as an option's value reaches that option's own check: clap
+/// had read `-0.1` as an unknown flag `-0` ("unexpected argument '-0' found").
+#[test]
+fn negative_values_meet_their_options_check() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let run = ["run", paper, "-n", "1", "--goals", "at=b"];
+    for (args, needles) in [
+        (
+            [&run[..], &["--disturb", "-0.1"]].concat(),
+            &["--disturb must be a probability between 0 and 1, not -0.1"][..],
+        ),
+        (
+            [&run[..], &["--ticks", "-1"]].concat(),
+            &["invalid value '-1' for '--ticks <TICKS>'"],
+        ),
+        (
+            vec!["gen", "rovers", "--agents", "-1"],
+            &["invalid value '-1' for '--agents <AGENTS>'"],
+        ),
+        (
+            vec!["bench", "scaling", "--agents", "-2"],
+            &["invalid value '-2' for '--agents"],
+        ),
+    ] {
+        let o = uplan(&args, "");
+        status(&o, 2, needles);
+        assert!(!text(&o).1.contains("unexpected argument"), "{args:?}");
+    }
 }
 
 /// Counts beyond their ceiling are refused, naming the option, the value and the limit,
@@ -614,7 +657,7 @@ fn names_in_text_output_show_their_control_characters_escaped() {
     let o = uplan(&["stats", &dom, "-n", "1"], "");
     status(&o, 0, &[]);
     let out = text(&o).0;
-    assert!(out.contains(r"d\u{1b}[2J (1 variables"), "{out}");
+    assert!(out.contains(r"d\u{1b}[2J (1 variable,"), "{out}");
     let o = uplan(
         &[
             "plan", &dom, "-n", "1", "--state", "x=a", "--goal", "x=b", "--json",

@@ -108,8 +108,8 @@ pub struct LaunchArgs {
     /// ephemeral range as the agents' ports are).
     #[arg(long)]
     pub port: Option<u16>,
-    /// How long to wait for every agent to join, in ms.
-    #[arg(long, default_value_t = 10_000)]
+    /// How long to wait for every agent to join, in ms (1 to 86400000, a day).
+    #[arg(long, default_value_t = 10_000, value_parser = crate::between::<u64>(1, MAX_TICK_MS))]
     pub join_timeout_ms: u64,
     /// Dtrees to try when compiling, 1 to 1000000; the smallest distribution is kept.
     #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
@@ -130,7 +130,7 @@ pub struct LaunchArgs {
     /// (its liveliness token goes) within about this long. Zenoh sends a keep-alive every
     /// quarter lease on an idle link. Default: the --zenoh-config file's, else Zenoh's
     /// own, 10 s, which a starved process on a crowded host does not exceed by accident.
-    /// `summary.json` says which the run had.
+    /// At least 10. `summary.json` says which the run had.
     #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
     pub lease_ms: Option<u64>,
     /// How tables and choices travel between agents: on direct Zenoh peer links along the
@@ -651,7 +651,8 @@ impl Ctx<'_> {
                     let missing: Vec<usize> = (0..n).filter(|&i| !joined[i]).collect();
                     let names: Vec<String> = missing.iter().map(|&i| format!("'{}'", uplan_agent::faults::show(&self.dist.parts[i].name))).collect();
                     return Err(format!(
-                        "agent {} did not join within {} ms (log: {})",
+                        "{} {} did not join within {} ms (log: {})",
+                        if names.len() == 1 { "agent" } else { "agents" },
                         names.join(", "),
                         self.a.join_timeout_ms,
                         uplan_compiler::error::path(agents.log(missing[0]))
