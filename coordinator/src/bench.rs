@@ -25,6 +25,12 @@ use uplan_compiler::query::{Answer, Query};
 use uplan_compiler::universal::UniversalPlan;
 use uplan_compiler::{Error, Result};
 
+/// The defaults of the page commands' options, which a page's quoted command leaves out.
+const QUERIES: usize = 200;
+const REPORT_SEARCH_BUDGET: f64 = 5.0;
+const PAGE_TRIES: usize = 4;
+const DOMAINS: &str = "domains";
+
 #[derive(Subcommand)]
 pub enum BenchCommand {
     /// Time K random queries with the DNNF evaluator and with online search.
@@ -43,20 +49,24 @@ pub enum BenchCommand {
         /// Seconds the search baseline may take at most (it answers a prefix of the queries).
         #[arg(long, default_value_t = 10.0, value_parser = crate::seconds(0.0, true))]
         search_budget: f64,
+        /// Print the measurements as JSON.
         #[arg(long)]
         json: bool,
     },
-    /// Regenerate docs/performance.md: `bench eval` on every Table 1 domain, n = 1..4.
+    /// The page docs/performance.md: `bench eval` on every Table 1 domain, n = 1..4
+    /// (`--out docs/performance.md` regenerates it).
     Report {
-        #[arg(long, default_value = "domains")]
+        /// The folder with the Table 1 domains (robot.dom, ..., 3blocks.dom).
+        #[arg(long, default_value = DOMAINS)]
         domains: PathBuf,
+        /// Where to write the page (standard output when absent).
         #[arg(long)]
         out: Option<PathBuf>,
         /// How many random queries per row (1 to 1000000).
-        #[arg(long = "queries", default_value_t = 200, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
+        #[arg(long = "queries", default_value_t = QUERIES, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
         count: usize,
         /// Seconds the search baseline may take per row.
-        #[arg(long, default_value_t = 5.0, value_parser = crate::seconds(0.0, true))]
+        #[arg(long, default_value_t = REPORT_SEARCH_BUDGET, value_parser = crate::seconds(0.0, true))]
         search_budget: f64,
     },
     /// Regenerate docs/coverage.md: state-space coverage and failure signals against n
@@ -71,30 +81,36 @@ pub enum BenchCommand {
     /// Answer Zenoh pings (used by `bench scaling` to measure the round trip).
     #[command(hide = true, name = "rtt-echo")]
     RttEcho(crate::scaling::RttEchoArgs),
-    /// Regenerate docs/agents.md: aligned versus unaligned partitions.
+    /// The page docs/agents.md: aligned versus unaligned partitions (`--out
+    /// docs/agents.md` regenerates it).
     Agents {
-        #[arg(long, default_value = "domains")]
+        /// The folder with rovers.dom, workshop2.dom and satellites.dom.
+        #[arg(long, default_value = DOMAINS)]
         domains: PathBuf,
+        /// Where to write the page (standard output when absent).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Dtrees to try per compilation (1 to 1000000).
-        #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
+        #[arg(long, default_value_t = PAGE_TRIES, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
         tries: usize,
+        /// Seed of the partitioning.
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Regenerate the comparison with the paper's Table 1.
+    /// The comparison with the paper's Table 1 (`--out docs/table1.md` regenerates
+    /// docs/table1.md).
     Table1 {
         /// The folder with robot.dom, refuel.dom, coffee.dom, wkshop.dom, 3blocks-star.dom
         /// and 3blocks.dom.
-        #[arg(long, default_value = "domains")]
+        #[arg(long, default_value = DOMAINS)]
         domains: PathBuf,
         /// Where to write the Markdown table (standard output when absent).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Dtrees to try per compilation (1 to 1000000).
-        #[arg(long, default_value_t = 4, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
+        #[arg(long, default_value_t = PAGE_TRIES, value_parser = crate::between::<usize>(1, crate::MAX_TRIES))]
         tries: usize,
+        /// Seed of the partitioning.
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
@@ -134,8 +150,25 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             search_budget,
         } => {
             refuse_overwriting(&out, &domains, PAPER.iter().map(|p| p.0))?;
-            let (text, mismatches) =
-                report(&domains, count, Duration::from_secs_f64(search_budget))?;
+            let command = typed(
+                "uplan bench report",
+                &[
+                    ("--domains", shown(&domains), DOMAINS.into()),
+                    ("--queries", count.to_string(), QUERIES.to_string()),
+                    (
+                        "--search-budget",
+                        search_budget.to_string(),
+                        REPORT_SEARCH_BUDGET.to_string(),
+                    ),
+                ],
+                &out,
+            );
+            let (text, mismatches) = report(
+                &command,
+                &domains,
+                count,
+                Duration::from_secs_f64(search_budget),
+            )?;
             // The page is written either way: it shows where the engines disagreed.
             emit(out, &text)?;
             Ok(agreement(mismatches))
@@ -148,7 +181,8 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
         } => {
             let names = ["rovers.dom", "workshop2.dom", "satellites.dom"];
             refuse_overwriting(&out, &domains, names)?;
-            let text = crate::alignment::report(&domains, &names, tries, seed)?;
+            let command = typed_with_tries("uplan bench agents", &domains, tries, seed, &out);
+            let text = crate::alignment::report(&command, &domains, &names, tries, seed)?;
             emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -159,11 +193,59 @@ pub fn run(cmd: BenchCommand) -> Result<ExitCode> {
             seed,
         } => {
             refuse_overwriting(&out, &domains, PAPER.iter().map(|p| p.0))?;
-            let text = table1(&domains, tries, seed)?;
+            let command = typed_with_tries("uplan bench table1", &domains, tries, seed, &out);
+            let text = table1(&command, &domains, tries, seed)?;
             emit(out, &text)?;
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// A word as a POSIX shell would need it typed: as it is when it is plain, else quoted.
+pub fn shell_word(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=,".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// The command that made a page, as it would be typed, for the page to quote: `base`,
+/// each option whose value is not its default, and `--out` when the page was written.
+fn typed(base: &str, options: &[(&str, String, String)], out: &Option<PathBuf>) -> String {
+    let mut c = base.to_string();
+    for (name, value, default) in options {
+        if value != default {
+            write!(c, " {name} {}", shell_word(value)).unwrap();
+        }
+    }
+    if let Some(out) = out {
+        write!(c, " --out {}", shell_word(&out.display().to_string())).unwrap();
+    }
+    c
+}
+
+/// [`typed`] for the pages of `--domains`, `--tries` and `--seed` (agents, table1).
+fn typed_with_tries(
+    base: &str,
+    domains: &Path,
+    tries: usize,
+    seed: u64,
+    out: &Option<PathBuf>,
+) -> String {
+    let options = [
+        ("--domains", shown(domains), DOMAINS.into()),
+        ("--tries", tries.to_string(), PAGE_TRIES.to_string()),
+        ("--seed", seed.to_string(), "0".into()),
+    ];
+    typed(base, &options, out)
+}
+
+fn shown(path: &Path) -> String {
+    path.display().to_string()
 }
 
 /// Exit status 1, said on standard error, when the two engines gave different optimal
@@ -302,12 +384,12 @@ fn eval_text(r: &serde_json::Value) -> String {
 }
 
 /// The page, and how many queries the engines disagreed on over all its rows.
-fn report(dir: &Path, count: usize, budget: Duration) -> Result<(String, u64)> {
-    let mut t = String::from(
+fn report(command: &str, dir: &Path, count: usize, budget: Duration) -> Result<(String, u64)> {
+    let mut t = format!(
         "# Evaluation speed, measured\n\n\
-         Generated by `uplan bench report --out docs/performance.md` (a release build; each row \
-         times the DNNF evaluator and the Dijkstra search baseline on the same uniformly random \
-         queries, in the same run). Do not edit by hand.\n\n",
+         Generated by `{command}` (a release build; each row times the DNNF evaluator and the \
+         Dijkstra search baseline on the same uniformly random queries, in the same run). Do \
+         not edit by hand.\n\n",
     );
     if cfg!(debug_assertions) {
         t.push_str("**Warning: measured with a debug build.**\n\n");
@@ -412,7 +494,7 @@ const PAPER: [(&str, &str, usize, usize, [usize; 4]); 6] = [
     ("3blocks.dom", "3blocks", 6, 18, [491, 1898, 3006, 4155]),
 ];
 
-fn table1(dir: &Path, tries: usize, seed: u64) -> Result<String> {
+fn table1(command: &str, dir: &Path, tries: usize, seed: u64) -> Result<String> {
     let mut rows = String::new();
     let mut summary = Vec::new();
     for (file, name, vars, ops, paper) in PAPER {
@@ -459,8 +541,8 @@ fn table1(dir: &Path, tries: usize, seed: u64) -> Result<String> {
     writeln!(text, "# The paper's Table 1, measured\n").unwrap();
     writeln!(
         text,
-        "Generated by `uplan bench table1 --out docs/table1.md` (tries = {tries}, seed = {seed}, \
-         forall semantics, release build recommended). Do not edit by hand.\n"
+        "Generated by `{command}` (tries = {tries}, seed = {seed}, forall semantics, release \
+         build recommended). Do not edit by hand.\n"
     )
     .unwrap();
     writeln!(
@@ -552,7 +634,31 @@ pub fn evaluator_ns(eval: &mut Evaluator, queries: &[Query], min: Duration) -> f
 
 #[cfg(test)]
 mod tests {
+    use std::path::PathBuf;
     use uplan_compiler::parse::parse_domain;
+
+    /// A page quotes the command that made it: the options that were not their defaults,
+    /// quoted where a shell needs it, and `--out` only when it was written there. (Every
+    /// page said `--out docs/X.md` whatever had been typed.)
+    #[test]
+    fn a_page_quotes_the_command_as_typed() {
+        let out = Some(PathBuf::from("docs/agents.md"));
+        let defaults =
+            super::typed_with_tries("uplan bench agents", "domains".as_ref(), 4, 0, &out);
+        assert_eq!(defaults, "uplan bench agents --out docs/agents.md");
+        let changed =
+            super::typed_with_tries("uplan bench agents", "my domains".as_ref(), 2, 9, &None);
+        assert_eq!(
+            changed,
+            "uplan bench agents --domains 'my domains' --tries 2 --seed 9"
+        );
+        let quoted = [("--domains", "it's".to_string(), "domains".to_string())];
+        assert_eq!(
+            super::typed("uplan bench report", &quoted, &None),
+            r"uplan bench report --domains 'it'\''s'"
+        );
+        assert_eq!(super::shell_word(""), "''");
+    }
 
     /// What the page's notes say of 3blocks' states, counted: of the 216, 13 are real
     /// arrangements of three blocks (every block on the table or on another, no cycle, at

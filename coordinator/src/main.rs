@@ -93,6 +93,7 @@ enum Command {
     Stats {
         #[command(flatten)]
         source: SourceArgs,
+        /// Print the statistics as JSON.
         #[arg(long)]
         json: bool,
         /// Compile per agent (SPEC §5) and report each agent's part.
@@ -138,7 +139,8 @@ enum Command {
         # until Ctrl-C; steer it from Python (docs/python.md)")]
     Launch(Box<launch::LaunchArgs>),
     /// Measure: evaluation speed, coverage against n, scaling across agents, aligned
-    /// partitions, the paper's Table 1; each report regenerates its page in docs/.
+    /// partitions, the paper's Table 1; each report writes its page, which `--out` into
+    /// docs/ regenerates.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

@@ -647,6 +647,43 @@ fn an_out_whose_figures_cannot_go_in_is_refused_before_any_work() {
     assert_eq!(std::fs::read_to_string(&img).unwrap(), "keep me too");
 }
 
+/// `bench coverage` of several domains checks every domain's goals and state count before
+/// it measures the first: a bad goal, or too many states, in the second domain is refused
+/// (exit status 2, naming it) with nothing measured and no `--out` made. It was refused
+/// only once the first domain's measurements were in, and lost them.
+#[test]
+fn coverage_checks_every_domain_before_measuring_any() {
+    let s = Scratch::new("coverage-late");
+    let robot = domain("robot.dom");
+    let robot = robot.to_str().unwrap();
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let wide: String = (0..20)
+        .map(|i| format!("(make-op :name o{i} :prec (v{i}=a) :post (v{i}=b))\n"))
+        .collect();
+    let wide = s.file("wide.dom", &wide);
+    let out = s.path("out");
+    let out = out.to_str().unwrap();
+    for (second, goal, needle) in [
+        (
+            paper,
+            "at=zz",
+            "paper.dom: --goals: goal 1: unknown value 'zz'",
+        ),
+        (wide.as_str(), "v0=b", "1048576 complete states"),
+    ] {
+        let args = [
+            "bench", "coverage", robot, second, "--goals", "loc=site", "--goals", goal, "--max-n",
+            "2", "--ticks", "10", "--out", out,
+        ];
+        let o = uplan_tests::uplan_within(&args, Duration::from_secs(120));
+        status(&o, 2, &[needle]);
+        let (_, stderr) = text(&o);
+        assert!(!stderr.contains("coverage: "), "{second}: {stderr}");
+        assert!(!Path::new(out).exists(), "{second}: {out} was made");
+    }
+}
+
 /// With `--json`, what `bench scaling` and `bench coverage` measured is printed before
 /// the pages are written: a page that cannot be written (here its path is a directory) is
 /// exit status 1 after the JSON is out, not instead of it.

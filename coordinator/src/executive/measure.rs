@@ -165,8 +165,9 @@ impl Series {
     }
 }
 
-/// Every complete state of `domain`, in mixed-radix order (the last variable fastest).
-pub fn for_each_state(domain: &Domain, mut f: impl FnMut(&[ValueId])) -> Result<u64> {
+/// The number of complete states of `domain`, or the error that refuses more than
+/// [`MAX_STATES`] of them.
+fn countable_states(domain: &Domain) -> Result<u64> {
     let count = domain.state_count();
     if count > MAX_STATES {
         return Err(Error::Invalid(format!(
@@ -175,6 +176,12 @@ pub fn for_each_state(domain: &Domain, mut f: impl FnMut(&[ValueId])) -> Result<
             MAX_STATES
         )));
     }
+    Ok(count as u64)
+}
+
+/// Every complete state of `domain`, in mixed-radix order (the last variable fastest).
+pub fn for_each_state(domain: &Domain, mut f: impl FnMut(&[ValueId])) -> Result<u64> {
+    let count = countable_states(domain)?;
     let radix: Vec<ValueId> = domain
         .variables
         .iter()
@@ -191,7 +198,7 @@ pub fn for_each_state(domain: &Domain, mut f: impl FnMut(&[ValueId])) -> Result<
             s[v] = 0;
         }
     }
-    Ok(count as u64)
+    Ok(count)
 }
 
 /// States from which `plan` finds a plan to each goal.
@@ -215,6 +222,21 @@ pub fn covered(plan: &UniversalPlan, goals: &[Vec<Option<ValueId>>]) -> Result<V
     Ok(out)
 }
 
+/// The goals of `goals_text` and the number of complete states of `domain`, or why it
+/// cannot be measured. `coverage` asks this of every domain before it measures any.
+fn prepare(
+    file: &str,
+    domain: &Domain,
+    goals_text: &str,
+    args: &CoverageArgs,
+) -> Result<(Vec<Vec<Option<ValueId>>>, u64)> {
+    super::check_probability(args.disturb)?;
+    let goals =
+        parse_goals(domain, goals_text).map_err(|e| Error::Query(format!("{file}: {e}")))?;
+    let states = countable_states(domain)?;
+    Ok((goals, states))
+}
+
 /// Measure one domain for n = 1..=max_n, or until saturation is proven (module docs): at
 /// the first n that covers every state, or one level past the last that covered more.
 pub fn measure(
@@ -224,10 +246,7 @@ pub fn measure(
     goals_text: &str,
     args: &CoverageArgs,
 ) -> Result<Series> {
-    super::check_probability(args.disturb)?;
-    let goals =
-        parse_goals(domain, goals_text).map_err(|e| Error::Query(format!("{file}: {e}")))?;
-    let states = for_each_state(domain, |_| {})?;
+    let (goals, states) = prepare(file, domain, goals_text, args)?;
     let opts = CompileOptions {
         tries: args.tries,
         seed: args.seed,
@@ -324,15 +343,7 @@ fn jobs(args: &CoverageArgs) -> Result<Vec<(PathBuf, String, String)>> {
 
 /// The command that regenerates the report, as it would be typed.
 pub fn command_line(args: &CoverageArgs) -> String {
-    let q = |s: &str| {
-        if s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_./=,".contains(c))
-        {
-            s.to_string()
-        } else {
-            format!("'{}'", s.replace('\'', r"'\''"))
-        }
-    };
+    let q = crate::bench::shell_word;
     let mut c = String::from("uplan bench coverage");
     for (i, d) in args.domains.iter().enumerate() {
         write!(c, " {}", q(&d.display().to_string())).unwrap();
@@ -379,12 +390,16 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
         .map(|p| ("--out", p.as_path()))
         .collect();
     crate::sink::refuse_same_files(&inputs, &outputs)?;
-    // Every domain is read, and the directories are made, before anything is measured:
-    // either failing afterwards would lose the measurements.
+    // Every domain is read, its goals and state count checked, and the directories made,
+    // before anything is measured: any of them failing afterwards would lose the
+    // measurements.
     let domains: Vec<Domain> = jobs
         .iter()
         .map(|(path, ..)| read_domain(path))
         .collect::<Result<_>>()?;
+    for ((path, _, goals), domain) in jobs.iter().zip(&domains) {
+        prepare(&path.display().to_string(), domain, goals, args)?;
+    }
     crate::sink::make_directories("--out", &args.out, &["img"])?;
     let mut series = Vec::new();
     for ((path, name, goals), domain) in jobs.iter().zip(&domains) {
