@@ -503,3 +503,164 @@ fn answerer<'p>(
         Box::new(move |q| eval.evaluate(q))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The `uplan ...` commands in `text`'s example lines, as argument lists: a trailing
+    /// `\` continues a line, `#` after a space starts a comment, `|` and `&&` end a
+    /// command, and '...' and "..." quote as a shell does.
+    fn example_commands(text: &str) -> Vec<Vec<String>> {
+        let mut commands = Vec::new();
+        let mut line = String::new();
+        for l in text.lines() {
+            line.push_str(l.trim());
+            if let Some(joined) = line.strip_suffix('\\') {
+                line = format!("{joined} ");
+                continue;
+            }
+            let mut stages = vec![Vec::new()];
+            let (mut word, mut quote, mut in_word) = (String::new(), None, false);
+            for c in std::mem::take(&mut line).chars().chain([' ']) {
+                match (quote, c) {
+                    (Some(q), c) if c == q => quote = None,
+                    (Some(_), '\\') if quote == Some('"') => {}
+                    (Some(_), c) => word.push(c),
+                    (None, '\'' | '"') => (quote, in_word) = (Some(c), true),
+                    (None, '#') if !in_word => break,
+                    (None, '|' | '&') if !in_word => stages.push(Vec::new()),
+                    (None, c) if c.is_whitespace() => {
+                        if in_word {
+                            stages.last_mut().unwrap().push(std::mem::take(&mut word));
+                        }
+                        in_word = false;
+                    }
+                    (None, c) => (word, in_word) = (word + &c.to_string(), true),
+                }
+            }
+            for mut stage in stages.into_iter().filter(|s| !s.is_empty()) {
+                if stage[0].ends_with("target/release/uplan") {
+                    stage[0] = "uplan".into();
+                }
+                // `cargo run --release -p uplan -- bench ...` runs `uplan bench ...`.
+                if let Some(dashes) = stage.iter().position(|w| w == "--") {
+                    if stage.starts_with(&["cargo".to_string(), "run".to_string()]) {
+                        stage.drain(..dashes);
+                        stage[0] = "uplan".into();
+                    }
+                }
+                if stage.first().is_some_and(|w| w == "uplan") {
+                    commands.push(stage);
+                }
+            }
+        }
+        commands
+    }
+
+    /// The command lines of a Markdown page's `sh` and `console` blocks (in a console
+    /// block, the lines after `$ ` and their continuations; the rest is output).
+    fn page_command_lines(page: &str) -> String {
+        let (mut lines, mut block, mut continued) = (String::new(), None, false);
+        for l in page.lines() {
+            match (block, l.strip_prefix("```")) {
+                (None, Some(kind)) => block = Some(kind == "console"),
+                (Some(_), Some(_)) => block = None,
+                (Some(console), None) => {
+                    let command = match l.strip_prefix("$ ") {
+                        Some(c) if console => Some(c),
+                        _ if continued || !console => Some(l),
+                        _ => None,
+                    };
+                    if let Some(c) = command {
+                        lines += c;
+                        lines += "\n";
+                    }
+                    continued = command.is_some() && l.ends_with('\\');
+                }
+                (None, None) => {}
+            }
+        }
+        lines
+    }
+
+    fn every_command(cmd: &clap::Command, out: &mut Vec<(String, String)>) {
+        if let Some(help) = cmd.get_after_help() {
+            out.push((cmd.get_name().to_string(), help.to_string()));
+        }
+        for sub in cmd.get_subcommands() {
+            every_command(sub, out);
+        }
+    }
+
+    /// The workspace root, where the examples' `domains/...` are.
+    fn root() -> PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    }
+
+    /// `args` parses as uplan's command line, and every bundled domain it names exists;
+    /// `whose` says where the example is shown.
+    fn check_example(whose: &str, args: &[String]) {
+        let parsed = negative_numbers_as_values(Cli::command())
+            .try_get_matches_from(args)
+            .and_then(|m| Cli::from_arg_matches(&m));
+        if let Err(e) = parsed {
+            panic!("{whose} {args:?}: {e}");
+        }
+        for file in args.iter().filter(|a| a.starts_with("domains/")) {
+            assert!(root().join(file).is_file(), "{whose} {args:?} names {file}");
+        }
+    }
+
+    /// Every example that `--help` shows parses as the command line it claims to be,
+    /// and every bundled domain it names exists: an example that a renamed option or
+    /// file broke is found here, not by the user who copies it.
+    #[test]
+    fn every_help_example_parses_and_names_files_that_exist() {
+        let mut helps = Vec::new();
+        every_command(&Cli::command(), &mut helps);
+        let mut checked = 0;
+        for (name, help) in &helps {
+            for args in example_commands(help) {
+                check_example(&format!("{name}'s example"), &args);
+                checked += 1;
+            }
+        }
+        // Every subcommand with examples, and the top level's four.
+        assert!(checked >= 20, "only {checked} examples found in {helps:?}");
+    }
+
+    /// So does every command the README shows, from building and testing to the fault
+    /// and Python examples.
+    #[test]
+    fn every_readme_command_parses_and_names_files_that_exist() {
+        let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+        let commands = example_commands(&page_command_lines(&readme));
+        for args in &commands {
+            check_example("README's", args);
+        }
+        assert!(commands.len() >= 12, "only {commands:?}");
+    }
+
+    #[test]
+    fn example_lines_split_as_a_shell_splits_them() {
+        let help = "Examples:\n  uplan run d.dom --goals 'a=b;c=d' \\\n    --ticks 3   # note\n  \
+                    echo '{\"a\": 1}' | uplan plan p.unp --queries -\n  \
+                    cargo run --release -p uplan -- bench eval x.dom\n\nuplan is not it";
+        assert_eq!(
+            example_commands(help),
+            [
+                vec!["uplan", "run", "d.dom", "--goals", "a=b;c=d", "--ticks", "3"],
+                vec!["uplan", "plan", "p.unp", "--queries", "-"],
+                vec!["uplan", "bench", "eval", "x.dom"],
+                vec!["uplan", "is", "not", "it"],
+            ]
+        );
+        let page = "text\n```console\n$ uplan a \\\n  --b\noutput\n```\n\
+                    ```sh\n# c\ncargo build && target/release/uplan c\n```\n$ uplan d\n";
+        assert_eq!(
+            example_commands(&page_command_lines(page)),
+            [vec!["uplan", "a", "--b"], vec!["uplan", "c"]]
+        );
+    }
+}

@@ -78,9 +78,11 @@ pub const BUNDLED: [(&str, &str, &str, &str); 4] = [
 /// Options of `uplan bench coverage`.
 #[derive(clap::Args, Clone, Debug)]
 #[command(after_help = "Example:\n  \
-    uplan bench coverage domains/robot.dom --goals 'loc=site,arm=deployed;loc=dock' --max-n 4\n\n\
+    uplan bench coverage domains/robot.dom --goals 'loc=site,arm=deployed;loc=dock' --max-n 4 \\\n    \
+    --out robot-coverage     # writes robot-coverage/coverage.md and its pictures\n\n\
     Without a DOMAIN, measures the bundled robot, coffee, wkshop and 3blocks domains (from\n\
-    --domains) with built-in goal cycles, and regenerates docs/coverage.md.")]
+    --domains) with built-in goal cycles. Without --out, the page goes to docs/coverage.md,\n\
+    which it regenerates.")]
 pub struct CoverageArgs {
     /// Domain files (default: the bundled robot, coffee, wkshop and 3blocks).
     pub domains: Vec<PathBuf>,
