@@ -28,6 +28,7 @@ mod report;
 pub use measure::{coverage, CoverageArgs};
 
 use crate::input::load;
+use crate::output::counted;
 use crate::SourceArgs;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -437,17 +438,18 @@ fn summary_text(r: &Value) -> String {
         s.push_str("note: a debug build; time with cargo run --release\n");
     }
     if r["interrupted"] == true {
-        let _ = writeln!(s, "interrupted: stopped after {} ticks", r["ticks"]);
+        let ticks = counted(r["ticks"].as_u64().unwrap_or(0), "tick");
+        let _ = writeln!(s, "interrupted: stopped after {ticks}");
     }
     let f = |k: &str| r[k].as_f64().unwrap_or(0.0);
     let _ = writeln!(
         s,
-        "{} n={} ({}, {} edges): {} ticks, disturbance {} per variable per tick (seed {})",
+        "{} n={} ({}, {}): {}, disturbance {} per variable per tick (seed {})",
         r["domain"].as_str().unwrap_or("-"),
         r["levels"],
         r["semantics"].as_str().unwrap_or(""),
-        r["edges"],
-        r["ticks"],
+        counted(r["edges"].as_u64().unwrap_or(0), "edge"),
+        counted(r["ticks"].as_u64().unwrap_or(0), "tick"),
         r["disturb"],
         r["disturb_seed"]
     );
@@ -455,10 +457,10 @@ fn summary_text(r: &Value) -> String {
     for (i, g) in goals.iter().enumerate() {
         let _ = writeln!(
             s,
-            "  goal {}: {}  — achieved {} times",
+            "  goal {}: {}  — achieved {}",
             i + 1,
             g["goal"].as_str().unwrap_or(""),
-            g["achieved"]
+            counted(g["achieved"].as_u64().unwrap_or(0), "time")
         );
     }
     let _ = match r["ticks_per_goal"].as_f64() {

@@ -716,3 +716,25 @@ fn launch_port_0_picks_a_free_port() {
     let help = text(&uplan(&["launch", "--help"], "")).0;
     assert!(help.contains("default, or 0: a free one"), "{help}");
 }
+
+/// One of a thing is singular in every text summary: `run`'s ticks, edges and goals
+/// achieved, as `plan`'s levels and `stats`' variables are.
+#[test]
+fn run_text_counts_in_english() {
+    let paper = domain("paper.dom");
+    let paper = paper.to_str().unwrap();
+    let run = |ticks: &str| {
+        let o = uplan(
+            &["run", paper, "-n", "1", "--goals", "at=b", "--ticks", ticks],
+            "",
+        );
+        status(&o, 0, &[]);
+        text(&o).0
+    };
+    let one = run("1");
+    assert!(one.contains("edges): 1 tick, disturbance"), "{one}");
+    assert!(one.contains("at=b  — achieved 1 time\n"), "{one}");
+    let two = run("2");
+    assert!(two.contains("edges): 2 ticks, disturbance"), "{two}");
+    assert!(two.contains("at=b  — achieved 2 times\n"), "{two}");
+}

@@ -676,11 +676,11 @@ impl Ctx<'_> {
             })
             .collect();
         format!(
-            "run {}: {} agents [{}], {} levels, goal {}, router {endpoint}, output {}",
+            "run {}: {} [{}], {}, goal {}, router {endpoint}, output {}",
             self.run,
-            self.dist.parts.len(),
+            crate::output::counted(self.dist.parts.len() as u64, "agent"),
             tree.join(", "),
-            self.dist.plan.levels(),
+            crate::output::counted(self.dist.plan.levels(), "level"),
             self.a.goal,
             uplan_compiler::error::path(&self.dir)
         )

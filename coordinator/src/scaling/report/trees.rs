@@ -177,9 +177,9 @@ pub(super) fn comparison(s: &Scaling) -> String {
     t += &level_cost(s);
     writeln!(
         t,
-        "\nThe shape also changes what is compiled. Of {} pairs, the flat tree's parts hold \
+        "\nThe shape also changes what is compiled. Of {}, the flat tree's parts hold \
          fewer DNNF nodes in **{smaller}** and more in {larger}. {}",
-        pairs.len(),
+        crate::output::counted(pairs.len() as u64, "pair"),
         match flat_only(&s.runs).as_slice() {
             [] => "No configuration ran flat that did not also run balanced.".to_string(),
             only => format!(
