@@ -44,6 +44,60 @@ def _config(endpoint: str, config_file: Optional[str]) -> "zenoh.Config":
     return conf
 
 
+def _zenoh_text(e: Exception) -> str:
+    """A Zenoh error's message without the Rust source location it ends with."""
+    text = str(e)
+    at = text.rfind(" at /")
+    return text[:at].rstrip() if at > 0 else text
+
+
+def _payload_text(payload: "zenoh.ZBytes", limit: int = 200) -> str:
+    """A payload to quote in a message: decoded leniently, shortened."""
+    text = payload.to_bytes().decode("utf-8", "replace")
+    return repr(text if len(text) <= limit else text[:limit] + "…")
+
+
+def _run_error(payload: "zenoh.ZBytes") -> Optional[str]:
+    """The message of the run's error reply ``{"status": "error", "error": "..."}``, or
+    None for an error reply that is not the run's (Zenoh's own, e.g. a timeout)."""
+    try:
+        v = json.loads(payload.to_bytes())
+    except ValueError:
+        return None
+    if isinstance(v, dict) and v.get("status") == "error" and isinstance(v.get("error"), str):
+        return v["error"]
+    return None
+
+
+# What every run's info reply holds (docs/python.md, The keys).
+_INFO_FIELDS = ("run", "fingerprint", "levels", "ticks", "tick_ms", "agents", "root",
+                "variables", "operators")
+
+
+def _info(sample: "zenoh.Sample") -> dict:
+    """A run's info reply, checked: a JSON object with every field, on the key of the run
+    it names."""
+    key = str(sample.key_expr)
+    try:
+        info = json.loads(sample.payload.to_bytes())
+    except ValueError as e:
+        raise UplanError(f"the info reply on {key} is not JSON ({e}): "
+                         f"{_payload_text(sample.payload)}") from None
+    if not isinstance(info, dict):
+        raise UplanError(f"the info reply on {key} is not a JSON object: "
+                         f"{_payload_text(sample.payload)}")
+    missing = [f for f in _INFO_FIELDS if f not in info]
+    if missing:
+        raise UplanError(f"the info reply on {key} lacks {', '.join(missing)}")
+    run = info["run"]
+    if not isinstance(run, str) or key != f"uplan/{run}/client/info":
+        raise UplanError(
+            f"the info reply on {key} names run {run!r}: a run answers on its own key, "
+            f"uplan/RUN/client/info"
+        )
+    return info
+
+
 class Client:
     """A connection to one run.
 
@@ -51,6 +105,9 @@ class Client:
     run: the run id; ``None`` takes the one run on that router (an error if there are
     several). config_file: a Zenoh JSON5 configuration, e.g. with user and password when
     the run's router requires them. timeout: seconds to wait for a reply.
+
+    Every failure raises UplanError, with what was asked of whom: a router that cannot be
+    reached, a run that does not answer, an answer that is not the run's.
     """
 
     def __init__(
@@ -60,8 +117,12 @@ class Client:
         config_file: Optional[str] = None,
         timeout: float = 5.0,
     ) -> None:
+        self.endpoint = endpoint
         self.timeout = timeout
-        self._session = zenoh.open(_config(endpoint, config_file))
+        try:
+            self._session = zenoh.open(_config(endpoint, config_file))
+        except zenoh.ZError as e:
+            raise UplanError(f"cannot connect to the router {endpoint}: {_zenoh_text(e)}") from None
         self._records: "queue.Queue[dict]" = queue.Queue()
         self._subscriber = None
         try:
@@ -70,6 +131,9 @@ class Client:
             self._subscriber = self._session.declare_subscriber(
                 self._key("decisions"), self._on_record
             )
+        except zenoh.ZError as e:
+            self._session.close()
+            raise UplanError(f"run on {endpoint}: {_zenoh_text(e)}") from None
         except BaseException:
             self._session.close()
             raise
@@ -79,25 +143,62 @@ class Client:
     def _key(self, what: str, run: Optional[str] = None) -> str:
         return f"uplan/{run or self.run}/client/{what}"
 
+    def _get(self, key: str, payload: Optional[str] = None) -> list:
+        """Every reply to a query on `key`, unconsolidated: Zenoh's default keeps one
+        reply per key, so two runs (or a run and an impostor) answering on one key would
+        reach us as one, and we could not refuse the ambiguity."""
+        try:
+            return list(
+                self._session.get(
+                    key,
+                    payload=payload,
+                    consolidation=zenoh.ConsolidationMode.NONE,
+                    timeout=self.timeout,
+                )
+            )
+        except zenoh.ZError as e:
+            raise UplanError(f"query on {key} via {self.endpoint}: {_zenoh_text(e)}") from None
+
     def _discover(self, run: Optional[str]) -> dict:
         """The run's info. A router can be up a moment before the run declares its
-        keys, so an empty answer is asked again until the timeout."""
+        keys, so an empty answer is asked again until the timeout. Each run answers on
+        its own key, `uplan/RUN/client/info`; a reply that is not that is refused, not
+        skipped, so that a second run or an impostor is seen rather than guessed past."""
+        key = self._key("info", run or "*")
         until = time.monotonic() + self.timeout
         while True:
-            infos = []
-            for reply in self._session.get(
-                self._key("info", run or "*"), timeout=self.timeout
-            ):
-                if reply.ok is not None:
-                    infos.append(json.loads(reply.ok.payload.to_bytes()))
-            if len(infos) == 1:
-                return infos[0]
-            if len(infos) > 1:
-                runs = ", ".join(sorted(i["run"] for i in infos))
+            by_run: dict = {}
+            errors = []
+            for reply in self._get(key):
+                if reply.ok is None:
+                    errors.append(_payload_text(reply.err.payload))
+                    continue
+                info = _info(reply.ok)
+                by_run.setdefault(info["run"], []).append(info)
+            if run is not None and set(by_run) - {run}:
+                raise UplanError(f"an answer on {key} names another run: {sorted(by_run)}")
+            if len(by_run) > 1:
+                runs = ", ".join(sorted(by_run))
                 raise UplanError(f"several runs on this router ({runs}): name one with run=")
+            if len(by_run) == 1:
+                (name, infos), = by_run.items()
+                if len(infos) > 1:
+                    raise UplanError(
+                        f"{len(infos)} answers claim to be run '{name}' on "
+                        f"uplan/{name}/client/info: another program answers on the run's "
+                        "keys (docs/python.md, Who may steer)"
+                    )
+                return infos[0]
+            what = f"run '{run}'" if run else "a run"
+            if errors:
+                # A Zenoh error (a queryable that never answered times out) waited the
+                # whole timeout already.
+                raise UplanError(
+                    f"no answer from {what} on {self.endpoint} within {self.timeout} s: "
+                    f"the query on {key} got {', '.join(errors)}"
+                )
             if time.monotonic() > until:
-                what = f"run '{run}'" if run else "a run"
-                raise UplanError(f"no answer from {what} within {self.timeout} s")
+                raise UplanError(f"no answer from {what} on {self.endpoint} within {self.timeout} s")
             time.sleep(0.05)
 
     def close(self) -> None:
@@ -140,22 +241,53 @@ class Client:
     # -- changes ---------------------------------------------------------------------
 
     def _change(self, what: str, assignment: dict, ack: bool) -> Optional[int]:
-        payload = json.dumps(assignment)
+        key = self._key(what)
+        try:
+            payload = json.dumps(assignment)
+        except (TypeError, ValueError) as e:
+            raise UplanError(f"{what}: not JSON: {e}") from None
         if not ack:
-            self._session.put(self._key(what), payload)
+            try:
+                self._session.put(key, payload)
+            except zenoh.ZError as e:
+                raise UplanError(f"{what} to run '{self.run}': {_zenoh_text(e)}") from None
             return None
-        answers = list(self._session.get(self._key(what), payload=payload, timeout=self.timeout))
+        # The run answers on its own key, or with an error reply (which has none). Anything
+        # else answering is not the run; and when two answer, nothing tells which is, so
+        # neither is believed.
+        answers, zenoh_errors = [], []
+        for reply in self._get(key, payload):
+            if reply.ok is not None:
+                if str(reply.ok.key_expr) == key:
+                    answers.append(reply)
+            elif _run_error(reply.err.payload) is not None:
+                answers.append(reply)
+            else:
+                zenoh_errors.append(_payload_text(reply.err.payload))
+        if len(answers) > 1:
+            raise UplanError(
+                f"{len(answers)} answers to the {what} on {key}, not one: another program "
+                "answers on the run's keys (docs/python.md, Who may steer); none is "
+                "trusted, and the run may have applied the change"
+            )
         if not answers:
+            if zenoh_errors:
+                raise UplanError(
+                    f"no answer from run '{self.run}' to the {what} within {self.timeout} s: "
+                    f"{', '.join(zenoh_errors)}"
+                )
             raise UplanError(f"run '{self.run}' is gone: no one answered the {what}")
         reply = answers[0]
-        if reply.ok is not None:
-            return int(json.loads(reply.ok.payload.to_bytes())["applies_from_tick"])
-        text = reply.err.payload.to_bytes().decode("utf-8", "replace")
+        if reply.err is not None:
+            raise UplanError(_run_error(reply.err.payload))
         try:
-            text = json.loads(text)["error"]
+            return int(json.loads(reply.ok.payload.to_bytes())["applies_from_tick"])
         except (ValueError, KeyError, TypeError):
-            pass  # a Zenoh error (e.g. a timeout), not the run's answer
-        raise UplanError(text)
+            raise UplanError(
+                f"run '{self.run}' answered the {what} with something else than "
+                f"{{\"status\": \"ok\", \"applies_from_tick\": T}}: "
+                f"{_payload_text(reply.ok.payload)}"
+            ) from None
 
     def set_goal(self, goal: dict, ack: bool = True) -> Optional[int]:
         """Replace the goal: ``{"variable": "value", ...}``, any subset; ``{}`` always

@@ -13,7 +13,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "agent" / "python"))
 
-from uplan_client import Client, UplanError  # noqa: E402
+import zenoh  # noqa: E402
+from uplan_client import Client, UplanError, _config  # noqa: E402
 
 MAX_TICKS = 60  # records to wait for any one outcome
 
@@ -51,8 +52,64 @@ def refused(call, needle):
     raise AssertionError(f"accepted, expected an error with {needle!r}")
 
 
+def impostors(endpoint, found):
+    """Other programs answering on a run's keys: a second run on the router, one that
+    claims to be this run, one that answers its goal queries, and broken ones. The
+    client must see each and refuse, not pick one answer."""
+    fake = zenoh.open(_config(endpoint, None))
+    held = []  # queries kept unanswered, so that their getter times out
+    try:
+        # Each run answers on its own key, whatever the query's wildcard.
+        replies = list(fake.get("uplan/*/client/info", timeout=10,
+                                consolidation=zenoh.ConsolidationMode.NONE))
+        assert len(replies) == 1 and replies[0].ok is not None, replies
+        info = json.loads(replies[0].ok.payload.to_bytes())
+        name = info["run"]
+        assert str(replies[0].ok.key_expr) == f"uplan/{name}/client/info", replies[0].ok.key_expr
+
+        def answer(key, payload):
+            return fake.declare_queryable(key, lambda q: q.reply(key, payload))
+
+        other = answer("uplan/OTHER/client/info", json.dumps(dict(info, run="OTHER")))
+        errors = [refused(lambda: Client(endpoint, timeout=2),
+                          f"several runs on this router ({', '.join(sorted([name, 'OTHER']))}): name one with run=")]
+        with Client(endpoint, run=name, timeout=2) as run:
+            assert run.run == name
+        other.undeclare()
+
+        twin = answer(f"uplan/{name}/client/info", json.dumps(info))
+        errors.append(refused(lambda: Client(endpoint, timeout=2),
+                              f"2 answers claim to be run '{name}'"))
+        twin.undeclare()
+
+        # A forged acknowledgement beside the run's own refusal: neither is believed.
+        goal_key = f"uplan/{name}/client/goal"
+        forged = answer(goal_key, json.dumps({"status": "ok", "applies_from_tick": 999999}))
+        with Client(endpoint, run=name, timeout=2) as run:
+            errors.append(refused(lambda: run.set_goal({"nope": "t"}), "2 answers to the goal"))
+        forged.undeclare()
+
+        # Broken answers and no answer at all, each said with what was asked of whom.
+        bad = answer("uplan/BAD/client/info", "not JSON")
+        errors.append(refused(lambda: Client(endpoint, run="BAD", timeout=2),
+                              "the info reply on uplan/BAD/client/info is not JSON"))
+        bad.undeclare()
+        slow = fake.declare_queryable("uplan/SLOW/client/info", held.append)
+        errors.append(refused(lambda: Client(endpoint, run="SLOW", timeout=1),
+                              "no answer from run 'SLOW'"))
+        assert "Timeout" in errors[-1], errors[-1]
+        slow.undeclare()
+        errors.append(refused(lambda: Client("tcp/127.0.0.1:1", timeout=1),
+                              "cannot connect to the router tcp/127.0.0.1:1"))
+        found["impostor_errors"] = errors
+    finally:
+        held.clear()
+        fake.close()
+
+
 def main(endpoint):
     found = {}
+    impostors(endpoint, found)
     with Client(endpoint, timeout=10) as run:
         info = run.info
         assert info["agents"] == ["r1", "r2"], info

@@ -173,10 +173,12 @@ pub fn info(dist: &Distribution, run: &str, ticks: u64, tick_ms: u64) -> String 
     .to_string()
 }
 
-/// Answer a query, without waiting on the reply.
-pub fn reply(query: zenoh::query::Query, answer: Result<u64, String>) {
+/// Answer a change sent as a query, without waiting on the reply. The reply goes on
+/// `key`, the run's own (`uplan/R/client/goal`, say), not on the query's key expression,
+/// which may be a wildcard that other runs answer too: a client takes only the replies on
+/// its run's key.
+pub fn reply(query: zenoh::query::Query, key: String, answer: Result<u64, String>) {
     tokio::spawn(async move {
-        let key = query.key_expr().clone();
         let sent = match answer {
             Ok(t) => {
                 let ok = json!({"status": "ok", "applies_from_tick": t}).to_string();

@@ -627,7 +627,7 @@ impl Ctx<'_> {
                     Some(Event::Alive(i, up)) if i < n => joined[i] = up,
                     // Nothing to apply a change to yet; say so rather than keep it.
                     Some(Event::Client(r)) => match r.query {
-                        Some(q) => client::reply(q, Err(
+                        Some(q) => client::reply(q, uplan_agent::keys::client(&self.run, r.kind.key()), Err(
                             "the run has not started: the agents are still joining; try again".into(),
                         )),
                         None => crate::sink::eprintln(format_args!(

@@ -188,12 +188,16 @@ impl Net {
             .await
             .map_err(|e| zerr("publisher", e))?;
         let info = c.info.to_string();
+        let info_key = keys::client(run, "info");
         let mut queryables = vec![session
-            .declare_queryable(keys::client(run, "info"))
+            .declare_queryable(info_key.clone())
             .callback(move |q| {
                 let info = info.clone();
+                let key = info_key.clone();
                 tokio::spawn(async move {
-                    let key = q.key_expr().clone();
+                    // On the run's own key, whatever the query asked for (most ask
+                    // `uplan/*/client/info`): a reply on the query's wildcard would look the
+                    // same from every run, and a client could not tell two runs apart.
                     if let Err(e) = q.reply(key, info).await {
                         tracing::warn!("replying to a client's info query: {e}");
                     }

@@ -26,6 +26,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
+use uplan_agent::keys;
 use uplan_agent::wire::{
     self, Body, Counters, Decision, Envelope, LogOnce, Mode, Peer, Reject, Sent, Tag, PROTOCOL,
 };
@@ -119,6 +120,8 @@ pub struct World<'a> {
     pub dist: &'a Distribution,
     /// Of the run id and the plan fingerprint: what every envelope of this run carries.
     tag: Tag,
+    /// The run id, for the client API's keys.
+    run: String,
     pub state: Vec<u16>,
     pub goal: Vec<Option<u16>>,
     pub tick_ms: u64,
@@ -165,6 +168,7 @@ impl<'a> World<'a> {
         let n = dist.parts.len();
         World {
             tag: Tag::new(&run, &dist.fingerprint()),
+            run,
             dist,
             state: query.state,
             goal: query.goal,
@@ -387,7 +391,7 @@ impl<'a> World<'a> {
             Err(e) => Err(format!("{}: {e}", r.kind.key())),
         };
         match r.query {
-            Some(q) => client::reply(q, answer),
+            Some(q) => client::reply(q, keys::client(&self.run, r.kind.key()), answer),
             None => {
                 if let Err(e) = answer {
                     crate::sink::eprintln(format_args!("uplan: launch: refused a client's {e}"));
