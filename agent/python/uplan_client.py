@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
 import sys
+import threading
 import time
+from collections import deque
 from typing import Any, Iterator, Optional
 
 import zenoh
@@ -104,7 +105,12 @@ class Client:
     endpoint: the router, as `uplan launch` prints it (``router tcp/127.0.0.1:PORT``).
     run: the run id; ``None`` takes the one run on that router (an error if there are
     several). config_file: a Zenoh JSON5 configuration, e.g. with user and password when
-    the run's router requires them. timeout: seconds to wait for a reply.
+    the run's router requires them. timeout: seconds to wait for a reply. max_records:
+    how many records are kept while no one reads them; past it the oldest is dropped and
+    counted in `dropped_records`.
+
+    `ended` is None while the run goes on, and the run's end message once it has ended
+    (``{"run", "ticks", "last_tick", "interrupted"}``).
 
     Every failure raises UplanError, with what was asked of whom: a router that cannot be
     reached, a run that does not answer, an answer that is not the run's.
@@ -116,21 +122,29 @@ class Client:
         run: Optional[str] = None,
         config_file: Optional[str] = None,
         timeout: float = 5.0,
+        max_records: int = 1000,
     ) -> None:
+        if max_records < 1:
+            raise UplanError(f"max_records must be at least 1, not {max_records}")
         self.endpoint = endpoint
         self.timeout = timeout
+        # Filled by Zenoh's threads, emptied by the caller's: one lock for both.
+        self._records: deque = deque(maxlen=max_records)
+        self._arrived = threading.Condition()
+        self.dropped_records = 0
+        self.ended: Optional[dict] = None
         try:
             self._session = zenoh.open(_config(endpoint, config_file))
         except zenoh.ZError as e:
             raise UplanError(f"cannot connect to the router {endpoint}: {_zenoh_text(e)}") from None
-        self._records: "queue.Queue[dict]" = queue.Queue()
-        self._subscriber = None
+        self._subscribers: list = []
         try:
             self.info = self._discover(run)
             self.run = self.info["run"]
-            self._subscriber = self._session.declare_subscriber(
-                self._key("decisions"), self._on_record
-            )
+            for what, callback in (("decisions", self._on_record), ("end", self._on_end)):
+                self._subscribers.append(
+                    self._session.declare_subscriber(self._key(what), callback)
+                )
         except zenoh.ZError as e:
             self._session.close()
             raise UplanError(f"run on {endpoint}: {_zenoh_text(e)}") from None
@@ -202,9 +216,9 @@ class Client:
             time.sleep(0.05)
 
     def close(self) -> None:
-        if self._subscriber is not None:
-            self._subscriber.undeclare()
-            self._subscriber = None
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._subscribers = []
         self._session.close()
 
     def __enter__(self) -> "Client":
@@ -217,21 +231,53 @@ class Client:
 
     def _on_record(self, sample: "zenoh.Sample") -> None:
         try:
-            self._records.put(json.loads(sample.payload.to_bytes()))
+            record = json.loads(sample.payload.to_bytes())
         except ValueError:
-            pass  # not a record of ours: never trusted, never a crash
+            return  # not a record of ours: never trusted, never a crash
+        if not isinstance(record, dict):
+            return
+        with self._arrived:
+            if len(self._records) == self._records.maxlen:
+                self.dropped_records += 1
+            self._records.append(record)
+            self._arrived.notify_all()
+
+    def _on_end(self, sample: "zenoh.Sample") -> None:
+        try:
+            end = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if not isinstance(end, dict) or end.get("run") != self.run:
+            return
+        with self._arrived:
+            self.ended = end
+            self._arrived.notify_all()
+
+    def _end_text(self) -> str:
+        end = self.ended or {}
+        how = " (interrupted)" if end.get("interrupted") else ""
+        if end.get("last_tick") is None:
+            return f"run '{self.run}' ended before its first tick{how}"
+        return f"run '{self.run}' ended at tick {end['last_tick']}{how}"
 
     def next_record(self, timeout: Optional[float] = None) -> dict:
         """The next tick's record (state, goal, executed, plan, cost, decisions, ...),
-        in order; records that came while no one asked are kept. Raises UplanError when
-        none comes within `timeout` seconds (default: the client's)."""
-        try:
-            return self._records.get(timeout=self.timeout if timeout is None else timeout)
-        except queue.Empty:
-            raise UplanError(f"no tick record within {timeout or self.timeout} s") from None
+        in order; records that came while no one asked are kept (up to max_records, the
+        oldest dropped first). Raises UplanError when none comes within `timeout` seconds
+        (default: the client's), and once the run has ended and every record is read."""
+        wait = self.timeout if timeout is None else timeout
+        with self._arrived:
+            if not self._arrived.wait_for(
+                lambda: self._records or self.ended is not None, timeout=wait
+            ):
+                raise UplanError(f"no tick record from run '{self.run}' within {wait} s")
+            if self._records:
+                return self._records.popleft()
+            raise UplanError(self._end_text())
 
     def records(self, timeout: Optional[float] = None) -> Iterator[dict]:
-        """Every record from now on, until none comes within `timeout` seconds."""
+        """Every record from now on, until the run ends or none comes within `timeout`
+        seconds (`ended` tells which)."""
         while True:
             try:
                 yield self.next_record(timeout)
@@ -242,6 +288,9 @@ class Client:
 
     def _change(self, what: str, assignment: dict, ack: bool) -> Optional[int]:
         key = self._key(what)
+        if self.ended is not None:
+            # No one takes changes any more; a put would vanish without a word.
+            raise UplanError(f"{what}: {self._end_text()}; nothing applies after it")
         try:
             payload = json.dumps(assignment)
         except (TypeError, ValueError) as e:
@@ -271,6 +320,9 @@ class Client:
                 "trusted, and the run may have applied the change"
             )
         if not answers:
+            if self.ended is not None:
+                # The run stopped taking changes as it ended, just before this one came.
+                raise UplanError(f"{what}: {self._end_text()}; nothing applies after it")
             if zenoh_errors:
                 raise UplanError(
                     f"no answer from run '{self.run}' to the {what} within {self.timeout} s: "
@@ -339,6 +391,12 @@ def main(argv: Optional[list] = None) -> int:
                     print(json.dumps(record), flush=True)
                     if a.ticks and i + 1 >= a.ticks:
                         break
+                else:
+                    # The records stopped: say why, the run's end or a silent run.
+                    if run.ended is None:
+                        raise UplanError(f"no tick record from run '{run.run}' within "
+                                         f"{max(a.timeout, 60.0)} s")
+                    print(f"uplan_client: {run._end_text()}", file=sys.stderr)
             else:
                 change = run.set_goal if a.command == "goal" else run.observe
                 print(f"applies from tick {change(a.assignment)}")

@@ -54,10 +54,11 @@ pub fn world(run: &str) -> String {
     format!("uplan/{run}/world")
 }
 
-/// The client API of a run (JSON, by name; see the coordinator's `launch::client`):
-/// `info` (queryable), `decisions` (the world publishes one record per tick), `goal` and
-/// `observation` (queryable for an acknowledged change, subscriber for a fire-and-forget
-/// one).
+/// The client API of a run (JSON, by name; see the coordinator's `launch::client` and
+/// docs/python.md): `info` (queryable), `decisions` (the world publishes one record per
+/// tick), `goal` and `observation` (queryable for an acknowledged change, subscriber for a
+/// fire-and-forget one), `end` (the world publishes once, after the last record, when the
+/// run ends). Every reply is on the run's own key, never on a query's wildcard.
 pub fn client(run: &str, what: &str) -> String {
     format!("uplan/{run}/client/{what}")
 }
@@ -72,6 +73,7 @@ mod tests {
         assert_eq!(alive_agent("r1", &alive("r2", 12)), None);
         assert_eq!(alive_agent("r1", "uplan/r1/alive/x"), None);
         assert_eq!(client("r1", "goal"), "uplan/r1/client/goal");
+        assert_eq!(client("r1", "end"), "uplan/r1/client/end");
         assert!(valid_run_id("1712-ab_c.d"));
         assert!(
             !valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id("") && !valid_run_id("..")

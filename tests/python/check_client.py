@@ -3,12 +3,20 @@ check what the run does: records arrive tick after tick, a new goal applies from
 the reply names and is reached by the agents, an observation overwrites the state of
 that tick, and bad requests are refused with a message that names the fault.
 
-Usage: check_client.py ENDPOINT. Prints one JSON line of findings; exits 1 with the
-failed check on stderr.
+Usage: check_client.py ENDPOINT [steer|ends|interrupted]. Prints one JSON line of
+findings; exits 1 with the failed check on stderr.
+
+- steer (the default): a run of --ticks 0, steered as above.
+- ends: a run of --ticks 3 whose agents join late, r2 killed in the last tick: changes
+  sent before the first tick are refused, and so are those sent during the last tick;
+  the run's end is said, and nothing more is sent.
+- interrupted: a run of --ticks 0 with long ticks: a goal is accepted for the next tick,
+  then (a first line, "pending", tells the test to send SIGINT) the run's end is said.
 """
 
 import json
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "agent" / "python"))
@@ -41,6 +49,10 @@ def check_record(r):
         assert r["cost"] == r["centralized_cost"], r
     assert len(r["decisions"]) == 2, r
     assert {d["agent"] for d in r["decisions"]} == {"r1", "r2"}, r
+    # Every field in every decision, whether the agent decided or not.
+    for d in r["decisions"]:
+        assert isinstance(d["stale_children"], list), r
+        assert d["mode"] in ("coordinated", "fallback", "down", "missing"), r
 
 
 def refused(call, needle):
@@ -159,12 +171,92 @@ def main(endpoint):
         assert "unknown variable 'nope'" in bad["client_rejected"][0]["error"], bad
         assert bad["goal"] == goal, bad
         found["last_tick"] = bad["tick"]
+
+    # A reader that falls behind: the oldest records go, and are counted.
+    with Client(endpoint, timeout=10, max_records=2) as run:
+        for _ in range(200):
+            if run.dropped_records:
+                break
+            time.sleep(0.05)
+        assert run.dropped_records >= 1, "no record dropped while no one read"
+        a, b = run.next_record(), run.next_record()
+        assert b["tick"] == a["tick"] + 1, (a["tick"], b["tick"])
+        found["dropped_records"] = run.dropped_records
+    print(json.dumps(found))
+
+
+def ends(endpoint):
+    found = {}
+    with Client(endpoint, timeout=10) as run:
+        last = run.info["ticks"] - 1
+        # The agents are still joining: nothing to apply a change to yet.
+        run.observe({"pos-r2": "base"}, ack=False)
+        found["before_start"] = refused(lambda: run.set_goal({"sent-r1": "t"}),
+                                        "goal: the run has not started")
+        first = run.next_record(timeout=30)
+        check_record(first)
+        assert first["tick"] == 0, first
+        assert [r["key"] for r in first["client_rejected"]] == ["observation"], first
+        assert "the run has not started" in first["client_rejected"][0]["error"], first
+        assert first["observed"] == {}, first
+        # A tick's record comes at the end of its period, just before the next tick is
+        # published: from here on the last tick is under way, and no change can apply
+        # any more. Refused, not promised.
+        until(run, "the tick before the last", lambda r: r["tick"] == last - 1)
+        # The world publishes the last tick a few ms after that record; the tick then
+        # lasts its whole period (--tick-ms 2000). A moment in, it is surely under way.
+        time.sleep(0.3)
+        run.observe({"pos-r2": "base"}, ack=False)
+        found["after_last"] = refused(
+            lambda: run.set_goal({"sent-r1": "t"}),
+            f"goal: the run ends with tick {last}; nothing applies after it")
+        final = run.next_record(timeout=30)
+        check_record(final)
+        assert final["tick"] == last, final
+        # r2 was killed at the start of the last tick: no decision, every field there.
+        down = [d for d in final["decisions"] if d["agent"] == "r2"]
+        assert down == [{"tick": last, "agent": "r2", "ops": [], "mode": "down", "cost": None,
+                         "entry": None, "latency_us": None, "stale_children": []}], down
+        assert [r["key"] for r in final["client_rejected"]] == ["observation"], final
+        assert "nothing applies after it" in final["client_rejected"][0]["error"], final
+        # Then the end, said at once rather than waited out.
+        found["end"] = refused(lambda: run.next_record(timeout=60), f"ended at tick {last}")
+        assert list(run.records(timeout=60)) == []
+        assert run.ended == {"run": run.run, "ticks": last + 1, "last_tick": last,
+                             "interrupted": False}, run.ended
+        # No change is sent into a run that has ended, acknowledged or not.
+        found["after_end"] = refused(lambda: run.observe({"pos-r2": "base"}, ack=False),
+                                     f"observation: run '{run.run}' ended at tick {last}")
+    print(json.dumps(found))
+
+
+def interrupted(endpoint):
+    found = {}
+    with Client(endpoint, timeout=10) as run:
+        r = run.next_record(timeout=30)
+        check_record(r)
+        # Tick r's record comes at the end of its period, just before tick r + 1 starts.
+        # A moment later that tick is under way, waiting out its long period: a goal now
+        # is for tick r + 2, which the interrupt will not let come.
+        time.sleep(0.5)
+        t = run.set_goal({"sent-r1": "t"})
+        assert t == r["tick"] + 2, (t, r["tick"])
+        found["pending_from"] = t
+        # Nothing comes within 0 s, and the message says 0 s.
+        refused(lambda: run.next_record(timeout=0), "within 0 s")
+        print(json.dumps({"pending": t}), flush=True)
+        # The interrupted tick's record may still come; then the end.
+        ticks = [rec["tick"] for rec in run.records(timeout=60)]
+        assert ticks in ([], [t - 1]), ticks
+        found["end"] = refused(lambda: run.next_record(timeout=0), "(interrupted)")
+        assert run.ended["interrupted"] is True, run.ended
     print(json.dumps(found))
 
 
 if __name__ == "__main__":
     try:
-        main(sys.argv[1])
+        mode = sys.argv[2] if len(sys.argv) > 2 else "steer"
+        {"steer": main, "ends": ends, "interrupted": interrupted}[mode](sys.argv[1])
     except (AssertionError, UplanError) as e:
         print(f"check_client: {type(e).__name__}: {e}", file=sys.stderr)
         sys.exit(1)

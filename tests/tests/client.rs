@@ -1,13 +1,105 @@
 //! The Python client (`agent/python/uplan_client.py`, on PyPI's `eclipse-zenoh`) against
-//! a real run: `uplan launch` with two agent processes and its embedded router, run with
-//! `--ticks 0` (until interrupted), steered by `tests/python/check_client.py`, then ended
-//! with SIGINT as a user would. The record files must tell the same story the client saw.
+//! a real run: `uplan launch` with two agent processes and its embedded router, steered
+//! by `tests/python/check_client.py`. The record files must tell the same story the
+//! client saw.
+//!
+//! - A run of `--ticks 0` (until interrupted), steered, then ended with SIGINT as a user
+//!   would.
+//! - A run of `--ticks 3` whose agents join late: changes before the first tick and
+//!   during the last are refused, and the end is said.
+//! - A run interrupted with a goal accepted for a tick that never comes: the summary
+//!   lists it.
+//!
+//! One run at a time: each is two agents, a router and Python, on a small machine.
 
-use serde_json::Value;
-use std::process::{Command, Stdio};
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use uplan_tests::launch::Launch;
-use uplan_tests::{domain, python_env, root};
+use uplan_tests::{bin, domain, python_env, root, Scratch};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const STATE: &str =
+    "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free";
+
+/// `check_client.py ENDPOINT MODE`, its stdout read line by line as it comes.
+struct Script {
+    child: Child,
+    lines: mpsc::Receiver<String>,
+    stderr: std::thread::JoinHandle<String>,
+}
+
+impl Script {
+    fn start(python: &std::path::Path, endpoint: &str, mode: &str) -> Script {
+        let mut child = Command::new(python)
+            .arg(root().join("tests/python/check_client.py"))
+            .args([endpoint, mode])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run python");
+        let (tx, lines) = mpsc::channel();
+        let out = BufReader::new(child.stdout.take().unwrap());
+        std::thread::spawn(move || {
+            for line in out.lines().map_while(Result::ok) {
+                let _ = tx.send(line);
+            }
+        });
+        let mut err = child.stderr.take().unwrap();
+        let stderr = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = std::io::Read::read_to_string(&mut err, &mut s);
+            s
+        });
+        Script {
+            child,
+            lines,
+            stderr,
+        }
+    }
+
+    /// The next line of findings, within `limit` (the script bounds its own waits; this
+    /// bounds the script).
+    fn line(&mut self, l: &Launch, limit: Duration) -> Value {
+        match self.lines.recv_timeout(limit) {
+            Ok(line) => serde_json::from_str(&line).expect("a JSON line"),
+            Err(_) => {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let err = std::mem::replace(&mut self.stderr, std::thread::spawn(String::new));
+                panic!(
+                    "check_client.py said nothing within {limit:?}: {}\nlaunch: {}",
+                    err.join().unwrap_or_default(),
+                    l.stderr()
+                );
+            }
+        }
+    }
+
+    /// Wait for the script's end, at most `limit`, and check that it succeeded.
+    fn finish(mut self, l: &Launch, limit: Duration) {
+        let until = Instant::now() + limit;
+        while self.child.try_wait().unwrap().is_none() {
+            if Instant::now() > until {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!("check_client.py ran past {limit:?}");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let status = self.child.wait().unwrap();
+        let err = self.stderr.join().unwrap_or_default();
+        assert!(status.success(), "{err}\nlaunch: {}", l.stderr());
+    }
+}
 
 /// The router endpoint from the run's first line (`... router tcp/127.0.0.1:P, ...`).
 fn endpoint(l: &mut Launch) -> String {
@@ -21,6 +113,7 @@ fn endpoint(l: &mut Launch) -> String {
 #[test]
 fn python_client_watches_sets_goals_and_observes() {
     let Some(python) = python_env() else { return };
+    let _g = serial();
     let dom = domain("rovers.dom");
     let mut l = Launch::start(
         "client",
@@ -33,38 +126,16 @@ fn python_client_watches_sets_goals_and_observes() {
             "--tick-ms",
             "100",
             "--state",
-            "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free",
+            STATE,
             "--goal",
             "pos-r1=ridge",
         ],
         &[],
     );
     let ep = endpoint(&mut l);
-    let mut script = Command::new(&python)
-        .arg(root().join("tests/python/check_client.py"))
-        .arg(&ep)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run python");
-    // The script bounds its own waits; this bounds the script.
-    let until = Instant::now() + Duration::from_secs(120);
-    while script.try_wait().unwrap().is_none() {
-        if Instant::now() > until {
-            let _ = script.kill();
-            panic!("check_client.py ran past 120 s");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let out = script.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}{}\nlaunch: {}",
-        String::from_utf8_lossy(&out.stderr),
-        l.stderr()
-    );
-    let found: Value = serde_json::from_str(text.trim()).expect("one JSON line");
+    let mut script = Script::start(&python, &ep, "steer");
+    let found = script.line(&l, Duration::from_secs(120));
+    script.finish(&l, Duration::from_secs(10));
 
     // A run of --ticks 0 goes on until interrupted, and ends in order.
     l.stop_by_signal("-INT", 130, Duration::from_secs(30));
@@ -102,4 +173,140 @@ fn python_client_watches_sets_goals_and_observes() {
         .filter(|w| w["observed"].as_object().is_some_and(|o| !o.is_empty()))
         .count();
     assert_eq!(observed, 2, "the acknowledged and the put observation");
+}
+
+/// A run of `--ticks 3`: a change during the last tick would be promised a tick that never
+/// runs, so it is refused — with a reply, or for a put on stderr and in that tick's
+/// record — and the clients are told when the run ends. Its agents start four seconds
+/// late (a wrapper sleeps, then becomes the agent, keeping its pid), so that changes sent
+/// before the first tick are refused too, the put among them listed in the first record.
+/// r2 is killed at the start of the last tick, so that a record holds an agent that did
+/// not decide: its line has every field, `stale_children` too.
+#[test]
+fn no_change_is_promised_past_the_last_tick_and_the_end_is_said() {
+    let Some(python) = python_env() else { return };
+    let _g = serial();
+    let scratch = Scratch::new("client-late-agents");
+    let agent = bin("uplan-agent");
+    let wrapper = scratch.file(
+        "late-agent.sh",
+        format!("#!/bin/sh\nsleep 4\nexec '{}' \"$@\"\n", agent.display()),
+    );
+    std::fs::set_permissions(
+        &wrapper,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let dom = domain("rovers.dom");
+    let mut l = Launch::start(
+        "client-ends",
+        &[
+            dom.to_str().unwrap(),
+            "-n",
+            "5",
+            "--ticks",
+            "3",
+            "--tick-ms",
+            "2000",
+            "--state",
+            STATE,
+            "--goal",
+            "pos-r1=ridge",
+            "--faults",
+            "kill=r2@2",
+        ],
+        &[("UPLAN_AGENT", &wrapper)],
+    );
+    let ep = endpoint(&mut l);
+    let mut script = Script::start(&python, &ep, "ends");
+    let found = script.line(&l, Duration::from_secs(120));
+    script.finish(&l, Duration::from_secs(10));
+    l.wait_code(0, Duration::from_secs(30));
+    l.assert_nothing_left();
+    assert_eq!(
+        found["after_last"],
+        "goal: the run ends with tick 2; nothing applies after it"
+    );
+
+    let summary = l.summary();
+    assert_eq!(summary["ticks"], 3);
+    assert_eq!(summary["goal"], json!({"pos-r1": "ridge"}));
+    assert_eq!(summary["client_unapplied"], json!([]));
+    // The put during the last tick is in that tick's record, so not here.
+    assert_eq!(summary["client_rejected_unreported"], json!([]));
+    let err = l.stderr();
+    // The put before the first tick and the one during the last, each said once.
+    assert!(
+        err.contains("refused a client's observation: the run has not started")
+            && err.matches("refused a client's observation").count() == 2,
+        "{err}"
+    );
+    let world = l.jsonl("world.jsonl");
+    assert_eq!(world.len(), 3);
+    assert_eq!(world[0]["client_rejected"][0]["key"], "observation");
+    assert_eq!(
+        world[2]["client_rejected"],
+        json!([{"key": "observation",
+                "error": "observation: the run ends with tick 2; nothing applies after it"}])
+    );
+    // Neither the refused goals nor the refused observations left a trace.
+    assert!(world.iter().all(|w| w["goal_set_by_client"] == false
+        && w["observed"] == json!({})
+        && w["goal"] == json!({"pos-r1": "ridge"})));
+    // Every decision line has every field, the killed agent's too.
+    let decisions = l.jsonl("decisions.jsonl");
+    assert_eq!(decisions.len(), 6);
+    assert!(decisions.iter().all(|d| d["stale_children"].is_array()));
+    assert_eq!(decisions[5]["agent"], "r2");
+    assert_eq!(decisions[5]["mode"], "down");
+}
+
+/// An interrupt can always come between a change's acknowledgement and the tick it was
+/// promised: the change is then not lost silently but listed in `summary.json`, and the
+/// clients are told the run ended.
+#[test]
+fn an_interrupt_leaves_accepted_changes_listed_in_the_summary() {
+    let Some(python) = python_env() else { return };
+    let _g = serial();
+    let dom = domain("rovers.dom");
+    let mut l = Launch::start(
+        "client-interrupted",
+        &[
+            dom.to_str().unwrap(),
+            "-n",
+            "5",
+            "--ticks",
+            "0",
+            "--tick-ms",
+            "5000",
+            "--state",
+            STATE,
+            "--goal",
+            "pos-r1=ridge",
+        ],
+        &[],
+    );
+    let ep = endpoint(&mut l);
+    let mut script = Script::start(&python, &ep, "interrupted");
+    let pending = script.line(&l, Duration::from_secs(120));
+    let from = pending["pending"]
+        .as_u64()
+        .expect("the tick the goal applies from");
+    l.stop_by_signal("-INT", 130, Duration::from_secs(30));
+    let found = script.line(&l, Duration::from_secs(60));
+    script.finish(&l, Duration::from_secs(10));
+    assert_eq!(found["pending_from"], from);
+
+    let summary = l.summary();
+    assert_eq!(summary["interrupted"], true);
+    assert!(
+        summary["ticks"].as_u64() < Some(from + 1),
+        "the promised tick never ran"
+    );
+    assert_eq!(
+        summary["client_unapplied"],
+        json!([{"key": "goal", "change": {"sent-r1": "t"}, "applies_from_tick": from,
+                "acknowledged": true}])
+    );
+    assert_eq!(summary["goal"], json!({"pos-r1": "ridge"}));
 }

@@ -12,6 +12,7 @@
 //! | `uplan/R/client/decisions` | the world publishes | one record per tick, after it acted |
 //! | `uplan/R/client/goal` | queryable, subscriber | `{"V": "C", ...}`: the new goal |
 //! | `uplan/R/client/observation` | queryable, subscriber | `{"V": "C", ...}`: observed values |
+//! | `uplan/R/client/end` | the world publishes, once | `{"run", "ticks", "last_tick", "interrupted"}`, after the last record |
 //!
 //! **Goal.** A new goal replaces the old one as a whole (any subset of the variables; `{}`
 //! is the empty goal, which always holds) from the next tick the world publishes.
@@ -22,6 +23,11 @@
 //! "applies_from_tick": T}` or an error reply `{"status": "error", "error": "..."}` that
 //! names what was wrong. Sent as a plain `put`, there is no one to tell: a rejected one
 //! is listed in the next tick's record (`client_rejected`) and on stderr.
+//! Every reply goes on the run's own key, so that a client querying `uplan/*/client/info`
+//! tells two runs apart. A change that no tick will apply — the agents are still joining,
+//! the last tick of `--ticks N` is under way, the run has ended — is refused rather than
+//! promised a tick ([`Inbox`]); what an interrupt keeps from applying is listed in
+//! `summary.json`.
 //!
 //! A record on `decisions` is the line of `world.jsonl` for that tick (state, goal,
 //! executed operators, joint plan, costs, what was observed) plus every agent's decision
@@ -60,6 +66,139 @@ pub struct Request {
 pub enum Change {
     Goal(Vec<Option<u16>>),
     Observation(Vec<(VarId, u16)>),
+}
+
+/// A change the world accepted, and what the client was told.
+#[derive(Clone, Debug)]
+pub struct Accepted {
+    pub kind: Kind,
+    pub change: Change,
+    /// The tick it was said to apply from.
+    pub from: u64,
+    /// Sent as a query (it got a reply), not as a put.
+    pub acknowledged: bool,
+}
+
+/// The clients' changes, from their arrival to the tick that applies them, and the puts
+/// refused on the way: what the world owes the clients, so that no change is lost
+/// silently. A change is refused, not accepted, when no tick will apply it — it comes
+/// while the last tick of a `--ticks N` run is under way, or after the run's loop ended —
+/// and what an interrupt leaves unapplied is listed in `summary.json`.
+#[derive(Default)]
+pub struct Inbox {
+    /// Accepted, in arrival order, for the next tick.
+    pending: Vec<Accepted>,
+    /// Applied at the start of the tick under way: no recorded tick ran with them unless
+    /// it completes.
+    in_tick: Vec<Accepted>,
+    /// Puts refused that no record has listed yet: (key, error).
+    rejected: Vec<(&'static str, String)>,
+    /// Set when the run's loop has ended: the last tick recorded (`None`: none was).
+    ended: Option<Option<u64>>,
+}
+
+impl Inbox {
+    /// Check the change `r`, which arrived when `from` is the next tick to be published,
+    /// in a run whose last tick is `last` (`None`: until interrupted). Accepted, it is
+    /// kept for that tick, which it is said to apply from.
+    pub fn receive(
+        &mut self,
+        d: &Domain,
+        r: &Request,
+        from: u64,
+        last: Option<u64>,
+    ) -> Result<u64, String> {
+        let key = r.kind.key();
+        match (self.ended, last) {
+            (Some(Some(t)), _) => {
+                return Err(format!(
+                    "{key}: the run has ended with tick {t}; nothing applies after it"
+                ))
+            }
+            (Some(None), _) => {
+                return Err(format!(
+                    "{key}: the run ended before its first tick; nothing applies"
+                ))
+            }
+            // Answering "applies from tick N" would promise a tick that never runs.
+            (None, Some(last)) if from > last => {
+                return Err(format!(
+                    "{key}: the run ends with tick {last}; nothing applies after it"
+                ))
+            }
+            _ => {}
+        }
+        let change = check(d, r.kind, &r.payload).map_err(|e| format!("{key}: {e}"))?;
+        self.pending.push(Accepted {
+            kind: r.kind,
+            change,
+            from,
+            acknowledged: r.query.is_some(),
+        });
+        Ok(from)
+    }
+
+    /// Tell the client what became of `r`: a reply on the run's own key to a query; for
+    /// a refused put, which has no one to tell, a line on stderr and an entry in the next
+    /// record's `client_rejected` (or, when no record comes, in `summary.json`).
+    pub fn answer(&mut self, r: Request, run: &str, answer: Result<u64, String>) {
+        match r.query {
+            Some(q) => reply(q, uplan_agent::keys::client(run, r.kind.key()), answer),
+            None => {
+                if let Err(e) = answer {
+                    crate::sink::eprintln(format_args!("uplan: launch: refused a client's {e}"));
+                    self.rejected.push((r.kind.key(), e));
+                }
+            }
+        }
+    }
+
+    /// The changes for the tick that starts now, in arrival order.
+    pub fn start_tick(&mut self) -> Vec<Change> {
+        self.in_tick = std::mem::take(&mut self.pending);
+        self.in_tick.iter().map(|a| a.change.clone()).collect()
+    }
+
+    /// The tick ran to its record: its changes are applied, and the refused puts listed.
+    pub fn tick_recorded(&mut self) -> Vec<(&'static str, String)> {
+        self.in_tick.clear();
+        std::mem::take(&mut self.rejected)
+    }
+
+    /// The run's loop has ended after recording tick `last`: every change from now on
+    /// is refused.
+    pub fn end(&mut self, last: Option<u64>) {
+        self.ended = Some(last);
+    }
+
+    /// For `summary.json`: `client_unapplied`, the accepted changes that no recorded tick
+    /// ran with (the run was interrupted first), and `client_rejected_unreported`, the
+    /// refused puts that no record lists.
+    pub fn leftovers(&self, d: &Domain) -> (Value, Value) {
+        let unapplied = self
+            .in_tick
+            .iter()
+            .chain(&self.pending)
+            .map(|a| {
+                let change = match &a.change {
+                    Change::Goal(g) => super::output::goal_value(d, g),
+                    Change::Observation(o) => super::output::assignment(d, o.iter().copied()),
+                };
+                json!({
+                    "key": a.kind.key(),
+                    "change": change,
+                    "applies_from_tick": a.from,
+                    "acknowledged": a.acknowledged,
+                })
+            })
+            .collect();
+        let rejected = self
+            .rejected
+            .iter()
+            .map(|(key, error)| json!({"key": key, "error": error}))
+            .collect();
+        (Value::Array(unapplied), Value::Array(rejected))
+    }
 }
 
 /// Parse a client's `{"V": "C", ...}` against the domain: every variable and value must
@@ -246,5 +385,76 @@ mod tests {
         assert!(err(Kind::Goal, r#"{"pos-r1": "base", "pos-r1": "ridge"}"#).contains("twice"));
         assert!(err(Kind::Observation, "{}").contains("at least one"));
         assert!(check(&d, Kind::Goal, &[0xff, 0xfe]).is_err());
+    }
+
+    fn put(kind: Kind, payload: &str) -> Request {
+        Request {
+            kind,
+            payload: payload.as_bytes().to_vec(),
+            query: None,
+        }
+    }
+
+    /// A change is promised only a tick that will run: in a run of `--ticks 3` (last tick
+    /// 2), one that comes while tick 2 is under way is refused, and so is every one after
+    /// the run's loop ended. What an interrupt kept from its tick is left over, for the
+    /// summary, with the refused puts that no record listed.
+    #[test]
+    fn no_change_is_promised_a_tick_that_never_runs() {
+        let d = rovers();
+        let goal = put(Kind::Goal, r#"{"sent-r1": "t"}"#);
+        let mut inbox = Inbox::default();
+        assert_eq!(inbox.receive(&d, &goal, 2, Some(2)), Ok(2));
+        let e = inbox.receive(&d, &goal, 3, Some(2)).unwrap_err();
+        assert_eq!(
+            e,
+            "goal: the run ends with tick 2; nothing applies after it"
+        );
+        // Until interrupted: every next tick may come.
+        assert_eq!(inbox.receive(&d, &goal, 1000, None), Ok(1000));
+        // The tick that took the first two was interrupted; nothing was recorded.
+        assert_eq!(inbox.start_tick().len(), 2);
+        let obs = put(Kind::Observation, r#"{"pos-r2": "base"}"#);
+        assert_eq!(inbox.receive(&d, &obs, 3, None), Ok(3));
+        inbox.answer(put(Kind::Goal, "{}"), "r", Err("goal: refused".into()));
+        inbox.end(Some(1));
+        let e = inbox.receive(&d, &obs, 3, None).unwrap_err();
+        assert_eq!(
+            e,
+            "observation: the run has ended with tick 1; nothing applies after it"
+        );
+        let (unapplied, unreported) = inbox.leftovers(&d);
+        let from: Vec<&Value> = unapplied
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|u| &u["applies_from_tick"])
+            .collect();
+        assert_eq!(from, [&json!(2), &json!(1000), &json!(3)]);
+        assert_eq!(
+            unapplied[0],
+            json!({"key": "goal", "change": {"sent-r1": "t"}, "applies_from_tick": 2,
+                   "acknowledged": false})
+        );
+        assert_eq!(unapplied[2]["change"], json!({"pos-r2": "base"}));
+        assert_eq!(
+            unreported,
+            json!([{"key": "goal", "error": "goal: refused"}])
+        );
+        // A recorded tick applied its changes and listed the refused puts.
+        let mut inbox = Inbox::default();
+        inbox.receive(&d, &goal, 0, Some(2)).unwrap();
+        inbox.answer(put(Kind::Goal, "{}"), "r", Err("goal: refused".into()));
+        inbox.start_tick();
+        assert_eq!(
+            inbox.tick_recorded(),
+            vec![("goal", "goal: refused".into())]
+        );
+        assert_eq!(inbox.leftovers(&d), (json!([]), json!([])));
+        inbox.end(None);
+        assert!(inbox
+            .receive(&d, &goal, 0, Some(2))
+            .unwrap_err()
+            .contains("ended before its first tick"));
     }
 }

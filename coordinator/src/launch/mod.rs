@@ -437,9 +437,12 @@ impl Ctx<'_> {
         // A standard output that fails ends the run as an interrupt does: in order, with
         // its record whole; the exit status is then 1, as for any failed write.
         let mut stdout_error = output::say(&self.header(&endpoint)).err();
+        // What clients sent while the agents were joining: refused, and the refused puts
+        // listed in the first record.
+        let mut inbox = client::Inbox::default();
         let joined = match stdout_error {
             None => {
-                self.wait_joined(&mut agents, &mut events, &mut shutdown)
+                self.wait_joined(&mut agents, &mut events, &mut shutdown, &mut inbox)
                     .await?
             }
             // No tick will run: the orderly end below stops the agents, joined or not.
@@ -449,12 +452,14 @@ impl Ctx<'_> {
             dist,
             run.to_string(),
             q,
+            a.ticks,
             a.tick_ms,
             self.deadline_ms,
             a.disturb,
             a.seed,
             tick_pub,
             client_pub,
+            inbox,
         );
         let mut out = Outputs::create(&self.dir)?;
         let mut stats = Stats::default();
@@ -498,6 +503,17 @@ impl Ctx<'_> {
             .collect();
         world.publish(t, Body::Stop).await;
         agents.stop(Duration::from_secs(1)).await;
+        // No tick will run: the clients' changes are no longer taken, and those already on
+        // their way are refused, each with its answer (or, for a put, in the summary).
+        // Then the clients are told the run has ended, after its last record.
+        let last = stats.ticks.checked_sub(1);
+        let cut = interrupted.is_some() || stdout_error.is_some();
+        net.undeclare_changes();
+        world.refuse_late_changes(last, &mut events);
+        net.publish_end(
+            json!({"run": run, "ticks": stats.ticks, "last_tick": last, "interrupted": cut}),
+        )
+        .await;
 
         let mut extra = Map::new();
         extra.insert("run".into(), json!(run));
@@ -514,7 +530,6 @@ impl Ctx<'_> {
         extra.insert("router".into(), json!(endpoint));
         extra.insert("links".into(), json!(a.links.name()));
         // Cut short, by a signal or by a failed write to standard output (which says).
-        let cut = interrupted.is_some() || stdout_error.is_some();
         extra.insert("interrupted".into(), json!(cut));
         extra.insert("stdout_error".into(), json!(stdout_error));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
@@ -616,6 +631,7 @@ impl Ctx<'_> {
         agents: &mut Agents,
         events: &mut mpsc::UnboundedReceiver<Event>,
         shutdown: &mut watch::Receiver<Option<i32>>,
+        inbox: &mut client::Inbox,
     ) -> std::result::Result<Joined, String> {
         let n = self.dist.parts.len();
         let mut joined = vec![false; n];
@@ -626,15 +642,13 @@ impl Ctx<'_> {
                 ev = events.recv() => match ev {
                     Some(Event::Alive(i, up)) if i < n => joined[i] = up,
                     // Nothing to apply a change to yet; say so rather than keep it.
-                    Some(Event::Client(r)) => match r.query {
-                        Some(q) => client::reply(q, uplan_agent::keys::client(&self.run, r.kind.key()), Err(
-                            "the run has not started: the agents are still joining; try again".into(),
-                        )),
-                        None => crate::sink::eprintln(format_args!(
-                            "uplan: launch: ignored a client's {} sent before the run started",
+                    Some(Event::Client(r)) => {
+                        let e = format!(
+                            "{}: the run has not started: the agents are still joining; try again",
                             r.kind.key()
-                        )),
-                    },
+                        );
+                        inbox.answer(r, &self.run, Err(e));
+                    }
                     Some(_) => {}
                     None => return Err("the event channel closed".into()),
                 },

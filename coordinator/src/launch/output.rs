@@ -216,6 +216,12 @@ impl Stats {
     ///   what `--faults` did to messages; `withheld_ops`: see `Counters::withheld`.
     /// - `goal`, `goal_reached_at`: the last goal (a client may have set it) and the first
     ///   tick, since it was set, at whose start it held.
+    /// - `client_unapplied`: the clients' changes that were accepted (`key`, `change`,
+    ///   `applies_from_tick`, `acknowledged`) but that no recorded tick ran with, because
+    ///   the run was interrupted first. Those that the interrupted tick had taken are in
+    ///   `goal` and `final_state`; those still waiting for the next tick are not.
+    /// - `client_rejected_unreported`: puts refused after the last record (`key`,
+    ///   `error`), which no record's `client_rejected` lists.
     pub fn summary(&self, w: &World, recovery: &[Recovery], extra: Map<String, Value>) -> Value {
         let c = w.totals();
         let d = w.domain();
@@ -276,6 +282,9 @@ impl Stats {
         });
         // Beside the rest, since one more key would pass `json!`'s recursion limit.
         v["plan_mismatches"] = self.plan_mismatches.into();
+        let (unapplied, unreported) = w.inbox.leftovers(d);
+        v["client_unapplied"] = unapplied;
+        v["client_rejected_unreported"] = unreported;
         v.as_object_mut().unwrap().extend(extra);
         v
     }
@@ -360,10 +369,12 @@ impl Outputs {
                     "latency_us": g.decision.latency_us,
                     "stale_children": g.decision.stale_children.iter().map(|&c| d.agents[c as usize].as_str()).collect::<Vec<_>>(),
                 }),
+                // Every field as in a decision, so that a reader need not ask which kind
+                // of line it has: no decision, no children stood in for.
                 None => json!({
                     "tick": r.tick, "agent": d.agents[a], "ops": [],
                     "mode": if r.excused[a] { "down" } else { "missing" },
-                    "cost": null, "entry": null, "latency_us": null,
+                    "cost": null, "entry": null, "latency_us": null, "stale_children": [],
                 }),
             };
             text += &line.to_string();

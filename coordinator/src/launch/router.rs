@@ -127,6 +127,11 @@ pub struct Net {
     token: LivelinessToken,
     subs: Vec<Subscriber<()>>,
     queryables: Vec<Queryable<()>>,
+    /// The client API's `goal` and `observation` keys, undeclared when the run's loop
+    /// ends: from then on no change can be taken.
+    changes: Vec<(Queryable<()>, Subscriber<()>)>,
+    /// The run id, for the client API's keys.
+    run: String,
 }
 
 /// How the router is opened, to open it again the same way.
@@ -189,7 +194,7 @@ impl Net {
             .map_err(|e| zerr("publisher", e))?;
         let info = c.info.to_string();
         let info_key = keys::client(run, "info");
-        let mut queryables = vec![session
+        let queryables = vec![session
             .declare_queryable(info_key.clone())
             .callback(move |q| {
                 let info = info.clone();
@@ -205,40 +210,38 @@ impl Net {
             })
             .await
             .map_err(|e| zerr("queryable", e))?];
-        let mut subs = vec![decisions, alive];
+        let subs = vec![decisions, alive];
+        let mut changes = Vec::new();
         // Changes come as queries (acknowledged) or as puts (fire and forget); both go to
         // the world, which checks them against the domain.
         for kind in [Kind::Goal, Kind::Observation] {
             let key = keys::client(run, kind.key());
             let tx_q = tx.clone();
-            queryables.push(
-                session
-                    .declare_queryable(&key)
-                    .callback(move |q| {
-                        let payload = q.payload().map(|p| p.to_bytes().into_owned());
-                        let _ = tx_q.send(Event::Client(Request {
-                            kind,
-                            payload: payload.unwrap_or_default(),
-                            query: Some(q),
-                        }));
-                    })
-                    .await
-                    .map_err(|e| zerr("queryable", e))?,
-            );
+            let queryable = session
+                .declare_queryable(&key)
+                .callback(move |q| {
+                    let payload = q.payload().map(|p| p.to_bytes().into_owned());
+                    let _ = tx_q.send(Event::Client(Request {
+                        kind,
+                        payload: payload.unwrap_or_default(),
+                        query: Some(q),
+                    }));
+                })
+                .await
+                .map_err(|e| zerr("queryable", e))?;
             let tx_p = tx.clone();
-            subs.push(
-                session
-                    .declare_subscriber(&key)
-                    .callback(move |s| {
-                        let _ = tx_p.send(Event::Client(Request {
-                            kind,
-                            payload: s.payload().to_bytes().into_owned(),
-                            query: None,
-                        }));
-                    })
-                    .await
-                    .map_err(|e| zerr("subscriber", e))?,
-            );
+            let subscriber = session
+                .declare_subscriber(&key)
+                .callback(move |s| {
+                    let _ = tx_p.send(Event::Client(Request {
+                        kind,
+                        payload: s.payload().to_bytes().into_owned(),
+                        query: None,
+                    }));
+                })
+                .await
+                .map_err(|e| zerr("subscriber", e))?;
+            changes.push((queryable, subscriber));
         }
         Ok(Net {
             router,
@@ -247,7 +250,28 @@ impl Net {
             token,
             subs,
             queryables,
+            changes,
+            run: run.to_string(),
         })
+    }
+
+    /// Stop taking the clients' changes: the run will not apply any more.
+    pub fn undeclare_changes(&mut self) {
+        self.changes.clear();
+    }
+
+    /// Tell the clients that the run has ended: `end` on `uplan/R/client/end`, with the
+    /// records' QoS, so that it comes after the last record.
+    pub async fn publish_end(&self, end: serde_json::Value) {
+        let sent = self
+            .router
+            .session
+            .put(keys::client(&self.run, "end"), end.to_string())
+            .congestion_control(CongestionControl::Block)
+            .await;
+        if let Err(e) = sent {
+            tracing::warn!("telling the clients that the run ended: {e}");
+        }
     }
 
     /// The port the router listens on.
@@ -264,8 +288,10 @@ impl Net {
             token,
             subs,
             queryables,
+            changes,
+            run: _,
         } = self;
-        drop((tick_pub, client_pub, token, subs, queryables));
+        drop((tick_pub, client_pub, token, subs, queryables, changes));
         let _ = tokio::time::timeout(Duration::from_secs(2), router.session.close()).await;
     }
 

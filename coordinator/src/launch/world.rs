@@ -11,14 +11,15 @@
 //!
 //! Clients ([`super::client`]) may set a new goal or report observed values at any time;
 //! both are checked on arrival and take effect at the start of the next tick, before it
-//! is published, so that every agent and the centralized check see the same query.
+//! is published, so that every agent and the centralized check see the same query. When
+//! no next tick will come (the last of `--ticks N` is under way), a change is refused.
 //!
 //! Safety is judged here, not trusted: an operator runs only if it is the deciding agent's
 //! own, its precondition holds in the true state, it does not interfere with an operator
 //! already accepted this tick, and — when it mentions a shared variable — it comes from a
 //! coordinated decision (SPEC §5). Anything else is counted as unsafe and not applied.
 
-use super::client::{self, Change, Request};
+use super::client::{Change, Inbox, Request};
 use super::faults::Presence;
 use super::supervise::Agents;
 use super::Event;
@@ -26,7 +27,6 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
-use uplan_agent::keys;
 use uplan_agent::wire::{
     self, Body, Counters, Decision, Envelope, LogOnce, Mode, Peer, Reject, Sent, Tag, PROTOCOL,
 };
@@ -144,9 +144,10 @@ pub struct World<'a> {
     pub client_pub: Publisher<'static>,
     /// The last tick published: a change arriving now applies from the one after.
     published: Option<u64>,
-    /// Checked client changes, in arrival order, for the next tick.
-    pending: Vec<Change>,
-    rejected: Vec<(&'static str, String)>,
+    /// The run's last tick (`--ticks N`: N - 1); `None` runs until interrupted.
+    last_tick: Option<u64>,
+    /// The clients' changes, checked, until a tick applies them.
+    pub inbox: Inbox,
     central: Evaluator<'a>,
     model: CostModel,
     rng: StdRng,
@@ -158,12 +159,14 @@ impl<'a> World<'a> {
         dist: &'a Distribution,
         run: String,
         query: Query,
+        ticks: u64,
         tick_ms: u64,
         deadline_ms: u64,
         disturb: f64,
         seed: u64,
         tick_pub: Publisher<'static>,
         client_pub: Publisher<'static>,
+        inbox: Inbox,
     ) -> World<'a> {
         let n = dist.parts.len();
         World {
@@ -185,8 +188,8 @@ impl<'a> World<'a> {
             tick_pub,
             client_pub,
             published: None,
-            pending: Vec::new(),
-            rejected: Vec::new(),
+            last_tick: ticks.checked_sub(1),
+            inbox,
             central: dist.plan.evaluator(),
             model: dist.plan.cost_model(),
             // Its own stream, so that --disturb does not change the random initial state.
@@ -230,7 +233,6 @@ impl<'a> World<'a> {
         let n = self.dist.parts.len();
         self.drain(t, events);
         let (goal_changed, observed) = self.apply_client_changes();
-        let client_rejected = std::mem::take(&mut self.rejected);
         let query = Query {
             state: self.state.clone(),
             goal: self.goal.clone(),
@@ -334,6 +336,7 @@ impl<'a> World<'a> {
                 },
             }
         }
+        let client_rejected = self.inbox.tick_recorded();
         Ok(Some(TickReport {
             tick: t,
             state: state_before,
@@ -360,7 +363,7 @@ impl<'a> World<'a> {
     fn apply_client_changes(&mut self) -> (bool, Vec<(VarId, u16)>) {
         let mut goal_changed = false;
         let mut observed: Vec<(VarId, u16)> = Vec::new();
-        for change in std::mem::take(&mut self.pending) {
+        for change in self.inbox.start_tick() {
             match change {
                 Change::Goal(g) => {
                     self.goal = g;
@@ -379,24 +382,27 @@ impl<'a> World<'a> {
         (goal_changed, observed)
     }
 
-    /// A client's change: checked now, applied at the start of the next tick.
+    /// A client's change: checked now, applied at the start of the next tick — or
+    /// refused, when no tick will come to apply it.
     pub fn on_client(&mut self, r: Request) {
-        let checked = client::check(self.domain(), r.kind, &r.payload);
         let from = self.published.map_or(0, |t| t + 1);
-        let answer = match checked {
-            Ok(change) => {
-                self.pending.push(change);
-                Ok(from)
-            }
-            Err(e) => Err(format!("{}: {e}", r.kind.key())),
-        };
-        match r.query {
-            Some(q) => client::reply(q, keys::client(&self.run, r.kind.key()), answer),
-            None => {
-                if let Err(e) = answer {
-                    crate::sink::eprintln(format_args!("uplan: launch: refused a client's {e}"));
-                    self.rejected.push((r.kind.key(), e));
-                }
+        let answer = self
+            .inbox
+            .receive(&self.dist.plan.domain, &r, from, self.last_tick);
+        self.inbox.answer(r, &self.run, answer);
+    }
+
+    /// Refuse every change still on its way (the run's loop has ended after recording
+    /// tick `last`), so that none goes unanswered.
+    pub fn refuse_late_changes(
+        &mut self,
+        last: Option<u64>,
+        events: &mut mpsc::UnboundedReceiver<Event>,
+    ) {
+        self.inbox.end(last);
+        while let Ok(ev) = events.try_recv() {
+            if let Event::Client(r) = ev {
+                self.on_client(r);
             }
         }
     }
