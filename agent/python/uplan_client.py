@@ -52,10 +52,18 @@ def _zenoh_text(e: Exception) -> str:
     return text[:at].rstrip() if at > 0 else text
 
 
-def _payload_text(payload: "zenoh.ZBytes", limit: int = 200) -> str:
+# How much of a text a message quotes, in characters, as the run's own errors do: enough
+# to recognise it, while a payload of megabytes still makes a message of one line.
+_ECHO_CHARS = 64
+
+
+def _echo(text: str) -> str:
+    return text if len(text) <= _ECHO_CHARS else text[:_ECHO_CHARS] + "…"
+
+
+def _payload_text(payload: "zenoh.ZBytes") -> str:
     """A payload to quote in a message: decoded leniently, shortened."""
-    text = payload.to_bytes().decode("utf-8", "replace")
-    return repr(text if len(text) <= limit else text[:limit] + "…")
+    return repr(_echo(payload.to_bytes().decode("utf-8", "replace")))
 
 
 def _run_error(payload: "zenoh.ZBytes") -> Optional[str]:
@@ -294,7 +302,7 @@ class Client:
         try:
             payload = json.dumps(assignment)
         except (TypeError, ValueError) as e:
-            raise UplanError(f"{what}: not JSON: {e}") from None
+            raise UplanError(f"{what}: not JSON: {_echo(str(e))}") from None
         if not ack:
             try:
                 self._session.put(key, payload)

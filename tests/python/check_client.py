@@ -158,6 +158,11 @@ def main(endpoint):
             refused(lambda: run.observe({}), "at least one"),
             refused(lambda: run.set_goal({"pos-r1": 1}), "must be a string"),
         ]
+        # What the run quotes back of a huge request is short.
+        long = refused(lambda: run.set_goal({"x" * 100_000: "t"}),
+                       f"unknown variable '{'x' * 64}…'")
+        assert len(long) < 400, len(long)
+        found["errors"].append(long[:80])
         replies = list(run._session.get(run._key("goal"), payload=b"pos-r1=base", timeout=10))
         assert len(replies) == 1 and replies[0].err is not None, replies
         assert b"not a JSON object" in replies[0].err.payload.to_bytes()

@@ -21,8 +21,9 @@
 //! are checked when they arrive, by name, and applied whole or not at all. Sent as a
 //! query (`get` with the JSON as payload) the client gets a reply, `{"status": "ok",
 //! "applies_from_tick": T}` or an error reply `{"status": "error", "error": "..."}` that
-//! names what was wrong. Sent as a plain `put`, there is no one to tell: a rejected one
-//! is listed in the next tick's record (`client_rejected`) and on stderr.
+//! names what was wrong, quoting at most [`ECHO_CHARS`] characters of what the client
+//! sent. Sent as a plain `put`, there is no one to tell: a rejected one is listed in the
+//! next tick's record (`client_rejected`) and on stderr.
 //! Every reply goes on the run's own key, so that a client querying `uplan/*/client/info`
 //! tells two runs apart. A change that no tick will apply — the agents are still joining,
 //! the last tick of `--ticks N` is under way, the run has ended — is refused rather than
@@ -201,6 +202,21 @@ impl Inbox {
     }
 }
 
+/// How much of a client's text an error quotes back, in characters: enough to recognise
+/// a name or a value, while a payload of megabytes makes a reply (and a line on stderr)
+/// of no more than a line.
+pub const ECHO_CHARS: usize = 64;
+
+/// A client's text as an error quotes it: its first [`ECHO_CHARS`] characters (then `…`),
+/// control characters escaped, as every message quotes input.
+pub fn echo(text: &str) -> String {
+    let mut chars = text.char_indices();
+    match chars.nth(ECHO_CHARS) {
+        None => uplan_compiler::error::escape_controls(text).into_owned(),
+        Some((cut, _)) => format!("{}…", uplan_compiler::error::escape_controls(&text[..cut])),
+    }
+}
+
 /// Parse a client's `{"V": "C", ...}` against the domain: every variable and value must
 /// be declared, each variable named once (JSON objects may repeat a key; the later would
 /// silently win).
@@ -213,8 +229,7 @@ pub fn assignment(d: &Domain, payload: &[u8]) -> Result<Vec<(VarId, u16)>, Strin
         .0;
     let mut out: Vec<(VarId, u16)> = Vec::with_capacity(pairs.len());
     for (raw, value) in pairs {
-        // Quoted back as every message quotes input: control characters escaped.
-        let name = uplan_compiler::error::escape_controls(&raw);
+        let name = echo(&raw);
         let Some(v) = d.var_by_name(&raw) else {
             let known: Vec<&str> = d.variables.iter().map(|v| v.name.as_str()).collect();
             return Err(format!(
@@ -225,14 +240,15 @@ pub fn assignment(d: &Domain, payload: &[u8]) -> Result<Vec<(VarId, u16)>, Strin
         let var = &d.variables[v];
         let Some(c) = value.as_str() else {
             return Err(format!(
-                "the value of '{name}' must be a string (one of: {}), not {value}",
-                var.values.join(", ")
+                "the value of '{name}' must be a string (one of: {}), not {}",
+                var.values.join(", "),
+                echo(&value.to_string())
             ));
         };
         let Some(x) = var.values.iter().position(|x| x == c) else {
             return Err(format!(
                 "'{name}' has no value '{}' (its values: {})",
-                uplan_compiler::error::escape_controls(c),
+                echo(c),
                 var.values.join(", ")
             ));
         };
@@ -244,7 +260,8 @@ pub fn assignment(d: &Domain, payload: &[u8]) -> Result<Vec<(VarId, u16)>, Strin
     Ok(out)
 }
 
-/// A JSON object as its key–value pairs in order, repeats kept.
+/// A JSON object as its key–value pairs in order, repeats kept. Anything else is refused
+/// by its type alone: serde_json's own refusal of a string quotes the whole string.
 struct Pairs(Vec<(String, Value)>);
 
 impl<'de> serde::Deserialize<'de> for Pairs {
@@ -262,8 +279,16 @@ impl<'de> serde::Deserialize<'de> for Pairs {
                 }
                 Ok(Pairs(v))
             }
+            fn visit_str<E: serde::de::Error>(self, _: &str) -> Result<Pairs, E> {
+                Err(E::invalid_type(
+                    serde::de::Unexpected::Other("a string"),
+                    &self,
+                ))
+            }
         }
-        d.deserialize_map(Visit)
+        // `deserialize_any`, not `deserialize_map`: for a non-object the latter builds its
+        // error itself, string and all, without asking the visitor.
+        d.deserialize_any(Visit)
     }
 }
 
@@ -385,6 +410,47 @@ mod tests {
         assert!(err(Kind::Goal, r#"{"pos-r1": "base", "pos-r1": "ridge"}"#).contains("twice"));
         assert!(err(Kind::Observation, "{}").contains("at least one"));
         assert!(check(&d, Kind::Goal, &[0xff, 0xfe]).is_err());
+    }
+
+    /// Whatever the client sends, the error quotes at most `ECHO_CHARS` characters of it.
+    #[test]
+    fn a_huge_payload_makes_a_short_error() {
+        let d = rovers();
+        let long = "x".repeat(100_000);
+        let payloads = [
+            format!(r#"{{"{long}": "t"}}"#),
+            format!(r#"{{"pos-r1": "{long}"}}"#),
+            format!(r#"{{"pos-r1": ["{long}"]}}"#),
+            format!(r#""{long}""#),
+            format!(r#"["{long}"]"#),
+        ];
+        for p in &payloads {
+            let e = check(&d, Kind::Goal, p.as_bytes()).unwrap_err();
+            assert!(
+                e.len() < 300,
+                "{} bytes: {}",
+                e.len(),
+                e.chars().take(300).collect::<String>()
+            );
+            assert!(!e.contains(&"x".repeat(ECHO_CHARS + 1)), "{e}");
+        }
+        let e = check(&d, Kind::Goal, payloads[0].as_bytes()).unwrap_err();
+        assert!(
+            e.starts_with(&format!("unknown variable '{}…'", "x".repeat(ECHO_CHARS))),
+            "{e}"
+        );
+        let e = check(&d, Kind::Goal, payloads[3].as_bytes()).unwrap_err();
+        assert!(
+            e.contains("invalid type: a string, expected an object"),
+            "{e}"
+        );
+        // Cut on a character, not a byte; short text is quoted whole.
+        assert_eq!(
+            echo(&"é".repeat(70)),
+            format!("{}…", "é".repeat(ECHO_CHARS))
+        );
+        assert_eq!(echo(&"é".repeat(ECHO_CHARS)), "é".repeat(ECHO_CHARS));
+        assert_eq!(echo("a\u{7}"), r"a\u{7}");
     }
 
     fn put(kind: Kind, payload: &str) -> Request {
