@@ -11,8 +11,8 @@ router. Watch the decisions, set a goal, report what a sensor observed::
         tick = run.set_goal({"sent-r1": "t"})   # applies from this tick on
         run.observe({"pos-r2": "crater"})       # overwrites the world's state
 
-As a command: ``python uplan_client.py --connect ENDPOINT watch | goal V=C,... |
-observe V=C,...``.
+As a command: ``python uplan_client.py --connect ENDPOINT watch | info | goal V=C,... |
+observe V=C,...`` (a variable named twice, or none, is refused with exit status 2).
 
 Only the standard library and `eclipse-zenoh` (PyPI, 1.10) are needed.
 """
@@ -360,13 +360,23 @@ class Client:
         return self._change("observation", values, ack)
 
 
-def _pairs(text: str) -> dict:
-    out = {}
-    for item in filter(None, (p.strip() for p in text.split(","))):
-        name, eq, value = item.partition("=")
-        if not eq:
-            raise argparse.ArgumentTypeError(f"'{item}' is not V=C")
-        out[name.strip()] = value.strip()
+def _pairs(texts: list) -> dict:
+    """The command line's ``V=C,V=C ...`` (one or more words) as a dict. Refused, as
+    `uplan` refuses them: an item that is not V=C, a variable named twice (a dict would
+    keep the last silently), and nothing at all — the empty goal, which always holds, is
+    ``set_goal({})`` from Python, never a slip of the shell."""
+    out: dict = {}
+    for item in (p.strip() for text in texts for p in text.split(",")):
+        if not item:
+            continue
+        name, eq, value = (x.strip() for x in item.partition("="))
+        if not eq or not name:
+            raise ValueError(f"'{_echo(item)}' is not V=C")
+        if name in out:
+            raise ValueError(f"variable '{_echo(name)}' given twice")
+        out[name] = value
+    if not out:
+        raise ValueError("no V=C given")
     return out
 
 
@@ -388,8 +398,13 @@ def main(argv: Optional[list] = None) -> int:
     w.add_argument("--ticks", type=int, default=0, help="stop after this many (0: never)")
     sub.add_parser("info", help="print the run's variables, operators and agents")
     for name in ("goal", "observe"):
-        sub.add_parser(name).add_argument("assignment", type=_pairs, metavar="V=C,...")
+        sub.add_parser(name).add_argument("assignment", nargs="+", metavar="V=C,...")
     a = p.parse_args(argv)
+    if a.command in ("goal", "observe"):
+        try:
+            a.assignment = _pairs(a.assignment)
+        except ValueError as e:
+            p.error(f"{a.command}: {e}")
     try:
         with Client(a.connect, a.run, a.config, a.timeout) as run:
             if a.command == "info":

@@ -310,3 +310,41 @@ fn an_interrupt_leaves_accepted_changes_listed_in_the_summary() {
     );
     assert_eq!(summary["goal"], json!({"pos-r1": "ridge"}));
 }
+
+/// The Python client's command line refuses, as `uplan` does, what a dict would quietly
+/// settle: a variable named twice (in one word or across words), and an assignment of
+/// nothing. Before connecting: no run is needed, and none is reached.
+#[test]
+fn the_command_line_refuses_a_repeated_or_an_empty_assignment() {
+    let Some(python) = python_env() else { return };
+    let client = root().join("agent/python/uplan_client.py");
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["goal", "pos-r1=base,pos-r1=ridge"],
+            "goal: variable 'pos-r1' given twice",
+        ),
+        (
+            &["goal", "pos-r1=base", "pos-r1=ridge"],
+            "goal: variable 'pos-r1' given twice",
+        ),
+        (
+            &["observe", "pos-r2=base, pos-r2 =base"],
+            "observe: variable 'pos-r2' given twice",
+        ),
+        (&["goal", ""], "goal: no V=C given"),
+        (&["observe", " , "], "observe: no V=C given"),
+        (&["goal", "=base"], "goal: '=base' is not V=C"),
+    ];
+    for (args, needle) in cases {
+        let out = Command::new(&python)
+            .arg(&client)
+            .args(["--connect", "tcp/127.0.0.1:1", "--timeout", "1"])
+            .args(args)
+            .output()
+            .expect("run python");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("cannot connect"), "{args:?}: {err}");
+    }
+}
