@@ -336,7 +336,12 @@ class Client:
                     f"no answer from run '{self.run}' to the {what} within {self.timeout} s: "
                     f"{', '.join(zenoh_errors)}"
                 )
-            raise UplanError(f"run '{self.run}' is gone: no one answered the {what}")
+            # A query that the router's access control denies is dropped as silently.
+            raise UplanError(
+                f"no one answered the {what} on {key}: run '{self.run}' is gone, or the "
+                "router's access control denies this user the query (docs/python.md, "
+                "Who may steer)"
+            )
         reply = answers[0]
         if reply.err is not None:
             raise UplanError(_run_error(reply.err.payload))
