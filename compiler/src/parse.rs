@@ -443,6 +443,15 @@ pub fn parse_domain(file: &str, text: &str) -> Result<Domain, DomainError> {
             }
         }
     }
+    // An empty file, or one of comments and `(domain ...)` alone, is a wrong path or a cut
+    // file far more often than a domain of nothing (which has nothing to plan).
+    if raw_vars.is_empty() && raw_ops.is_empty() {
+        return Err(p.err(
+            Pos { line: 1, col: 1 },
+            "no variables and no operators: a domain has at least one (make-var ...) or \
+             (make-op ...)",
+        ));
+    }
     // Costs that not even one level can take (query::CostModel), named at the operator
     // where their sum goes over; whether -n N fits is for the compiler to say.
     let most = max_cost_sum(raw_ops.len());
@@ -506,9 +515,12 @@ fn resolve(
                 .collect(),
         );
     }
-    // Undeclared variables take their values from the operators, in order of first mention.
+    // Undeclared variables take their values from the operators, in order of first mention:
+    // as the text has them, whichever of :prec and :post an operator writes first.
     for o in &raw_ops {
-        for l in o.prec.iter().chain(&o.post) {
+        let mut mentions: Vec<&RawLit> = o.prec.iter().chain(&o.post).collect();
+        mentions.sort_by_key(|l| l.pos);
+        for l in mentions {
             let id = *index.entry(l.var.clone()).or_insert_with(|| {
                 variables.push(Variable {
                     name: l.var.clone(),

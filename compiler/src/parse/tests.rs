@@ -29,6 +29,32 @@ fn declarations_may_follow_their_use_and_fix_value_order() {
     assert_eq!(d.operators[0].post[0].value, 1);
 }
 
+/// Values are numbered as the text mentions them, whether an operator writes its :post
+/// or its :prec first.
+#[test]
+fn undeclared_values_are_numbered_in_the_order_of_the_text() {
+    let d = parse_domain(
+        "t.dom",
+        "(make-op :name o :post (x=c) :prec (x=b))\n(make-op :name p :prec (x=a) :post (y=t))",
+    )
+    .unwrap();
+    assert_eq!(d.variables[0].values, vec!["c", "b", "a"]);
+    assert_eq!(d.variables[1].name, "y");
+}
+
+#[test]
+fn a_domain_of_nothing_is_refused() {
+    for text in ["", "; a comment\n", "(domain d)\n"] {
+        let e = err(text);
+        assert!(
+            e.to_string()
+                .starts_with("t.dom:1:1: no variables and no operators"),
+            "{e}"
+        );
+    }
+    assert!(parse_domain("t.dom", "(make-var :name x :values (a))").is_ok());
+}
+
 #[test]
 fn errors_name_the_line_and_column() {
     let e = err("(make-op :name o\n  :post (x=a)\n");
