@@ -184,10 +184,7 @@ impl Part {
                 opened.version
             ));
         }
-        let file: PartFile = opened
-            .value
-            .deserialized()
-            .map_err(|e| format!("corrupt part: {e}"))?;
+        let file: PartFile = opened.decoded().map_err(|e| format!("corrupt part: {e}"))?;
         let p = file.part;
         // What the DNNF's literals mean comes from the encoding: it must be the one of
         // the part's own domain, or nothing in it can be trusted.

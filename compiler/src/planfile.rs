@@ -206,10 +206,7 @@ pub fn read(path: &Path) -> Result<UniversalPlan> {
 /// Decode and check a plan file's bytes; the error says what is wrong.
 pub fn from_bytes(bytes: &[u8]) -> std::result::Result<UniversalPlan, String> {
     let opened = frame::open(bytes, &FORMAT)?;
-    let file: PlanFile = opened
-        .value
-        .deserialized()
-        .map_err(|e| format!("corrupt: {e}"))?;
+    let file: PlanFile = opened.decoded().map_err(|e| format!("corrupt: {e}"))?;
     let plan = file.plan;
     if file.fingerprint != plan.domain_fingerprint() {
         return Err("corrupt: the domain does not match the file's fingerprint".into());
@@ -301,6 +298,27 @@ mod tests {
             plan,
             checksum: Checksum,
         })
+    }
+
+    /// A file whose frame and checksum are whole but whose plan lacks a field is
+    /// corrupt, said in plain words: not ciborium's `Custom("missing field `x`")`.
+    #[test]
+    fn a_well_framed_file_of_the_wrong_shape_is_corrupt_in_plain_words() {
+        #[derive(Serialize)]
+        struct NoPlan<'a> {
+            magic: &'a str,
+            version: u32,
+            fingerprint: &'a str,
+            checksum: Checksum,
+        }
+        let bytes = frame::seal(&NoPlan {
+            magic: MAGIC,
+            version: VERSION,
+            fingerprint: "f",
+            checksum: Checksum,
+        });
+        let e = from_bytes(&bytes).err().unwrap();
+        assert_eq!(e, "corrupt: missing field 'plan'");
     }
 
     fn compiled(text: &str) -> UniversalPlan {

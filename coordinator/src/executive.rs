@@ -473,11 +473,11 @@ fn summary_text(r: &Value) -> String {
     };
     let _ = writeln!(
         s,
-        "  failure signals: {} ({:.1} per 1000 ticks); {} actions; {} disturbed values",
+        "  failure signals: {} ({:.1} per 1000 ticks); {}; {}",
         r["failures"],
         f("failures_per_1000_ticks"),
-        r["actions"],
-        r["disturbances"]
+        counted(r["actions"].as_u64().unwrap_or(0), "action"),
+        counted(r["disturbances"].as_u64().unwrap_or(0), "disturbed value")
     );
     let _ = writeln!(
         s,

@@ -207,9 +207,16 @@ pub fn refuse_unwritable_file(what: &str, path: &Path) -> Result<()> {
     use std::os::unix::ffi::OsStrExt;
     let target = resolve(path)?;
     let is_dir = std::fs::metadata(&target).is_ok_and(|m| m.is_dir());
-    if is_dir || path.as_os_str().as_bytes().ends_with(b"/") {
+    // A name that ends in `/` but is not a directory (yet) says so, not "a directory":
+    // `-o plan.unp/` beside the file plan.unp is a typo, not a directory.
+    let why = match (is_dir, path.as_os_str().as_bytes().ends_with(b"/")) {
+        (true, _) => "a directory",
+        (false, true) => "names a directory (it ends in '/')",
+        (false, false) => "",
+    };
+    if !why.is_empty() {
         return Err(Error::Invalid(format!(
-            "{what} {}: a directory; {what} names a file to write",
+            "{what} {}: {why}; {what} names a file to write",
             uplan_compiler::error::path(path)
         )));
     }
@@ -374,11 +381,21 @@ mod tests {
         let to_sub = d.0.join("to-sub");
         std::os::unix::fs::symlink("sub", &to_sub).unwrap();
         let slash = |p: &Path| PathBuf::from(format!("{}/", p.display()));
-        // A directory, by name, with a slash, through a link, or yet to be made: invalid.
-        for out in [sub.clone(), slash(&sub), to_sub, slash(&d.0.join("new"))] {
+        // A directory, by name, with a slash, through a link: invalid.
+        for out in [sub.clone(), slash(&sub), to_sub] {
             let e = refuse_unwritable_file("-o", &out).unwrap_err();
             assert!(e.is_invalid_input(), "{}: {e}", out.display());
             let want = format!("-o {}: a directory; -o names a file", out.display());
+            assert!(e.to_string().contains(&want), "{e}");
+        }
+        // A directory by its name alone, yet to be made or a file: invalid, said so.
+        for out in [slash(&d.0.join("new")), slash(&file)] {
+            let e = refuse_unwritable_file("-o", &out).unwrap_err();
+            assert!(e.is_invalid_input(), "{}: {e}", out.display());
+            let want = format!(
+                "-o {}: names a directory (it ends in '/'); -o names",
+                out.display()
+            );
             assert!(e.to_string().contains(&want), "{e}");
         }
         // Nowhere to put it: the write's own I/O error, not invalid input.

@@ -87,6 +87,17 @@ pub(crate) struct Opened {
     pub version: u32,
 }
 
+impl Opened {
+    /// The file's map as `T`; the error is serde's message, plain (ciborium's own
+    /// `Display` shows it as `Custom("missing field `stats`")`).
+    pub fn decoded<T: serde::de::DeserializeOwned>(&self) -> Result<T, String> {
+        self.value.deserialized().map_err(|e| {
+            let ciborium::value::Error::Custom(message) = e;
+            message.replace('`', "'")
+        })
+    }
+}
+
 /// The bytes that follow the map's head in every file of format `f`: the key `magic` and
 /// its value.
 fn magic_tag(f: &Format) -> Vec<u8> {
