@@ -103,10 +103,14 @@ pub struct Agent<'p> {
     last_entry: Option<u32>,
     /// The world's tick period, when known: it bounds how far ahead an honest tick can be.
     period: Option<Duration>,
-    /// The first tick accepted, and when: the reference for that bound.
-    first: Option<(u64, Instant)>,
+    /// The reference for that bound: the accepted tick, and when it came, that puts the
+    /// world furthest along (its number plus the periods since).
+    reference: Option<(u64, Instant)>,
     /// The last tick refused as too far ahead, and when it came.
     pending: Option<(u64, Instant)>,
+    /// Until when ticks are taken without that bound: just after the link to the world
+    /// went or came back ([`Agent::world_link_changed`]).
+    unbounded_until: Option<Instant>,
     pub counters: Counters,
     /// The time when a decision is made, for its latency: after the evaluation, which
     /// the instant that a message arrived (the `now` of [`Agent::handle`]) comes before.
@@ -136,8 +140,9 @@ impl<'p> Agent<'p> {
             early: Vec::new(),
             last_entry: None,
             period: None,
-            first: None,
+            reference: None,
             pending: None,
+            unbounded_until: None,
             counters: Counters::default(),
             clock: Instant::now,
         }
@@ -150,17 +155,37 @@ impl<'p> Agent<'p> {
     }
 
     /// Know the world's tick period. The world starts a tick at most once a period, so a
-    /// `Tick` numbered further ahead than the time since the first one allows cannot be
+    /// `Tick` numbered further ahead than the time since an earlier one allows cannot be
     /// honest; without this, one forged far-future tick would make every real tick after
-    /// it look stale. The reference is the first tick, not the current one: after a stall
-    /// (SIGSTOP, a lost link) old ticks can arrive late, and the time since one of those
-    /// says nothing about how far the world has gone. Should the first tick itself have
-    /// come in late, honest ticks would look too far ahead for ever; so a refused tick is
-    /// remembered, and a later one that is plausible from it — an honest world, ticking
-    /// on — makes it the new reference. A single forged tick is never confirmed.
+    /// it look stale. The reference is not simply the last tick: after a stall (SIGSTOP, a
+    /// lost link) old ticks arrive late, in a burst, and the time since one of those says
+    /// nothing about how far the world has gone. It is the accepted tick that puts the
+    /// world furthest along — its number plus the periods since it came — so a late tick
+    /// never pulls the estimate back, and the freshest tick of a burst moves it forward:
+    /// an agent stopped from tick 0 accepted the buffered tick 2 as its first, and then
+    /// refused the honest tick 5, which came a little less than a period after the burst.
+    /// Should the reference itself be late, honest ticks could look too far ahead for
+    /// ever; so a refused tick is remembered, and a later one that is plausible from it —
+    /// an honest world, ticking on — makes it the new reference. A single forged tick is
+    /// never confirmed.
     pub fn with_period(mut self, period: Duration) -> Self {
         self.period = Some(period).filter(|p| !p.is_zero());
         self
+    }
+
+    /// The coordinator's liveliness token went, or came back: the link to the world was
+    /// cut (a lease that ran out while this process was stopped or starved, a router
+    /// restart). The ticks in between are lost, and one from before may still come in late,
+    /// so neither the reference nor the next tick says where the world is: for two periods
+    /// every tick is taken, and the freshest of them becomes the reference. (An agent
+    /// stopped for ticks 0 to 3 got the buffered tick 0 and then the world's tick 5, which
+    /// tick 0 made look forged: it missed tick 5.) A forger gains nothing new: two forged
+    /// ticks in a row pass the bound anyway (the second confirms the first).
+    pub fn world_link_changed(&mut self, now: Instant) {
+        if let Some(p) = self.period {
+            self.unbounded_until = Some(now + 2 * p);
+            self.pending = None;
+        }
     }
 
     pub fn part(&self) -> &'p Part {
@@ -251,15 +276,18 @@ impl<'p> Agent<'p> {
         if self.cur.as_ref().is_some_and(|c| e.tick <= c.tick) {
             return self.reject(Reject::Stale);
         }
-        if let (Some(p), Some(first)) = (self.period, self.first) {
+        // How far along the world is, judged by tick `t0` that came at `at`: t0 plus the
+        // whole periods since.
+        let along = |(t0, at): (u64, Instant), p: Duration| {
+            t0 as u128 + now.saturating_duration_since(at).as_nanos() / p.as_nanos()
+        };
+        let bounded = self.unbounded_until.is_none_or(|until| now >= until);
+        if let (true, Some(p), Some(reference)) = (bounded, self.period, self.reference) {
             // Two ticks of slack for scheduling and for receipt times that differ.
-            let plausible = |(t0, at): (u64, Instant)| {
-                let periods = now.saturating_duration_since(at).as_nanos() / p.as_nanos();
-                e.tick as u128 <= t0 as u128 + periods + 2
-            };
-            if !plausible(first) {
+            let plausible = |r: (u64, Instant)| e.tick as u128 <= along(r, p) + 2;
+            if !plausible(reference) {
                 match self.pending {
-                    Some(r) if e.tick > r.0 && plausible(r) => self.first = self.pending.take(),
+                    Some(r) if e.tick > r.0 && plausible(r) => self.reference = self.pending.take(),
                     _ => {
                         self.pending = Some((e.tick, now));
                         return self.reject(Reject::Foreign);
@@ -280,7 +308,14 @@ impl<'p> Agent<'p> {
         {
             return self.reject(Reject::Malformed);
         }
-        self.first.get_or_insert((e.tick, now));
+        // Accepted: the reference moves to it if it puts the world further along.
+        match (self.period, self.reference) {
+            (Some(p), Some(r)) if e.tick as u128 > along(r, p) => {
+                self.reference = Some((e.tick, now))
+            }
+            (_, None) => self.reference = Some((e.tick, now)),
+            _ => {}
+        }
         // A previous tick still undecided is abandoned: the world has moved on.
         self.cur = Some(Current {
             tick: e.tick,

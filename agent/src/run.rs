@@ -623,10 +623,18 @@ pub async fn run(opts: Options) -> Result<Exit, String> {
                     }
                     core.act(|agent| agent.child_liveliness(a, alive, Instant::now()));
                 }
-                Some(Event::World(true)) => { world_seen = true; world_wait = None; }
+                Some(Event::World(true)) => {
+                    // Back after it was gone: a link that was cut (Agent::world_link_changed).
+                    if world_seen && world_wait.is_some() {
+                        core.act(|agent| { agent.world_link_changed(Instant::now()); Vec::new() });
+                    }
+                    world_seen = true;
+                    world_wait = None;
+                }
                 Some(Event::World(false)) => {
                     warn!("{name}: the coordinator's token is gone; waiting up to {:?} for it", opts.world_timeout);
                     world_wait = Some(tokio::time::Instant::now() + opts.world_timeout);
+                    core.act(|agent| { agent.world_link_changed(Instant::now()); Vec::new() });
                 }
                 Some(Event::Stopped) => break Exit::Stopped,
                 Some(Event::Panicked) => return Err(format!("{name}: the state machine panicked")),

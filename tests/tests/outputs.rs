@@ -520,7 +520,11 @@ fn an_output_file_that_cannot_be_one_is_refused_before_the_compile() {
             2,
             format!("-o {dir}: a directory; -o names a file to write"),
         ),
-        (&slash, 2, format!("-o {slash}: names a directory (it ends in '/')")),
+        (
+            &slash,
+            2,
+            format!("-o {slash}: names a directory (it ends in '/')"),
+        ),
         (missing, 1, format!("{missing}: No such file or directory")),
     ] {
         let o = uplan(&["compile", &broken, "-n", "1", "-o", out], "");

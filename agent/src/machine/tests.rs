@@ -349,6 +349,66 @@ fn a_forged_far_future_tick_is_refused_once_the_period_is_known() {
         .is_empty());
 }
 
+/// A leaf agent of `d` that knows the world ticks every 100 ms, a query for its ticks,
+/// and the instant `m` ms after the start.
+fn leaf_of_100ms_ticks(d: &Distribution) -> (Agent<'_>, Query, impl Fn(u64) -> Instant) {
+    let leaf = d.parts.iter().position(|p| p.parent.is_some()).unwrap();
+    let a = Agent::new(&d.parts[leaf]).with_period(Duration::from_millis(100));
+    let t0 = Instant::now();
+    (a, queries(d)[0].clone(), move |m| {
+        t0 + Duration::from_millis(m)
+    })
+}
+
+/// An agent stopped from the run's start sees, when continued, a burst of buffered old
+/// ticks and then the world's next ones: the first it accepts is late, so the world's next
+/// tick, a little under a period after the burst, is ahead of what that late tick allows.
+/// The freshest tick of the burst is the reference, and the next tick passes (it was
+/// refused as foreign, and the agent missed its decision).
+#[test]
+fn after_a_burst_of_late_ticks_the_next_honest_tick_passes() {
+    let d = dist("workshop2.dom", 2);
+    let (mut a, q, ms) = leaf_of_100ms_ticks(&d);
+    let q = &q;
+    for (t, at) in [(2, 0), (3, 1), (4, 2), (5, 95), (6, 190)] {
+        a.handle(tick_msg(t, q), Channel::Tick, ms(at));
+        assert_eq!(a.current_tick(), Some(t));
+    }
+    assert_eq!(a.counters.foreign, 0);
+    // And a forged tick far ahead of the freshest is still refused.
+    assert!(a.handle(tick_msg(60, q), Channel::Tick, ms(200)).is_empty());
+    assert_eq!(a.counters.foreign, 1);
+    assert_eq!(a.current_tick(), Some(6));
+}
+
+/// A cut link to the world (the coordinator's token went and came back, as when the
+/// agent's lease ran out while it was stopped) loses ticks, and a buffered old one may come
+/// first: the next tick is far ahead of it, and honest. For two periods every tick is
+/// taken; then the bound holds again, from the freshest.
+#[test]
+fn a_cut_link_to_the_world_takes_the_next_ticks_as_they_come() {
+    let d = dist("workshop2.dom", 2);
+    let (mut a, q, ms) = leaf_of_100ms_ticks(&d);
+    let q = &q;
+    a.world_link_changed(ms(0));
+    for (t, at) in [(0, 0), (5, 95), (6, 195)] {
+        a.handle(tick_msg(t, q), Channel::Tick, ms(at));
+        assert_eq!(a.current_tick(), Some(t));
+    }
+    assert_eq!(a.counters.foreign, 0);
+    // (Tick 6's deadline has passed: the handling decides it, then refuses tick 60.)
+    a.handle(tick_msg(60, q), Channel::Tick, ms(250));
+    assert_eq!(a.counters.foreign, 1);
+    assert_eq!(a.current_tick(), Some(6));
+    // Without the cut, tick 5 after the late tick 0 is refused (and confirmed later).
+    let (mut b, _, _) = leaf_of_100ms_ticks(&d);
+    for (t, at, now_at) in [(0, 0, 0), (5, 95, 0), (6, 195, 6)] {
+        b.handle(tick_msg(t, q), Channel::Tick, ms(at));
+        assert_eq!(b.current_tick(), Some(now_at), "after tick {t}");
+    }
+    assert_eq!(b.counters.foreign, 1);
+}
+
 /// A parent knows each child's table length from its part: a forged table of another
 /// length is malformed even when it comes first, and the honest ones after it still count.
 #[test]

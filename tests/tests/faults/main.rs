@@ -95,6 +95,12 @@ fn kill_leaf() {
 fn stop() {
     scenario("stop");
 }
+/// Continued, r2 got the buffered tick 0 and then the world's tick 5, which tick 0 made
+/// look forged: it missed tick 5 in about half the runs.
+#[test]
+fn stop_from_start() {
+    scenario("stop-from-start");
+}
 #[test]
 fn router_restart() {
     scenario("router-restart");

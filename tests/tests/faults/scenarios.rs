@@ -232,6 +232,17 @@ pub const ALL: &[Scenario] = &[
         extra: Some(hung_s2_is_detected),
     },
     Scenario {
+        name: "stop-from-start",
+        about: "r2 hung from tick 0 to 3, lease 250 ms: its link cut, an old tick late",
+        dom: Dom::Rovers,
+        faults: "stop=r2@0..3",
+        ticks: 10,
+        lease_ms: Some(250),
+        heal: &[4],
+        down: &[("r2", 0)],
+        extra: None,
+    },
+    Scenario {
         name: "router-restart",
         about: "the Zenoh router closed and opened again",
         dom: Dom::Rovers,
