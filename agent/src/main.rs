@@ -82,6 +82,10 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(filter)),
         )
         .with_writer(std::io::stderr)
+        // A log line that cannot be written (a full disk under the run's logs) is lost,
+        // and the agent plans on: tracing-subscriber would say so with `eprintln!`, which
+        // panics when standard error fails, and the agent would leave the run.
+        .log_internal_errors(false)
         // Under `uplan launch` standard error is a log file: no colour codes there.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();

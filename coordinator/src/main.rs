@@ -183,6 +183,9 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
+        // A warning that cannot be written is lost, not a panic (tracing-subscriber's own
+        // report of it is an `eprintln!`); SPEC §3's exit status stays the command's.
+        .log_internal_errors(false)
         // No colour codes where standard error is a file.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();

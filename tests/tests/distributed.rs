@@ -494,6 +494,40 @@ fn agents_leave_when_the_coordinator_is_killed() {
     }
 }
 
+/// An agent whose log cannot be written (its standard error is a full disk) still plans:
+/// the log is its own business. It panicked ("failed printing to stderr", in a Zenoh
+/// thread) at its first line, and left the run.
+#[test]
+fn an_agent_whose_log_cannot_be_written_still_plans() {
+    let s = Scratch::new("agent-full-log");
+    let wrapper = s.file(
+        "full-log-agent.sh",
+        format!(
+            "#!/bin/sh\nexec '{}' \"$@\" 2>/dev/full\n",
+            bin("uplan-agent").display()
+        ),
+    );
+    std::fs::set_permissions(
+        &wrapper,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let mut l = launch(
+        "fulllog",
+        &domain("rovers.dom"),
+        "3",
+        "sent-r1=t",
+        &["--ticks", "5"],
+        &[("UPLAN_AGENT", &wrapper)],
+    );
+    let err = l.wait_code(0, Duration::from_secs(60));
+    assert!(!err.contains("left the run"), "{err}");
+    let summary = l.summary();
+    assert_eq!(summary["missing"], 0, "{summary}");
+    assert_eq!(summary["coordinated"], 10, "{summary}");
+    l.assert_nothing_left();
+}
+
 #[test]
 fn an_agent_that_fails_at_start_ends_the_run() {
     let mut l = launch(
