@@ -722,13 +722,15 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
     let ticks = s["ticks"].as_u64().unwrap_or(0);
     let plural = |n: u64| if n == 1 { "" } else { "s" };
     format!(
-        "{}: {ticks} tick{} x {agents} agent{}: {} coordinated, {} fallback, {} missing, {} unsafe{mismatches}; {reached}; \
+        "{}: {ticks} tick{} x {agents} agent{}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
          decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
         if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
         plural(ticks),
         plural(agents as u64),
         g("coordinated"),
         g("fallback"),
+        // Every agent-tick is one of the four: the line adds up to ticks x agents.
+        g("down"),
         g("missing"),
         g("unsafe_actions"),
         g("latency_us_p50"),
@@ -750,4 +752,28 @@ fn signal(
     kind: tokio::signal::unix::SignalKind,
 ) -> std::result::Result<tokio::signal::unix::Signal, String> {
     tokio::signal::unix::signal(kind).map_err(|e| format!("signal handler: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    /// The last line counts every kind of agent-tick, so that its counts add up to
+    /// ticks × agents (it left out `down`: "42 coordinated, 13 fallback, 0 missing" of 60).
+    #[test]
+    fn the_last_line_counts_every_agent_tick() {
+        let s = json!({
+            "ticks": 3, "coordinated": 3, "fallback": 1, "down": 2, "missing": 0,
+            "unsafe_actions": 0, "cost_mismatches": 0, "plan_mismatches": 0,
+            "goal_reached_at": 1, "latency_us_p50": 10, "latency_us_p99": 20,
+            "messages_sent": 5, "bytes_sent": 100,
+        });
+        let line = super::final_line(&s, 2, std::path::Path::new("runs/r"));
+        assert!(
+            line.starts_with(
+                "done: 3 ticks x 2 agents: 3 coordinated, 1 fallback, 2 down, 0 missing, 0 unsafe;"
+            ),
+            "{line}"
+        );
+    }
 }
