@@ -124,11 +124,19 @@ pub struct Recovery {
     /// The first fully coordinated tick at or after `healed_at`, before the next fault;
     /// `None` if there was none.
     pub coordinated_at: Option<u64>,
+    /// The next fault's tick, if one came before the run's end.
+    pub next_fault: Option<u64>,
 }
 
 impl Recovery {
     pub fn ticks(&self) -> Option<u64> {
         self.coordinated_at.map(|c| c - self.healed_at)
+    }
+
+    /// Not coordinated before the next fault came: cut short, which says nothing of
+    /// how long recovering takes (two router restarts in a row leave the first so).
+    pub fn cut_short(&self) -> bool {
+        self.coordinated_at.is_none() && self.next_fault.is_some()
     }
 }
 
@@ -138,10 +146,11 @@ pub fn recovery(s: &Schedule, coordinated: &[bool]) -> Vec<Recovery> {
     s.heal_points(ticks)
         .into_iter()
         .map(|e| {
-            let until = s.next_fault(e, ticks).unwrap_or(ticks);
+            let next_fault = s.next_fault(e, ticks);
             Recovery {
                 healed_at: e,
-                coordinated_at: (e..until).find(|&t| coordinated[t as usize]),
+                coordinated_at: (e..next_fault.unwrap_or(ticks)).find(|&t| coordinated[t as usize]),
+                next_fault,
             }
         })
         .collect()
@@ -222,7 +231,15 @@ mod tests {
         let s = schedule("drop=1@2..3,drop=1@5..6");
         let mut c = vec![true; 10];
         c[2..7].fill(false);
-        assert_eq!(recovery(&s, &c)[0].coordinated_at, None);
+        let r = recovery(&s, &c);
+        assert_eq!(r[0].coordinated_at, None);
+        assert!(r[0].cut_short());
+        // Never coordinated again, and no fault to blame: not recovered, not cut short.
+        let s = schedule("drop=1@2..3");
+        let mut c = vec![true; 10];
+        c[2..].fill(false);
+        let r = recovery(&s, &c);
+        assert_eq!((r[0].coordinated_at, r[0].cut_short()), (None, false));
     }
 
     /// A window to u64::MAX, the last tick there is, never ends: its end is not tick 0.

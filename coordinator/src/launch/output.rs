@@ -203,7 +203,9 @@ impl Stats {
     ///   that was up decided nothing in time, not even a fallback.
     /// - `coordinated_ticks`: ticks in which every agent decided coordinated on fresh
     ///   tables; `recovery` lists, for every tick at which a fault ended with none other
-    ///   active, the first such tick after it.
+    ///   active (`healed_at`), the first such tick at or after it and before the next
+    ///   fault (`coordinated_at`, null if none) and the next fault's tick (`next_fault`);
+    ///   `recovery_ticks_max` is the slowest, leaving out those the next fault cut short.
     /// - `unsafe_actions`: operators refused by the world's check (see `world`).
     /// - `cost_mismatches`, `plan_mismatches`: coordinated ticks whose joint cost is not
     ///   the centralized evaluation's, and whose executed operators are not the joint
@@ -227,6 +229,7 @@ impl Stats {
         let d = w.domain();
         let worst = recovery
             .iter()
+            .filter(|r| !r.cut_short())
             .map(|r| r.ticks())
             .try_fold(0, |m, t| t.map(|t| m.max(t)));
         let mut v = json!({
@@ -241,10 +244,12 @@ impl Stats {
             "recovery": recovery.iter().map(|r| json!({
                 "healed_at": r.healed_at,
                 "coordinated_at": r.coordinated_at,
+                "next_fault": r.next_fault,
                 "ticks": r.ticks(),
             })).collect::<Vec<_>>(),
             // The slowest recovery; null when some heal point was never followed by a
-            // coordinated tick (and 0 when there was nothing to recover from).
+            // coordinated tick before the run's end (one that the next fault cut short
+            // does not count), and 0 when there was nothing to recover from.
             "recovery_ticks_max": worst,
             "unsafe_actions": self.unsafe_actions,
             "latency_us_p50": percentile(&self.latencies, 50),

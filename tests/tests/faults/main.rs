@@ -463,8 +463,10 @@ fault kept from deciding — killed; stopped; restarted, continued or cut off by
 restart, until the first tick that starts with its token up since an earlier tick) and \
 `missing` (none otherwise). `deadline_misses` is `missing`. `coordinated_ticks` counts the \
 ticks in which every agent decided coordinated on fresh tables; `recovery` lists, for every \
-tick at which a fault ended with none other active, the first such tick at or after it, \
-and `recovery_ticks_max` the slowest. `dropped_malformed`, `dropped_foreign`, \
+tick at which a fault ended with none other active (`healed_at`), the first such tick at \
+or after it and before the next fault (`coordinated_at`, null if none) and that fault's \
+tick (`next_fault`), and `recovery_ticks_max` the slowest of them, leaving out those the \
+next fault cut short (null: one never recovered). `dropped_malformed`, `dropped_foreign`, \
 `dropped_stale` count what every process received and dropped; `injected_*` what \
 `--faults` did; `withheld_ops` coordinated operators not executed because their \
 precondition was false (none ever is). `agent_peak_rss_kib` is each agent's peak resident \
