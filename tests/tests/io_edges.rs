@@ -85,6 +85,7 @@ fn counts_of_zero_are_refused() {
         vec!["bench", "agents", "--tries", "0"],
         vec!["bench", "coverage", "--tries", "0"],
         vec!["bench", "coverage", "--ticks", "0"],
+        vec!["run", paper, "-n", "1", "--goals", "at=b", "--ticks", "0"],
         vec!["bench", "scaling", "--tries", "0"],
         vec!["compile", paper, "-n", "2", "--tries", "0"],
         // Accepted, it failed after the agents had started, with exit status 1.
