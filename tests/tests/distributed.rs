@@ -528,6 +528,25 @@ fn an_agent_whose_log_cannot_be_written_still_plans() {
     l.assert_nothing_left();
 }
 
+/// An agent program that exits at once, saying nothing, is named with its empty log.
+#[test]
+fn an_agent_that_says_nothing_is_said_to() {
+    let mut l = launch(
+        "silent",
+        &domain("rovers.dom"),
+        "3",
+        "sent-r1=t",
+        &["--ticks", "5"],
+        &[("UPLAN_AGENT", "/bin/false")],
+    );
+    let err = l.wait_code(1, Duration::from_secs(30));
+    assert!(
+        err.contains("before joining the run: its log is empty (log: "),
+        "{err}"
+    );
+    l.assert_nothing_left();
+}
+
 #[test]
 fn an_agent_that_fails_at_start_ends_the_run() {
     let mut l = launch(
@@ -666,11 +685,21 @@ fn launch_refuses_bad_input_before_starting_anything() {
     // read (exit status 1, docs/design.md); one that says nothing valid is invalid.
     let missing_config = s.path("none.json5");
     let bad_config = s.file("bad.json5", "{ mode: 7 }");
+    // A lease below --lease-ms's floor: the agents' links would expire all run long.
+    let short_lease = s.file(
+        "lease.json5",
+        "{ transport: { link: { tx: { lease: 5 } } } }",
+    );
     let mut cases: Vec<(Vec<&str>, &str, i32)> =
         cases.into_iter().map(|(a, n)| (a, n, 2)).collect();
     for (config, needle, code) in [
         (missing_config.to_str().unwrap(), "No such file", 1),
         (bad_config.as_str(), "bad Zenoh configuration", 2),
+        (
+            short_lease.as_str(),
+            "transport/link/tx/lease is 5 ms; a run's lease is at least 10 ms",
+            2,
+        ),
     ] {
         cases.push((
             vec![

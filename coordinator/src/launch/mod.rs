@@ -131,7 +131,7 @@ pub struct LaunchArgs {
     /// quarter lease on an idle link. Default: the --zenoh-config file's, else Zenoh's
     /// own, 10 s, which a starved process on a crowded host does not exceed by accident.
     /// At least 10. `summary.json` says which the run had.
-    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(10..))]
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(MIN_LEASE_MS..))]
     pub lease_ms: Option<u64>,
     /// How tables and choices travel between agents: on direct Zenoh peer links along the
     /// agent tree, one TCP link per hop, or through the router, two (docs/design.md,
@@ -245,6 +245,9 @@ fn query(d: &Domain, state: Option<&str>, goal: &str, seed: u64) -> Result<Query
 /// for the deadline within it (32 bits of ms, 49 days), which so always fits.
 pub const MAX_TICK_MS: u64 = 86_400_000;
 
+/// The shortest link lease a run takes, ms (`--lease-ms`, or its `--zenoh-config` file's).
+pub const MIN_LEASE_MS: u64 = 10;
+
 pub fn run(a: LaunchArgs) -> Result<ExitCode> {
     // --tick-ms is 2..=MAX_TICK_MS and --deadline-ms at least 1 (their parsers), so the
     // default deadline, half the tick, always fits: only a given one can be too long.
@@ -279,6 +282,17 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
                 uplan_agent::zenoh_config_error(&e.to_string())
             ))
         })?;
+        // The file's lease is held to --lease-ms's floor: below it the agents' links
+        // expire between keep-alives and they join and leave all run long.
+        if a.lease_ms.is_none() {
+            let lease = router::lease_ms(Some(p), None).map_err(Error::Invalid)?;
+            if lease < MIN_LEASE_MS {
+                return Err(Error::Invalid(format!(
+                    "{shown}: transport/link/tx/lease is {lease} ms; a run's lease is at \
+                     least {MIN_LEASE_MS} ms (as --lease-ms)"
+                )));
+            }
+        }
     }
     if let Some(dir) = &a.out {
         crate::sink::refuse_non_directories("--out", dir, &rundir::SUBDIRECTORIES)?;

@@ -85,6 +85,7 @@ pub fn prepare(a: &LaunchArgs, dir: &Path, agents: &[usize]) -> Result<()> {
         }
     }
     refuse_inputs_among(a, &files)?;
+    refuse_directories_among(dir, &run_files(dir, agents))?;
     for f in &earlier {
         match std::fs::remove_file(f) {
             Ok(()) => {}
@@ -93,6 +94,23 @@ pub fn prepare(a: &LaunchArgs, dir: &Path, agents: &[usize]) -> Result<()> {
         }
     }
     crate::sink::make_directories("--out", dir, &SUBDIRECTORIES)
+}
+
+/// Refuse a run one of whose `files` in `dir` is a directory (exit status 2): found only
+/// when written, `summary.json` as a directory failed the run after its last tick, hours
+/// into a `--ticks 0` run.
+fn refuse_directories_among(dir: &Path, files: &[PathBuf]) -> Result<()> {
+    match files
+        .iter()
+        .find(|f| f.metadata().is_ok_and(|m| m.is_dir()))
+    {
+        Some(f) => Err(Error::Invalid(format!(
+            "--out {}: {} is a directory, where the run writes a file of that name",
+            uplan_compiler::error::path(dir),
+            uplan_compiler::error::path(f.strip_prefix(dir).unwrap_or(f))
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Refuse a run whose `files` include one of its inputs (exit status 2).
@@ -141,6 +159,22 @@ mod tests {
         let mut want: Vec<String> = ours.iter().map(|s| s.to_string()).collect();
         want.sort();
         assert_eq!(found, want);
+        // One of the run's files as a directory is refused, naming it.
+        std::fs::create_dir(dir.join("decisions.jsonl")).unwrap();
+        let e = refuse_directories_among(&dir, &run_files(&dir, &[0])).unwrap_err();
+        assert!(e.is_invalid_input(), "{e}");
+        assert!(
+            e.to_string().ends_with(
+                ": decisions.jsonl is a directory, where the run writes a file of that name"
+            ),
+            "{e}"
+        );
+        std::fs::remove_dir(dir.join("decisions.jsonl")).unwrap();
+        std::fs::create_dir(dir.join("logs/3.log")).unwrap();
+        let e = refuse_directories_among(&dir, &run_files(&dir, &[3])).unwrap_err();
+        assert!(e.to_string().contains(": logs/3.log is a directory"), "{e}");
+        std::fs::remove_dir(dir.join("logs/3.log")).unwrap();
+        assert!(refuse_directories_among(&dir, &run_files(&dir, &[3])).is_ok());
         // A directory that does not exist yet holds no record.
         assert!(earlier_record(&dir.join("new")).unwrap().is_empty());
         std::fs::remove_dir_all(&dir).unwrap();

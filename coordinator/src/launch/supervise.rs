@@ -248,7 +248,8 @@ impl Agents {
             .lines()
             .rev()
             .find(|l| !l.trim().is_empty())
-            .unwrap_or("");
+            // Not an empty reason ("before joining the run:  (log: ...)").
+            .unwrap_or("its log is empty");
         format!(
             "{} (log: {})",
             uplan_agent::without_source_locations(line.trim()),
