@@ -569,7 +569,8 @@ mod tests {
 
     #[test]
     fn the_report_and_plots_are_written() {
-        let dir = std::env::temp_dir().join(format!("uplan-coverage-{}", std::process::id()));
+        let scratch = crate::sink::Dir::new("coverage");
+        let dir = scratch.0.clone();
         let d = bundled("paper.dom");
         let mut a = args(2);
         a.out = dir.clone();
@@ -593,6 +594,5 @@ mod tests {
         if let Ok(svg) = std::fs::read_to_string(dir.join("c.svg")) {
             assert!(svg.contains("Paper") && svg.contains("failure signals per 1000 ticks"));
         }
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

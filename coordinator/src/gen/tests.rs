@@ -291,8 +291,8 @@ struct Cli {
 #[test]
 fn run_writes_the_file_atomically_and_reports_errors() {
     use clap::Parser as _;
-    let dir = std::env::temp_dir().join(format!("uplan-gen-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = crate::sink::Dir::new("gen-test");
+    let dir = scratch.0.clone();
     let path = dir.join("sat.dom");
     let cli = Cli::try_parse_from([
         "t",
@@ -334,5 +334,4 @@ fn run_writes_the_file_atomically_and_reports_errors() {
     let mut bad = cli.gen.clone();
     bad.output = Some(dir.join("missing-dir").join("x.dom"));
     assert!(!run(&bad).unwrap_err().is_invalid_input());
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -323,8 +323,8 @@ mod tests {
 
     #[test]
     fn the_lease_is_the_option_then_the_file_then_zenoh_default() {
-        let dir = std::env::temp_dir().join(format!("uplan-lease-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let scratch = crate::sink::Dir::new("lease");
+        let dir = scratch.0.clone();
         let file = dir.join("zenoh.json5");
         std::fs::write(&file, "{ transport: { link: { tx: { lease: 2500 } } } }").unwrap();
         let got = [
@@ -333,7 +333,6 @@ mod tests {
             lease_ms(Some(&file), Some(300)),
             lease_ms(None, Some(300)),
         ];
-        std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(got, [Ok(10_000), Ok(2500), Ok(300), Ok(300)]);
     }
 }

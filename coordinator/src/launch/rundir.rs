@@ -127,8 +127,9 @@ mod tests {
 
     #[test]
     fn an_earlier_record_is_its_files_by_name_only() {
-        let dir = std::env::temp_dir().join(format!("uplan-rundir-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        // Removed when the test ends, passed or failed.
+        let scratch = crate::sink::Dir::new("rundir");
+        let dir = scratch.0.clone();
         for sub in [PARTS, LOGS] {
             std::fs::create_dir_all(dir.join(sub)).unwrap();
         }
@@ -177,6 +178,5 @@ mod tests {
         assert!(refuse_directories_among(&dir, &run_files(&dir, &[3])).is_ok());
         // A directory that does not exist yet holds no record.
         assert!(earlier_record(&dir.join("new")).unwrap().is_empty());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
