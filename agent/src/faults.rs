@@ -364,7 +364,9 @@ fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, S
 ///   stopped (a restart), which decides while the window says it is stopped. Ending the
 ///   stop first says it: at the tick after the window, the continue comes first;
 /// - a stop of an agent that is killed then (and not restarted since): there is no
-///   process to stop, and none to continue.
+///   process to stop, and none to continue;
+/// - a kill of an agent that is killed then (and not restarted since): there is no
+///   process to kill, and the run would report a kill that did nothing.
 ///
 /// (Message faults may overlap: they compose, see [`inject`].)
 fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Result<(), SpecError> {
@@ -374,26 +376,27 @@ fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Resul
         }
     }
     for (j, p) in processes.iter().enumerate() {
+        let ProcessFault::Kill { agent, at: when } = p else {
+            continue;
+        };
+        // Before this kill: at an earlier tick, or earlier in the spec within its tick.
+        let before = |at: u64, i: usize| at < *when || (at == *when && i < j);
+        if let Some((at, i)) = killed_before(processes, agent, before) {
+            return Err(SpecError(format!(
+                "'{}' and '{}': agent '{}' is killed at tick {when} while it is killed since \
+                 tick {at}: there is no process to kill; restart it before tick {when}, or \
+                 leave the second kill out",
+                names::quote(typed[i]),
+                names::quote(typed[j]),
+                show(agent)
+            )));
+        }
+    }
+    for (j, p) in processes.iter().enumerate() {
         let ProcessFault::Stop { agent, from, .. } = p else {
             continue;
         };
-        // What happened to the agent last before the stop (in spec order within a tick,
-        // as the schedule does it).
-        let last = processes
-            .iter()
-            .enumerate()
-            .filter_map(|(i, q)| match q {
-                ProcessFault::Kill { agent: b, at } | ProcessFault::Restart { agent: b, at }
-                    if b == agent && at < from =>
-                {
-                    Some((*at, i))
-                }
-                _ => None,
-            })
-            .max();
-        if let Some((_, i)) =
-            last.filter(|&(_, i)| matches!(processes[i], ProcessFault::Kill { .. }))
-        {
+        if let Some((_, i)) = killed_before(processes, agent, |at, _| at < *from) {
             let (first, second) = (typed[i.min(j)], typed[i.max(j)]);
             return Err(SpecError(format!(
                 "'{}' and '{}': agent '{}' is stopped at tick {from} while it is killed: \
@@ -406,6 +409,29 @@ fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Resul
         }
     }
     Ok(())
+}
+
+/// Is `agent` killed (and not restarted since) at the last of its kills and restarts for
+/// which `before(tick, index in the spec)` holds? Then that kill's tick and index. Within
+/// a tick the spec's order is the schedule's.
+fn killed_before(
+    processes: &[ProcessFault<String>],
+    agent: &str,
+    before: impl Fn(u64, usize) -> bool,
+) -> Option<(u64, usize)> {
+    let last = processes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, q)| match q {
+            ProcessFault::Kill { agent: b, at } | ProcessFault::Restart { agent: b, at }
+                if b == agent && before(*at, i) =>
+            {
+                Some((*at, i))
+            }
+            _ => None,
+        })
+        .max()?;
+    matches!(processes[last.1], ProcessFault::Kill { .. }).then_some(last)
 }
 
 /// Refuse `later` if it contradicts `earlier` (each with its item as typed).

@@ -503,6 +503,20 @@ fn a_stop_that_outlives_its_process_or_has_none_is_refused() {
          is killed: there is no process to stop; restart it before tick 3, or leave the stop \
          out"
     );
+    // A kill of an agent killed before it (or earlier in the same tick) and not
+    // restarted since; with a restart between, fine.
+    let e = Spec::parse("kill=r1@1,kill=r1@2").unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "--faults: 'kill=r1@1' and 'kill=r1@2': agent 'r1' is killed at tick 2 while it is \
+         killed since tick 1: there is no process to kill; restart it before tick 2, or \
+         leave the second kill out"
+    );
+    assert!(Spec::parse("kill=r1@3,kill=r1@3").is_err());
+    assert!(Spec::parse("kill=r1@2,restart=r1@1,kill=r1@1").is_err());
+    for spec in ["kill=r1@1,restart=r1@2,kill=r1@3", "kill=r1@1,kill=r2@1"] {
+        assert!(Spec::parse(spec).is_ok(), "{spec}");
+    }
     let e = Spec::parse("stop=r1@6..7,restart=r1@1,kill=r1@4").unwrap_err();
     assert!(e.0.contains("'stop=r1@6..7' and 'kill=r1@4'"), "{e}");
     // After the stop (its continue comes first at that tick), before it, or another

@@ -445,7 +445,7 @@ router-restart@T               close the Zenoh router and open it again at tick 
 A window may end after the run's last tick, at any tick up to 18446744073709551615: the \
 fault then lasts to the end. Message faults may overlap, and then compose: each item draws \
 for itself, and overlapping delays add up; two stops of one agent may not overlap, nor may \
-it be killed or restarted within its stop, or stopped while it is killed. \
+it be killed or restarted within its stop, or stopped or killed while it is killed. \
 Agents are named as in the domain; a backslash takes the next character literally, so \
 a name's `,` `=` `:` `@` `<` `>` and `\\` are each written with a backslash before it \
 (`kill=a\\,b@3` kills agent `a,b`). A bad spec — an unescaped separator in a name, a lone \
