@@ -201,6 +201,20 @@ impl Scratch {
         std::fs::write(&p, text).expect("write scratch file");
         p.to_string_lossy().into_owned()
     }
+
+    /// A shell script `name` that runs `uplan-agent` with its arguments as `line` says
+    /// (`{agent}` is the agent program): for `UPLAN_AGENT`, to start agents late or with
+    /// their standard error elsewhere. Its path, as a string.
+    pub fn agent_wrapper(&self, name: &str, line: &str) -> String {
+        let agent = format!("'{}'", bin("uplan-agent").display());
+        let path = self.file(
+            name,
+            format!("#!/bin/sh\n{}\n", line.replace("{agent}", &agent)),
+        );
+        std::fs::set_permissions(&path, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+            .expect("make the wrapper executable");
+        path
+    }
 }
 
 impl Drop for Scratch {

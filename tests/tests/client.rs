@@ -19,7 +19,7 @@ use std::sync::mpsc;
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use uplan_tests::launch::Launch;
-use uplan_tests::{bin, domain, python_env, root, Scratch};
+use uplan_tests::{domain, python_env, root, Scratch};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -110,28 +110,28 @@ fn endpoint(l: &mut Launch) -> String {
     })
 }
 
+/// The run every client test steers: rovers at n = 5 from [`STATE`], goal pos-r1=ridge,
+/// with `rest` (its ticks, faults) and the environment `env`.
+fn launch_rovers(tag: &str, rest: &[&str], env: &[(&str, &str)]) -> Launch {
+    let dom = domain("rovers.dom");
+    let mut args = vec![
+        dom.to_str().unwrap(),
+        "-n",
+        "5",
+        "--state",
+        STATE,
+        "--goal",
+        "pos-r1=ridge",
+    ];
+    args.extend_from_slice(rest);
+    Launch::start(tag, &args, env)
+}
+
 #[test]
 fn python_client_watches_sets_goals_and_observes() {
     let Some(python) = python_env() else { return };
     let _g = serial();
-    let dom = domain("rovers.dom");
-    let mut l = Launch::start(
-        "client",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "5",
-            "--ticks",
-            "0",
-            "--tick-ms",
-            "100",
-            "--state",
-            STATE,
-            "--goal",
-            "pos-r1=ridge",
-        ],
-        &[],
-    );
+    let mut l = launch_rovers("client", &["--ticks", "0", "--tick-ms", "100"], &[]);
     let ep = endpoint(&mut l);
     let mut script = Script::start(&python, &ep, "steer");
     let found = script.line(&l, Duration::from_secs(120));
@@ -187,34 +187,10 @@ fn no_change_is_promised_past_the_last_tick_and_the_end_is_said() {
     let Some(python) = python_env() else { return };
     let _g = serial();
     let scratch = Scratch::new("client-late-agents");
-    let agent = bin("uplan-agent");
-    let wrapper = scratch.file(
-        "late-agent.sh",
-        format!("#!/bin/sh\nsleep 4\nexec '{}' \"$@\"\n", agent.display()),
-    );
-    std::fs::set_permissions(
-        &wrapper,
-        std::os::unix::fs::PermissionsExt::from_mode(0o755),
-    )
-    .unwrap();
-    let dom = domain("rovers.dom");
-    let mut l = Launch::start(
+    let wrapper = scratch.agent_wrapper("late-agent.sh", "sleep 4\nexec {agent} \"$@\"");
+    let mut l = launch_rovers(
         "client-ends",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "5",
-            "--ticks",
-            "3",
-            "--tick-ms",
-            "2000",
-            "--state",
-            STATE,
-            "--goal",
-            "pos-r1=ridge",
-            "--faults",
-            "kill=r2@2",
-        ],
+        &["--ticks", "3", "--tick-ms", "2000", "--faults", "kill=r2@2"],
         &[("UPLAN_AGENT", &wrapper)],
     );
     let ep = endpoint(&mut l);
@@ -268,22 +244,9 @@ fn no_change_is_promised_past_the_last_tick_and_the_end_is_said() {
 fn an_interrupt_leaves_accepted_changes_listed_in_the_summary() {
     let Some(python) = python_env() else { return };
     let _g = serial();
-    let dom = domain("rovers.dom");
-    let mut l = Launch::start(
+    let mut l = launch_rovers(
         "client-interrupted",
-        &[
-            dom.to_str().unwrap(),
-            "-n",
-            "5",
-            "--ticks",
-            "0",
-            "--tick-ms",
-            "5000",
-            "--state",
-            STATE,
-            "--goal",
-            "pos-r1=ridge",
-        ],
+        &["--ticks", "0", "--tick-ms", "5000"],
         &[],
     );
     let ep = endpoint(&mut l);

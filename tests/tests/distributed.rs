@@ -500,18 +500,7 @@ fn agents_leave_when_the_coordinator_is_killed() {
 #[test]
 fn an_agent_whose_log_cannot_be_written_still_plans() {
     let s = Scratch::new("agent-full-log");
-    let wrapper = s.file(
-        "full-log-agent.sh",
-        format!(
-            "#!/bin/sh\nexec '{}' \"$@\" 2>/dev/full\n",
-            bin("uplan-agent").display()
-        ),
-    );
-    std::fs::set_permissions(
-        &wrapper,
-        std::os::unix::fs::PermissionsExt::from_mode(0o755),
-    )
-    .unwrap();
+    let wrapper = s.agent_wrapper("full-log-agent.sh", "exec {agent} \"$@\" 2>/dev/full");
     let mut l = launch(
         "fulllog",
         &domain("rovers.dom"),
