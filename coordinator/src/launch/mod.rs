@@ -733,14 +733,13 @@ fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
             g("plan_mismatches")
         ),
     };
-    let ticks = s["ticks"].as_u64().unwrap_or(0);
-    let plural = |n: u64| if n == 1 { "" } else { "s" };
+    let counted = crate::output::counted;
     format!(
-        "{}: {ticks} tick{} x {agents} agent{}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
+        "{}: {} x {}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
          decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
         if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
-        plural(ticks),
-        plural(agents as u64),
+        counted(s["ticks"].as_u64().unwrap_or(0), "tick"),
+        counted(agents as u64, "agent"),
         g("coordinated"),
         g("fallback"),
         // Every agent-tick is one of the four: the line adds up to ticks x agents.
@@ -789,5 +788,9 @@ mod tests {
             ),
             "{line}"
         );
+        let mut one = s.clone();
+        one["ticks"] = 1.into();
+        let line = super::final_line(&one, 1, std::path::Path::new("runs/r"));
+        assert!(line.starts_with("done: 1 tick x 1 agent: "), "{line}");
     }
 }
