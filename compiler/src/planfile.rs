@@ -48,16 +48,15 @@ const FORMAT: Format = Format {
 };
 
 /// Does a file that begins with `prefix` begin as a plan file does? Enough of a prefix is
-/// [`MAGIC_PREFIX_LEN`] bytes; a shorter one is not a plan file's.
+/// [`magic_prefix_len`] bytes; a shorter one is not a plan file's.
 pub fn begins_like_plan_file(prefix: &[u8]) -> bool {
     frame::begins_with_magic(prefix, &FORMAT)
 }
 
-/// How many bytes [`begins_like_plan_file`] needs: the map's head, the key `magic` and the
-/// magic tag, each with its CBOR head.
-pub const MAGIC_PREFIX_LEN: usize = 1 + 1 + 5 + 1 + MAGIC.len();
-// The tag's CBOR head is one byte only below 24 bytes.
-const _: () = assert!(MAGIC.len() < 24);
+/// How many bytes [`begins_like_plan_file`] needs to tell.
+pub fn magic_prefix_len() -> usize {
+    frame::magic_prefix_len(&FORMAT)
+}
 
 /// What a plan file holds, as read (the checksum was checked in the frame).
 #[derive(Deserialize)]

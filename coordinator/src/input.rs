@@ -36,12 +36,10 @@ fn begins_like_plan_file(path: &Path) -> bool {
     if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
         return false;
     }
-    let mut prefix = Vec::with_capacity(planfile::MAGIC_PREFIX_LEN);
+    let len = planfile::magic_prefix_len();
+    let mut prefix = Vec::with_capacity(len);
     std::fs::File::open(path)
-        .and_then(|f| {
-            f.take(planfile::MAGIC_PREFIX_LEN as u64)
-                .read_to_end(&mut prefix)
-        })
+        .and_then(|f| f.take(len as u64).read_to_end(&mut prefix))
         .is_ok_and(|_| planfile::begins_like_plan_file(&prefix))
 }
 

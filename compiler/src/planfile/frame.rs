@@ -108,10 +108,15 @@ fn magic_tag(f: &Format) -> Vec<u8> {
     tag
 }
 
+/// How many bytes [`begins_with_magic`] looks at: the map's head and the magic tag.
+pub(crate) fn magic_prefix_len(f: &Format) -> usize {
+    1 + magic_tag(f).len()
+}
+
 /// Do `bytes` begin as a file of format `f` does, map head and magic tag whole?
 pub(crate) fn begins_with_magic(bytes: &[u8], f: &Format) -> bool {
     let tag = magic_tag(f);
-    bytes.len() > tag.len() && bytes[0] & 0xe0 == 0xa0 && bytes[1..=tag.len()] == tag[..]
+    bytes.len() >= magic_prefix_len(f) && bytes[0] & 0xe0 == 0xa0 && bytes[1..=tag.len()] == tag[..]
 }
 
 /// Check the frame of `bytes` and decode its map; the error says what is wrong.
