@@ -146,6 +146,16 @@ pub enum ProcessFault<A> {
 pub struct Spec<A> {
     pub messages: Vec<MessageFault<A>>,
     pub processes: Vec<ProcessFault<A>>,
+    /// Each item as typed, for messages about it: `typed.messages[i]` is the item of
+    /// `messages[i]`, `typed.processes[i]` that of `processes[i]`.
+    pub typed: Typed,
+}
+
+/// The items of a spec as typed, trimmed, in the order of [`Spec`]'s two lists.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Typed {
+    pub messages: Vec<String>,
+    pub processes: Vec<String>,
 }
 
 impl<A> Default for Spec<A> {
@@ -153,6 +163,7 @@ impl<A> Default for Spec<A> {
         Spec {
             messages: Vec::new(),
             processes: Vec::new(),
+            typed: Typed::default(),
         }
     }
 }
@@ -160,6 +171,16 @@ impl<A> Default for Spec<A> {
 impl<A> Spec<A> {
     pub fn is_empty(&self) -> bool {
         self.messages.is_empty() && self.processes.is_empty()
+    }
+
+    /// Message fault `i` as typed, quoted for a message (control characters escaped).
+    fn typed_message(&self, i: usize) -> String {
+        names::quote(self.typed.messages.get(i).map_or("", String::as_str)).into_owned()
+    }
+
+    /// Process fault `i` as typed, quoted for a message.
+    fn typed_process(&self, i: usize) -> String {
+        names::quote(self.typed.processes.get(i).map_or("", String::as_str)).into_owned()
     }
 }
 
@@ -369,10 +390,10 @@ fn process(item: &str, kind: &str, rest: &str) -> Result<ProcessFault<String>, S
 ///   process to kill, and the run would report a kill that did nothing.
 ///
 /// (Message faults may overlap: they compose, see [`inject`].)
-fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Result<(), SpecError> {
+fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[String]) -> Result<(), SpecError> {
     for (j, later) in processes.iter().enumerate() {
         for (i, earlier) in processes[..j].iter().enumerate() {
-            conflict((earlier, typed[i]), (later, typed[j]))?;
+            conflict((earlier, &typed[i]), (later, &typed[j]))?;
         }
     }
     for (j, p) in processes.iter().enumerate() {
@@ -386,8 +407,8 @@ fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Resul
                 "'{}' and '{}': agent '{}' is killed at tick {when} while it is killed since \
                  tick {at}: there is no process to kill; restart it before tick {when}, or \
                  leave the second kill out",
-                names::quote(typed[i]),
-                names::quote(typed[j]),
+                names::quote(&typed[i]),
+                names::quote(&typed[j]),
                 show(agent)
             )));
         }
@@ -397,7 +418,7 @@ fn refuse_conflicts(processes: &[ProcessFault<String>], typed: &[&str]) -> Resul
             continue;
         };
         if let Some((_, i)) = killed_before(processes, agent, |at, _| at < *from) {
-            let (first, second) = (typed[i.min(j)], typed[i.max(j)]);
+            let (first, second) = (&typed[i.min(j)], &typed[i.max(j)]);
             return Err(SpecError(format!(
                 "'{}' and '{}': agent '{}' is stopped at tick {from} while it is killed: \
                  there is no process to stop; restart it before tick {from}, or leave the \
@@ -501,8 +522,6 @@ impl Spec<String> {
         if text.trim().is_empty() || text.trim() == "none" {
             return Ok(spec);
         }
-        // The item of each process fault, as typed, for messages that name two items.
-        let mut typed = Vec::new();
         for item in names::split(text, ',').map_err(SpecError)? {
             let item = names::trim(item);
             if item.is_empty() {
@@ -519,7 +538,7 @@ impl Spec<String> {
                 spec.processes.push(ProcessFault::RouterRestart {
                     at: tick(item, at)?,
                 });
-                typed.push(item);
+                spec.typed.processes.push(item.to_string());
                 continue;
             }
             let Some((kind, rest)) = names::split_once(item, "=") else {
@@ -534,10 +553,13 @@ impl Spec<String> {
                 _ => None,
             };
             match (m, &*kind) {
-                (Some(k), _) => spec.messages.push(message(item, k, rest)?),
+                (Some(k), _) => {
+                    spec.messages.push(message(item, k, rest)?);
+                    spec.typed.messages.push(item.to_string());
+                }
                 (None, k @ ("kill" | "restart" | "stop")) => {
                     spec.processes.push(process(item, k, rest)?);
-                    typed.push(item);
+                    spec.typed.processes.push(item.to_string());
                 }
                 (None, k) => {
                     return err(
@@ -547,7 +569,7 @@ impl Spec<String> {
                 }
             }
         }
-        refuse_conflicts(&spec.processes, &typed)?;
+        refuse_conflicts(&spec.processes, &spec.typed.processes)?;
         Ok(spec)
     }
 
@@ -603,6 +625,7 @@ impl Spec<String> {
         Ok(Spec {
             messages,
             processes,
+            typed: self.typed.clone(),
         })
     }
 }
@@ -611,14 +634,15 @@ impl Spec<usize> {
     /// Every link must join a parent and its child (`parent[i]` is agent i's parent):
     /// messages travel on no other.
     pub fn check_links(&self, parent: &[Option<usize>], names: &[String]) -> Result<(), SpecError> {
-        for m in &self.messages {
+        for (i, m) in self.messages.iter().enumerate() {
             if let Some(l) = &m.link {
                 let (a, b) = (l.from, l.to);
                 if parent[a] != Some(b) && parent[b] != Some(a) {
                     let (a, b) = (show(&names[a]), show(&names[b]));
                     return Err(SpecError(format!(
-                        "{a}>{b}: agents '{a}' and '{b}' exchange no messages: only a parent \
-                         and its child do"
+                        "'{}': agents '{a}' and '{b}' exchange no messages: only a parent \
+                         and its child do",
+                        self.typed_message(i)
                     )));
                 }
             }
@@ -628,32 +652,28 @@ impl Spec<usize> {
 
     /// Every fault must strike within a run of `ticks` ticks (0 to `ticks` − 1): one
     /// that starts after the last tick would be accepted and never happen.
-    pub fn check_ticks(&self, ticks: u64, names: &[String]) -> Result<(), SpecError> {
+    pub fn check_ticks(&self, ticks: u64) -> Result<(), SpecError> {
         let last = ticks.saturating_sub(1);
-        let late = |what: String, at: u64| {
+        let late = |typed: String, at: u64| {
             Err(SpecError(format!(
-                "{what}@{at} comes after the run's last tick, {last} (--ticks {ticks}): it \
-                 would never happen"
+                "'{typed}' strikes at tick {at}, after the run's last tick, {last} (--ticks \
+                 {ticks}): it would never happen"
             )))
         };
-        for m in &self.messages {
+        for (i, m) in self.messages.iter().enumerate() {
             if m.ticks.from > last {
-                return late(m.kind.name().to_string(), m.ticks.from);
+                return late(self.typed_message(i), m.ticks.from);
             }
         }
-        for p in &self.processes {
-            let (what, at) = match p {
-                ProcessFault::Kill { agent, at } => (format!("kill={}", show(&names[*agent])), at),
-                ProcessFault::Restart { agent, at } => {
-                    (format!("restart={}", show(&names[*agent])), at)
-                }
-                ProcessFault::Stop { agent, from, .. } => {
-                    (format!("stop={}", show(&names[*agent])), from)
-                }
-                ProcessFault::RouterRestart { at } => ("router-restart".to_string(), at),
+        for (i, p) in self.processes.iter().enumerate() {
+            let at = match *p {
+                ProcessFault::Kill { at, .. }
+                | ProcessFault::Restart { at, .. }
+                | ProcessFault::RouterRestart { at } => at,
+                ProcessFault::Stop { from, .. } => from,
             };
-            if *at > last {
-                return late(what, *at);
+            if at > last {
+                return late(self.typed_process(i), at);
             }
         }
         Ok(())

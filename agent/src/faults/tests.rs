@@ -259,10 +259,16 @@ fn escaped_names_hold_separators_and_backslashes() {
     let r = s.resolve(&odd_names()).unwrap();
     assert_eq!(r.processes[0], ProcessFault::Kill { agent: 0, at: 2 });
     assert_eq!(r.messages[0].link.as_ref().unwrap().from, 2);
-    // Escapes in keywords and numbers read as the characters they escape.
-    assert_eq!(
+    // Escapes in keywords and numbers read as the characters they escape; each item
+    // is kept as typed.
+    let (escaped, plain) = (
         Spec::parse(r"kil\l=r1@\3, router\-restart@9").unwrap(),
-        Spec::parse("kill=r1@3, router-restart@9").unwrap()
+        Spec::parse("kill=r1@3, router-restart@9").unwrap(),
+    );
+    assert_eq!(escaped.processes, plain.processes);
+    assert_eq!(
+        escaped.typed.processes,
+        [r"kil\l=r1@\3", r"router\-restart@9"]
     );
 }
 
@@ -309,7 +315,7 @@ fn messages_quote_names_as_they_are_typed() {
         .unwrap();
     assert_eq!(
         s.check_links(&parents, &names).unwrap_err().0,
-        r"a\,b>x\@y: agents 'a\,b' and 'x\@y' exchange no messages: only a parent and its child do"
+        r"'drop=1:a\,b>x\@y': agents 'a\,b' and 'x\@y' exchange no messages: only a parent and its child do"
     );
 }
 
@@ -365,18 +371,26 @@ fn faults_after_the_last_tick_are_refused() {
             .unwrap()
             .resolve(&names)
             .unwrap()
-            .check_ticks(3, &names)
+            .check_ticks(3)
     };
+    // Each quoted as typed, among others that are fine.
     for (spec, message) in [
         (
             "kill=r1@3",
-            "--faults: kill=r1@3 comes after the run's last tick, 2 (--ticks 3)",
+            "--faults: 'kill=r1@3' strikes at tick 3, after the run's last tick, 2 (--ticks 3)",
         ),
-        ("restart=r2@50", "restart=r2@50 comes after"),
-        ("stop=r3@3..9", "stop=r3@3 comes after"),
-        ("router-restart@4", "router-restart@4 comes after"),
-        ("drop=0.5@3..", "drop@3 comes after"),
-        ("delay=1ms:r1>r2@7", "delay@7 comes after"),
+        ("restart=r2@50", "'restart=r2@50' strikes at tick 50, after"),
+        (
+            "kill=r1@1, stop=r3@3..9",
+            "'stop=r3@3..9' strikes at tick 3, after",
+        ),
+        (" router-restart@4 ", "'router-restart@4' strikes at tick 4"),
+        ("dup=1,drop=0.5@3..", "'drop=0.5@3..' strikes at tick 3"),
+        ("delay=1ms:r1>r2@7", "'delay=1ms:r1>r2@7' strikes at tick 7"),
+        (
+            "delay=1ms:r1>r2@1..9, delay=2ms:r1<>r3@4..5",
+            "'delay=2ms:r1<>r3@4..5' strikes at tick 4",
+        ),
     ] {
         let e = check(spec).unwrap_err().to_string();
         assert!(

@@ -342,7 +342,7 @@ fn fault_schedule(a: &LaunchArgs, dist: &Distribution) -> Result<Schedule> {
         // A run of --ticks 0 goes on until interrupted: any tick may come.
         .and_then(|s| match a.ticks {
             0 => Ok(s),
-            t => s.check_ticks(t, names).map(|()| s),
+            t => s.check_ticks(t).map(|()| s),
         })
         .map_err(|e| Error::Invalid(e.to_string()))?;
     Ok(Schedule { spec })

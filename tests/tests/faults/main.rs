@@ -155,7 +155,10 @@ fn bad_fault_specs_are_refused_before_anything_starts() {
             "kill=nobody@3",
             "no agent 'nobody' in this domain (agents: s1, s2, s3)",
         ),
-        ("drop=1:s2>s3", "exchange no messages"),
+        (
+            "drop=1:s2>s3",
+            "'drop=1:s2>s3': agents 's2' and 's3' exchange no messages",
+        ),
         ("stop=s2@5", "stop needs a closed range"),
         (
             "stop=s2@1..1,stop=s2@1..3",
