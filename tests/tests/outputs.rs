@@ -372,8 +372,10 @@ fn an_interrupted_run_keeps_its_record_whole() {
 /// A record that cannot grow — a full disk, here a cap on file size (RLIMIT_FSIZE, which
 /// fails a write past it the way ENOSPC does: what fits is written) — ends the launch
 /// with exit status 1 and leaves `world.jsonl` and `decisions.jsonl` in whole lines, every
-/// one of them a tick's JSON, the last tick that did not fit left out; no agent is left.
-/// (Before, `world.jsonl` ended in the half of a line that fitted.)
+/// one of them a tick's JSON, the last tick that did not fit left out of both; no agent
+/// is left, and `summary.json` (small enough to fit) counts the ticks recorded and says
+/// why the run stopped. (Before, `world.jsonl` ended in the half of a line that fitted;
+/// then the run ended without a summary.)
 #[test]
 fn a_record_that_cannot_grow_ends_in_whole_lines() {
     use std::os::unix::process::CommandExt;
@@ -429,6 +431,23 @@ fn a_record_that_cannot_grow_ends_in_whole_lines() {
     let world = std::fs::read_to_string(dir.join("world.jsonl")).unwrap();
     assert!(
         world.len() < cap as usize && world.lines().count() < 200,
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let ticks = world.lines().count() as u64;
+    assert_eq!(summary["ticks"], ticks, "{summary}");
+    assert_eq!(summary["interrupted"], true, "{summary}");
+    assert!(
+        summary["record_error"]
+            .as_str()
+            .is_some_and(|e| e.contains("world.jsonl")),
+        "{summary}"
+    );
+    let decisions = std::fs::read_to_string(dir.join("decisions.jsonl")).unwrap();
+    assert_eq!(decisions.lines().count() as u64, 2 * ticks, "{err}");
+    assert!(
+        err.contains(&format!("stopped the run after {ticks} ticks")),
         "{err}"
     );
 }

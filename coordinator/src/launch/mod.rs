@@ -481,8 +481,15 @@ impl Ctx<'_> {
             Joined::All => None,
             Joined::Interrupted(c) => Some(c),
         };
+        // A tick that the record cannot take (a full disk) ends the run as an interrupt
+        // does, with the record whole up to the tick before.
+        let mut record_error: Option<String> = None;
         let mut t = 0;
-        while interrupted.is_none() && stdout_error.is_none() && (a.ticks == 0 || t < a.ticks) {
+        while interrupted.is_none()
+            && stdout_error.is_none()
+            && record_error.is_none()
+            && (a.ticks == 0 || t < a.ticks)
+        {
             // The signal may have been seen inside the last tick, so look at the value,
             // not only for a change.
             interrupted = *shutdown.borrow();
@@ -496,11 +503,13 @@ impl Ctx<'_> {
                 .tick(t, &mut events, &mut shutdown, &mut agents)
                 .await?
             {
-                Some(report) => {
-                    let (record, line) = out.tick(&world, &report, &mut stats)?;
-                    stdout_error = output::say(&line).err();
-                    world.publish_record(record).await;
-                }
+                Some(report) => match out.tick(&world, &report, &mut stats) {
+                    Ok((record, line)) => {
+                        stdout_error = output::say(&line).err();
+                        world.publish_record(record).await;
+                    }
+                    Err(e) => record_error = Some(e),
+                },
                 None => interrupted = *shutdown.borrow(),
             }
             t += 1;
@@ -521,7 +530,7 @@ impl Ctx<'_> {
         // their way are refused, each with its answer (or, for a put, in the summary).
         // Then the clients are told the run has ended, after its last record.
         let last = stats.ticks.checked_sub(1);
-        let cut = interrupted.is_some() || stdout_error.is_some();
+        let cut = interrupted.is_some() || stdout_error.is_some() || record_error.is_some();
         net.undeclare_changes();
         world.refuse_late_changes(last, &mut events);
         net.publish_end(
@@ -543,9 +552,11 @@ impl Ctx<'_> {
         extra.insert("disturb".into(), json!(a.disturb));
         extra.insert("router".into(), json!(endpoint));
         extra.insert("links".into(), json!(a.links.name()));
-        // Cut short, by a signal or by a failed write to standard output (which says).
+        // Cut short, by a signal or by a failed write to standard output or to the
+        // record (which say).
         extra.insert("interrupted".into(), json!(cut));
         extra.insert("stdout_error".into(), json!(stdout_error));
+        extra.insert("record_error".into(), json!(record_error));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));
         // What the router was made with (the file's, or Zenoh's default, when not given).
@@ -554,10 +565,24 @@ impl Ctx<'_> {
         extra.insert("agent_peak_rss_kib".into(), Value::Object(peak));
         let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
         let summary = stats.summary(&world, &recovery, extra);
-        write_json(&self.dir.join(SUMMARY), &summary)?;
+        let written = write_json(&self.dir.join(SUMMARY), &summary);
+        if let Some(e) = record_error {
+            drop(world);
+            net.close().await;
+            let summary = match written {
+                Ok(()) => String::new(),
+                Err(s) => format!(" (and {s})"),
+            };
+            return Err(format!(
+                "{e}; stopped the run after {}{summary}, its record is in {}",
+                crate::output::counted(stats.ticks, "tick"),
+                uplan_compiler::error::path(&self.dir)
+            ));
+        }
+        written?;
         let cut_by_stdout = stdout_error.is_some();
         if !cut_by_stdout {
-            stdout_error = output::say(&final_line(&summary, n, &self.dir)).err();
+            stdout_error = output::say(&output::final_line(&summary, n, &self.dir)).err();
         }
 
         drop(world);
@@ -715,45 +740,6 @@ impl Ctx<'_> {
     }
 }
 
-fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
-    let g = |k: &str| s[k].to_string();
-    let reached = match s["goal_reached_at"].as_u64() {
-        Some(t) => format!("goal reached at tick {t}"),
-        None if s["goal_reached"].as_bool() == Some(true) => {
-            "goal reached after the last tick".into()
-        }
-        None => "goal not reached".into(),
-    };
-    // Never expected, so said only when it happened.
-    let mismatches = match (s["cost_mismatches"].as_u64(), s["plan_mismatches"].as_u64()) {
-        (Some(0), Some(0)) => String::new(),
-        _ => format!(
-            ", {} costing other than centralized, {} not executed as planned",
-            g("cost_mismatches"),
-            g("plan_mismatches")
-        ),
-    };
-    let counted = crate::output::counted;
-    format!(
-        "{}: {} x {}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
-         decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
-        if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
-        counted(s["ticks"].as_u64().unwrap_or(0), "tick"),
-        counted(agents as u64, "agent"),
-        g("coordinated"),
-        g("fallback"),
-        // Every agent-tick is one of the four: the line adds up to ticks x agents.
-        g("down"),
-        g("missing"),
-        g("unsafe_actions"),
-        g("latency_us_p50"),
-        g("latency_us_p99"),
-        g("messages_sent"),
-        g("bytes_sent"),
-        uplan_compiler::error::path(dir)
-    )
-}
-
 /// `summary.json`, `agents.json`: written whole ([`crate::sink::write`]), so that a reader
 /// (a test killing agents by their pids, say) never sees half of one.
 fn write_json(path: &Path, v: &Value) -> std::result::Result<(), String> {
@@ -765,32 +751,4 @@ fn signal(
     kind: tokio::signal::unix::SignalKind,
 ) -> std::result::Result<tokio::signal::unix::Signal, String> {
     tokio::signal::unix::signal(kind).map_err(|e| format!("signal handler: {e}"))
-}
-
-#[cfg(test)]
-mod tests {
-    use serde_json::json;
-
-    /// The last line counts every kind of agent-tick, so that its counts add up to
-    /// ticks × agents (it left out `down`: "42 coordinated, 13 fallback, 0 missing" of 60).
-    #[test]
-    fn the_last_line_counts_every_agent_tick() {
-        let s = json!({
-            "ticks": 3, "coordinated": 3, "fallback": 1, "down": 2, "missing": 0,
-            "unsafe_actions": 0, "cost_mismatches": 0, "plan_mismatches": 0,
-            "goal_reached_at": 1, "latency_us_p50": 10, "latency_us_p99": 20,
-            "messages_sent": 5, "bytes_sent": 100,
-        });
-        let line = super::final_line(&s, 2, std::path::Path::new("runs/r"));
-        assert!(
-            line.starts_with(
-                "done: 3 ticks x 2 agents: 3 coordinated, 1 fallback, 2 down, 0 missing, 0 unsafe;"
-            ),
-            "{line}"
-        );
-        let mut one = s.clone();
-        one["ticks"] = 1.into();
-        let line = super::final_line(&one, 1, std::path::Path::new("runs/r"));
-        assert!(line.starts_with("done: 1 tick x 1 agent: "), "{line}");
-    }
 }

@@ -11,7 +11,7 @@
 //!
 //! Lines are flushed every tick, so an interrupted run leaves whole lines (they are the
 //! record as the run goes, so they are appended in place; `summary.json` is written whole,
-//! at the end). The same tick,
+//! at the end). A tick goes into both records or into neither ([`append_tick`]). The same tick,
 //! the world line with the agents' lines under `decisions`, is the record that the client
 //! API publishes.
 
@@ -65,12 +65,8 @@ impl Record {
                 Ok(())
             }
             Err(e) => {
-                // Writes go on from the file's offset, so the cut must move it back too.
-                let cut = self.file.set_len(self.len).and_then(|()| {
-                    std::io::Seek::seek(&mut self.file, std::io::SeekFrom::Start(self.len))
-                });
-                let kept = match cut {
-                    Ok(_) => "its last tick left out".to_string(),
+                let kept = match self.cut(self.len) {
+                    Ok(()) => "its last tick left out".to_string(),
                     Err(c) => format!("and could not be cut back to its last whole tick: {c}"),
                 };
                 Err(format!(
@@ -80,6 +76,40 @@ impl Record {
             }
         }
     }
+
+    /// Cut the record back to its first `len` bytes, the end of a whole tick.
+    fn cut(&mut self, len: u64) -> std::io::Result<()> {
+        // Writes go on from the file's offset, so the cut must move it back too.
+        self.file.set_len(len)?;
+        std::io::Seek::seek(&mut self.file, std::io::SeekFrom::Start(len))?;
+        self.len = len;
+        Ok(())
+    }
+}
+
+/// Append one tick's lines to both records, or to neither: when the second write fails
+/// (a full disk), the first record loses the tick again, so that `world.jsonl` and
+/// `decisions.jsonl` always hold the same ticks.
+fn append_tick(
+    first: &mut Record,
+    first_lines: &str,
+    second: &mut Record,
+    second_lines: &str,
+) -> Result<(), String> {
+    let before = first.len;
+    first.append(first_lines)?;
+    second
+        .append(second_lines)
+        .map_err(|e| match first.cut(before) {
+            Ok(()) => format!(
+                "{e}; the tick is left out of {} too",
+                uplan_compiler::error::path(&first.path)
+            ),
+            Err(c) => format!(
+                "{e}; {} could not be cut back to the same tick: {c}",
+                uplan_compiler::error::path(&first.path)
+            ),
+        })
 }
 
 pub fn assignment(d: &Domain, values: impl IntoIterator<Item = (usize, u16)>) -> Value {
@@ -303,7 +333,8 @@ impl Outputs {
         })
     }
 
-    /// Write one tick's lines and count it in `stats`. Returns the tick's record for the
+    /// Write one tick's lines and count it in `stats`; a tick that cannot be written is
+    /// neither in the records nor in `stats`. Returns the tick's record for the
     /// clients and its line for stdout.
     pub fn tick(
         &mut self,
@@ -323,14 +354,6 @@ impl Outputs {
             .iter()
             .zip(&r.state)
             .all(|(g, s)| g.is_none_or(|g| g == *s));
-        // A new goal is a new task: when it is first reached is counted afresh.
-        if r.goal_changed {
-            stats.goal_reached_at = None;
-        }
-        if goal_holds && stats.goal_reached_at.is_none() {
-            stats.goal_reached_at = Some(r.tick);
-        }
-        stats.add(r, central);
         let status = match (r.coordinated, r.cost) {
             (true, Some(_)) => "plan",
             (true, None) => "unreachable",
@@ -359,7 +382,6 @@ impl Outputs {
             "disturbed": assignment(d, r.disturbed.iter().copied()),
             "latency_us": r.latency_us,
         });
-        self.world.append(&format!("{line}\n"))?;
         let mut lines = Vec::with_capacity(r.decisions.len());
         let mut text = String::new();
         for (a, got) in r.decisions.iter().enumerate() {
@@ -386,7 +408,21 @@ impl Outputs {
             text.push('\n');
             lines.push(line);
         }
-        self.decisions.append(&text)?;
+        append_tick(
+            &mut self.world,
+            &format!("{line}\n"),
+            &mut self.decisions,
+            &text,
+        )?;
+        // Counted once recorded: a tick that did not fit is in no total either.
+        // A new goal is a new task: when it is first reached is counted afresh.
+        if r.goal_changed {
+            stats.goal_reached_at = None;
+        }
+        if goal_holds && stats.goal_reached_at.is_none() {
+            stats.goal_reached_at = Some(r.tick);
+        }
+        stats.add(r, central);
         line["decisions"] = Value::Array(lines);
         Ok((line.to_string(), tick_line(w, r, central)))
     }
@@ -440,6 +476,46 @@ fn tick_line(w: &World, r: &TickReport, central: Option<u64>) -> String {
     s
 }
 
+/// The launch's last line on stdout, from its summary.
+pub fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
+    let g = |k: &str| s[k].to_string();
+    let reached = match s["goal_reached_at"].as_u64() {
+        Some(t) => format!("goal reached at tick {t}"),
+        None if s["goal_reached"].as_bool() == Some(true) => {
+            "goal reached after the last tick".into()
+        }
+        None => "goal not reached".into(),
+    };
+    // Never expected, so said only when it happened.
+    let mismatches = match (s["cost_mismatches"].as_u64(), s["plan_mismatches"].as_u64()) {
+        (Some(0), Some(0)) => String::new(),
+        _ => format!(
+            ", {} costing other than centralized, {} not executed as planned",
+            g("cost_mismatches"),
+            g("plan_mismatches")
+        ),
+    };
+    let counted = crate::output::counted;
+    format!(
+        "{}: {} x {}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
+         decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
+        if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
+        counted(s["ticks"].as_u64().unwrap_or(0), "tick"),
+        counted(agents as u64, "agent"),
+        g("coordinated"),
+        g("fallback"),
+        // Every agent-tick is one of the four: the line adds up to ticks x agents.
+        g("down"),
+        g("missing"),
+        g("unsafe_actions"),
+        g("latency_us_p50"),
+        g("latency_us_p99"),
+        g("messages_sent"),
+        g("bytes_sent"),
+        uplan_compiler::error::path(dir)
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::percentile;
@@ -452,5 +528,66 @@ mod tests {
         assert_eq!(percentile(&v, 50), Some(50));
         assert_eq!(percentile(&v, 99), Some(99));
         assert_eq!(percentile(&[3, 1, 2], 50), Some(2));
+    }
+
+    /// The last line counts every kind of agent-tick, so that its counts add up to
+    /// ticks × agents (it left out `down`: "42 coordinated, 13 fallback, 0 missing" of 60).
+    #[test]
+    fn the_last_line_counts_every_agent_tick() {
+        let s = serde_json::json!({
+            "ticks": 3, "coordinated": 3, "fallback": 1, "down": 2, "missing": 0,
+            "unsafe_actions": 0, "cost_mismatches": 0, "plan_mismatches": 0,
+            "goal_reached_at": 1, "latency_us_p50": 10, "latency_us_p99": 20,
+            "messages_sent": 5, "bytes_sent": 100,
+        });
+        let line = super::final_line(&s, 2, std::path::Path::new("runs/r"));
+        assert!(
+            line.starts_with(
+                "done: 3 ticks x 2 agents: 3 coordinated, 1 fallback, 2 down, 0 missing, 0 unsafe;"
+            ),
+            "{line}"
+        );
+        let mut one = s.clone();
+        one["ticks"] = 1.into();
+        let line = super::final_line(&one, 1, std::path::Path::new("runs/r"));
+        assert!(line.starts_with("done: 1 tick x 1 agent: "), "{line}");
+    }
+
+    /// When the second record cannot take a tick (a full disk), the first loses it
+    /// again: `world.jsonl` and `decisions.jsonl` hold the same ticks, and the next
+    /// write goes on from the end of the last whole one. (Before, `world.jsonl` kept the
+    /// tick that `decisions.jsonl` could not take.)
+    #[test]
+    fn a_tick_goes_into_both_records_or_neither() {
+        use super::{append_tick, Record};
+        let d = crate::sink::Dir::new("records-both");
+        let (w, x) = (d.0.join("world.jsonl"), d.0.join("decisions.jsonl"));
+        let mut world = Record::create(&w).unwrap();
+        let mut decisions = Record::create(&x).unwrap();
+        append_tick(&mut world, "{\"tick\":0}\n", &mut decisions, "{\"d\":0}\n").unwrap();
+        // A handle that cannot write stands for a disk that takes no more.
+        let mut full = Record {
+            path: x.clone(),
+            file: std::fs::File::open(&x).unwrap(),
+            len: decisions.len,
+        };
+        let e = append_tick(&mut world, "{\"tick\":1}\n", &mut full, "{\"d\":1}\n").unwrap_err();
+        assert!(
+            e.contains("decisions.jsonl")
+                && e.contains("the tick is left out of")
+                && e.contains("world.jsonl too"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&w).unwrap(), "{\"tick\":0}\n");
+        assert_eq!(std::fs::read_to_string(&x).unwrap(), "{\"d\":0}\n");
+        append_tick(&mut world, "{\"tick\":1}\n", &mut decisions, "{\"d\":1}\n").unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&w).unwrap(),
+            "{\"tick\":0}\n{\"tick\":1}\n"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&x).unwrap(),
+            "{\"d\":0}\n{\"d\":1}\n"
+        );
     }
 }
