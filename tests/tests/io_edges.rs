@@ -718,6 +718,45 @@ fn launch_port_0_picks_a_free_port() {
     assert!(help.contains("default, or 0: a free one"), "{help}");
 }
 
+/// A `--port` that another process listens on is exit status 1 with one line that says
+/// so, not Zenoh's WARN beside it naming its own source files (`.../tcp.rs:61`).
+#[test]
+fn launch_on_a_port_in_use_says_so_alone() {
+    let s = Scratch::new("port-in-use");
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let rovers = domain("rovers.dom");
+    let out = s.path("run");
+    let o = uplan(
+        &[
+            "launch",
+            rovers.to_str().unwrap(),
+            "-n",
+            "2",
+            "--goal",
+            "sent-r1=t",
+            "--ticks",
+            "2",
+            "--port",
+            &port,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "",
+    );
+    status(
+        &o,
+        1,
+        &[&format!(
+            "uplan: launch: cannot start the Zenoh router on 127.0.0.1:{port}: Address already in use"
+        )],
+    );
+    let err = text(&o).1;
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!err.contains("WARN") && !err.contains(".rs:"), "{err}");
+    drop(taken);
+}
+
 /// One of a thing is singular in every text summary: `run`'s ticks, edges and goals
 /// achieved, as `plan`'s levels and `stats`' variables are.
 #[test]

@@ -787,12 +787,14 @@ fn a_launch_clears_an_earlier_run_first() {
     let o = launch(&rovers);
     let (_, err) = text(&o);
     status(&o, 1, &["cannot start the Zenoh router"]);
-    // Zenoh's own log may say it too; the error is said without Zenoh's source locations.
-    let said = err
-        .lines()
-        .find(|l| l.starts_with("uplan: "))
-        .unwrap_or_default();
-    assert!(said.ends_with("(os error 98)]"), "{err}");
+    // Said once, by uplan, without Zenoh's source locations.
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.trim_end()
+            .ends_with("Address already in use (os error 98)")
+            && !err.contains(".rs:"),
+        "{err}"
+    );
     for f in earlier.iter().chain(&["logs/9.log"]) {
         assert!(!out.join(f).exists(), "{f} of the earlier run is left");
     }

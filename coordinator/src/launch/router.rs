@@ -105,6 +105,13 @@ pub async fn open(
             // retrying.
             None => uplan_agent::ports::listen_ports(1)?[0],
         };
+        // A port in use is found here first: Zenoh would log a WARN naming its own source
+        // files before returning the same error. (std binds with SO_REUSEADDR, so a port
+        // that the router held a moment ago, as on a router restart, is free here.)
+        if let Err(e) = std::net::TcpListener::bind(("127.0.0.1", p)) {
+            last = format!("cannot start the Zenoh router on 127.0.0.1:{p}: {e}");
+            continue;
+        }
         match zenoh::open(config(base, p, lease_ms)?).await {
             Ok(session) => {
                 return Ok(Router {
