@@ -374,8 +374,10 @@ fn an_interrupted_run_keeps_its_record_whole() {
 /// with exit status 1 and leaves `world.jsonl` and `decisions.jsonl` in whole lines, every
 /// one of them a tick's JSON, the last tick that did not fit left out of both; no agent
 /// is left, and `summary.json` (small enough to fit) counts the ticks recorded and says
-/// why the run stopped. (Before, `world.jsonl` ended in the half of a line that fitted;
-/// then the run ended without a summary.)
+/// why the run stopped, and lists every client's put that the run refused, in a record or
+/// in `summary.json`. (Before, `world.jsonl` ended in the half of a line that fitted;
+/// then the run ended without a summary; then the refusals of the tick that did not fit
+/// were in neither.)
 #[test]
 fn a_record_that_cannot_grow_ends_in_whole_lines() {
     use std::os::unix::process::CommandExt;
@@ -406,7 +408,14 @@ fn a_record_that_cannot_grow_ends_in_whole_lines() {
             Ok(())
         });
     }
+    let port = uplan_agent::ports::listen_ports(1).unwrap()[0];
+    cmd.args(["--port", &port.to_string()]);
     let mut run = Running(cmd.spawn().unwrap());
+    // A client puts a goal that is not JSON every other tick. Each is refused, and each
+    // refusal must be listed in a record or in the summary, even in the tick whose record
+    // could not be written (that tick's were once lost).
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let client = refused_puts_until(port, done.clone());
     let until = std::time::Instant::now() + Duration::from_secs(60);
     let status = loop {
         if let Some(st) = run.0.try_wait().unwrap() {
@@ -415,6 +424,8 @@ fn a_record_that_cannot_grow_ends_in_whole_lines() {
         assert!(std::time::Instant::now() < until, "the launch did not end");
         std::thread::sleep(Duration::from_millis(20));
     };
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let puts = client.join().unwrap();
     let left = uplan_tests::launch::leftovers(&dir);
     let err = std::fs::read_to_string(s.path("stderr")).unwrap();
     assert!(left.is_empty(), "agents left running: {left:?}");
@@ -450,6 +461,59 @@ fn a_record_that_cannot_grow_ends_in_whole_lines() {
         err.contains(&format!("stopped the run after {ticks} ticks")),
         "{err}"
     );
+    let refusals = err.matches("refused a client's goal").count();
+    let listed: usize = world
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .chain([summary["client_rejected_unreported"].clone()])
+        .map(|v| {
+            let list = if v.is_array() {
+                &v
+            } else {
+                &v["client_rejected"]
+            };
+            list.as_array().map_or(0, Vec::len)
+        })
+        .sum();
+    assert!(refusals > 0 && puts > 0, "{puts} puts: {err}");
+    assert_eq!(listed, refusals, "{summary}\n{err}");
+}
+
+/// Put a goal that is not JSON on every run's goal key of the router at `port`, every
+/// 40 ms, until `done`; the count of puts.
+fn refused_puts_until(
+    port: u16,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<usize> {
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        rt.block_on(async {
+            let mut c = zenoh::Config::default();
+            let endpoint = format!("[\"tcp/127.0.0.1:{port}\"]");
+            c.insert_json5("mode", "\"client\"").unwrap();
+            c.insert_json5("connect/endpoints", &endpoint).unwrap();
+            c.insert_json5("scouting/multicast/enabled", "false")
+                .unwrap();
+            let stop = || done.load(std::sync::atomic::Ordering::Relaxed);
+            // The router comes up after the compile: try until it does, or the run ends.
+            let session = loop {
+                match zenoh::open(c.clone()).await {
+                    Ok(s) => break s,
+                    Err(_) if !stop() => tokio::time::sleep(Duration::from_millis(20)).await,
+                    Err(_) => return 0,
+                }
+            };
+            let mut puts = 0;
+            while !stop() {
+                if session.put("uplan/*/client/goal", "not json").await.is_ok() {
+                    puts += 1;
+                }
+                tokio::time::sleep(Duration::from_millis(40)).await;
+            }
+            let _ = session.close().await;
+            puts
+        })
+    })
 }
 
 /// An `--out` that exists as a regular file is refused before any work, saying that it

@@ -160,10 +160,16 @@ impl Inbox {
         self.in_tick.iter().map(|a| a.change.clone()).collect()
     }
 
-    /// The tick ran to its record: its changes are applied, and the refused puts listed.
-    pub fn tick_recorded(&mut self) -> Vec<(&'static str, String)> {
+    /// The refused puts that no record lists yet, for the record of the tick under way.
+    pub fn rejected(&self) -> &[(&'static str, String)] {
+        &self.rejected
+    }
+
+    /// The tick is in the record: its changes are applied, and [`Inbox::rejected`] is
+    /// listed there. Until then both stay, for `summary.json` should the record fail.
+    pub fn tick_recorded(&mut self) {
         self.in_tick.clear();
-        std::mem::take(&mut self.rejected)
+        self.rejected.clear();
     }
 
     /// The run's loop has ended after recording tick `last`: every change from now on
@@ -512,10 +518,15 @@ mod tests {
         inbox.receive(&d, &goal, 0, Some(2)).unwrap();
         inbox.answer(put(Kind::Goal, "{}"), "r", Err("goal: refused".into()));
         inbox.start_tick();
+        assert_eq!(inbox.rejected(), [("goal", "goal: refused".into())]);
+        // A tick that is not in the record (it could not be written) leaves both.
+        let (unapplied, unreported) = inbox.leftovers(&d);
+        assert_eq!(unapplied.as_array().map(Vec::len), Some(1));
         assert_eq!(
-            inbox.tick_recorded(),
-            vec![("goal", "goal: refused".into())]
+            unreported,
+            json!([{"key": "goal", "error": "goal: refused"}])
         );
+        inbox.tick_recorded();
         assert_eq!(inbox.leftovers(&d), (json!([]), json!([])));
         inbox.end(None);
         assert!(inbox

@@ -505,6 +505,7 @@ impl Ctx<'_> {
             {
                 Some(report) => match out.tick(&world, &report, &mut stats) {
                     Ok((record, line)) => {
+                        world.inbox.tick_recorded();
                         stdout_error = output::say(&line).err();
                         world.publish_record(record).await;
                     }

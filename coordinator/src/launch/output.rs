@@ -414,7 +414,8 @@ impl Outputs {
             &mut self.decisions,
             &text,
         )?;
-        // Counted once recorded: a tick that did not fit is in no total either.
+        // Counted once recorded: a tick that did not fit is in none of `stats`' totals
+        // (the world did act in it, and its messages were counted as they came).
         // A new goal is a new task: when it is first reached is counted afresh.
         if r.goal_changed {
             stats.goal_reached_at = None;

@@ -336,7 +336,8 @@ impl<'a> World<'a> {
                 },
             }
         }
-        let client_rejected = self.inbox.tick_recorded();
+        // Listed, not yet taken: that is for the record's writer, once the tick is in.
+        let client_rejected = self.inbox.rejected().to_vec();
         Ok(Some(TickReport {
             tick: t,
             state: state_before,
