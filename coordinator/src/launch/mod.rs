@@ -276,23 +276,21 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
     if let Some(p) = &a.zenoh_config {
         let shown = uplan_compiler::error::path(p);
         std::fs::read(p).map_err(|e| Error::io(&shown, e))?;
-        zenoh::Config::from_file(p).map_err(|e| {
-            Error::Invalid(format!(
-                "{shown}: bad Zenoh configuration: {}",
-                uplan_agent::zenoh_config_error(&e.to_string())
-            ))
-        })?;
-        // The file's lease is held to --lease-ms's floor: below it the agents' links
-        // expire between keep-alives and they join and leave all run long.
-        if a.lease_ms.is_none() {
-            let lease = router::lease_ms(Some(p), None).map_err(Error::Invalid)?;
-            if lease < MIN_LEASE_MS {
-                return Err(Error::Invalid(format!(
-                    "{shown}: transport/link/tx/lease is {lease} ms; a run's lease is at \
-                     least {MIN_LEASE_MS} ms (as --lease-ms)"
-                )));
-            }
-        }
+    }
+    // What the router is made with (the option, the file's, or Zenoh's default), from the
+    // router's own configuration, which refuses a bad file: known now, for summary.json,
+    // so that a file changed or gone during the run cannot fail its end.
+    let lease_ms =
+        router::lease_ms(a.zenoh_config.as_deref(), a.lease_ms).map_err(Error::Invalid)?;
+    // The file's lease is held to --lease-ms's floor (which clap holds the option to):
+    // below it the agents' links expire between keep-alives and they join and leave all
+    // run long.
+    if let (Some(p), true) = (&a.zenoh_config, lease_ms < MIN_LEASE_MS) {
+        return Err(Error::Invalid(format!(
+            "{}: transport/link/tx/lease is {lease_ms} ms; a run's lease is at least \
+             {MIN_LEASE_MS} ms (as --lease-ms)",
+            uplan_compiler::error::path(p)
+        )));
     }
     if let Some(dir) = &a.out {
         crate::sink::refuse_non_directories("--out", dir, &rundir::SUBDIRECTORIES)?;
@@ -325,6 +323,7 @@ pub fn run(a: LaunchArgs) -> Result<ExitCode> {
         dir,
         part_files,
         deadline_ms,
+        lease_ms,
         schedule,
     };
     rt.block_on(ctx.launch(q)).map_err(failure)
@@ -355,6 +354,7 @@ struct Ctx<'a> {
     dir: PathBuf,
     part_files: Vec<PathBuf>,
     deadline_ms: u64,
+    lease_ms: u64,
     schedule: Schedule,
 }
 
@@ -560,45 +560,36 @@ impl Ctx<'_> {
         extra.insert("record_error".into(), json!(record_error));
         extra.insert("faults".into(), json!(a.faults.as_deref().unwrap_or("")));
         extra.insert("seed".into(), json!(a.seed));
-        // What the router was made with (the file's, or Zenoh's default, when not given).
-        let lease = router::lease_ms(a.zenoh_config.as_deref(), a.lease_ms)?;
-        extra.insert("lease_ms".into(), json!(lease));
+        extra.insert("lease_ms".into(), json!(self.lease_ms));
         extra.insert("agent_peak_rss_kib".into(), Value::Object(peak));
         let recovery = faults::recovery(&self.schedule, &stats.coordinated_ticks);
         let summary = stats.summary(&world, &recovery, extra);
         let written = write_json(&self.dir.join(SUMMARY), &summary);
-        if let Some(e) = record_error {
-            drop(world);
-            net.close().await;
-            let summary = match written {
-                Ok(()) => String::new(),
-                Err(s) => format!(" (and {s})"),
-            };
-            return Err(format!(
-                "{e}; stopped the run after {}{summary}, its record is in {}",
-                crate::output::counted(stats.ticks, "tick"),
-                uplan_compiler::error::path(&self.dir)
-            ));
-        }
-        written?;
-        let cut_by_stdout = stdout_error.is_some();
-        if !cut_by_stdout {
-            stdout_error = output::say(&output::final_line(&summary, n, &self.dir)).err();
-        }
-
+        // What ended the run early, if a write did: the error, and when it came.
+        let stopped = match stats.ticks {
+            0 => "stopped the run before its first tick".to_string(),
+            t => format!(
+                "stopped the run after {}",
+                crate::output::counted(t, "tick")
+            ),
+        };
+        let record_in = format!(
+            ", its record is in {}",
+            uplan_compiler::error::path(&self.dir)
+        );
+        let failed = match (record_error, written, stdout_error) {
+            (Some(e), Ok(()), _) => Some(format!("{e}; {stopped}{record_in}")),
+            (Some(e), Err(s), _) => Some(format!("{e}; {stopped} (and {s}){record_in}")),
+            (None, Err(s), _) => Some(s),
+            (None, Ok(()), Some(e)) => Some(format!("{e}; {stopped}{record_in}")),
+            (None, Ok(()), None) => output::say(&output::final_line(&summary, n, &self.dir))
+                .err()
+                .map(|e| format!("{e}; at the end of the run{record_in}")),
+        };
         drop(world);
         net.close().await;
-        if let Some(e) = stdout_error {
-            let when = match (cut_by_stdout, stats.ticks) {
-                (false, _) => "at the end of the run".to_string(),
-                (true, 0) => "stopped the run before its first tick".to_string(),
-                (true, 1) => "stopped the run after 1 tick".to_string(),
-                (true, n) => format!("stopped the run after {n} ticks"),
-            };
-            return Err(format!(
-                "{e}; {when}, its record is in {}",
-                uplan_compiler::error::path(&self.dir)
-            ));
+        if let Some(e) = failed {
+            return Err(e);
         }
         Ok(match interrupted {
             Some(code) => ExitCode::from(code as u8),

@@ -78,7 +78,6 @@ fn config(base: Option<&Path>, port: u16, lease_ms: Option<u64>) -> Result<Confi
     Ok(c)
 }
 
-/// Open the router on `port`, or on a free port.
 /// The link lease the router and the agents run with, ms: `--lease-ms`, else the user's
 /// configuration file's, else Zenoh's default — as the router's configuration has it,
 /// so that `summary.json` says what the run used rather than what the default is.
@@ -90,6 +89,7 @@ pub fn lease_ms(base: Option<&Path>, lease_ms: Option<u64>) -> Result<u64, Strin
         .ok_or_else(|| "the Zenoh configuration has no link lease".to_string())
 }
 
+/// Open the router on `port`, or on a free port.
 pub async fn open(
     base: Option<&Path>,
     port: Option<u16>,
