@@ -164,7 +164,7 @@ pub struct SourceArgs {
     /// Dtrees to try; the smallest compiled DNNF is kept. With two or more agents, every
     /// other one is agent-aligned (all of them in a per-agent compile), and a try that makes
     /// 4 times the nodes of the cheapest is abandoned. 1 to 1000000 (default 4; a domain
-    /// only).
+    /// only, but for `stats --agents` of a plan file, which distributes its domain anew).
     #[arg(long, value_parser = between::<usize>(1, MAX_TRIES))]
     pub tries: Option<usize>,
     /// Keep the always-zero leaves (false actions, intermediate states; a domain only).

@@ -184,8 +184,11 @@ def main(endpoint):
                 break
             time.sleep(0.05)
         assert run.dropped_records >= 1, "no record dropped while no one read"
-        a, b = run.next_record(), run.next_record()
-        assert b["tick"] == a["tick"] + 1, (a["tick"], b["tick"])
+        # The two kept are the newest: the record after them is the next tick's. (Had
+        # the newest been dropped, the two kept would be old, and the next one far on.)
+        a, b, c = run.next_record(), run.next_record(), run.next_record()
+        assert b["tick"] == a["tick"] + 1 and c["tick"] == b["tick"] + 1, \
+            (a["tick"], b["tick"], c["tick"])
         found["dropped_records"] = run.dropped_records
     print(json.dumps(found))
 

@@ -522,11 +522,16 @@ fn stats_per_agent_of_a_plan_file_distributes_its_domain() {
     );
     // --tries shapes the parts, compiled anew, as it does for `launch` of a plan file
     // (it was refused here and taken there).
-    let from_domain = json(&[d, "-n", "2", "--seed", "3", "--tries", "1"]);
+    let one_try = json(&[d, "-n", "2", "--seed", "3", "--tries", "1"]);
     let from_file = json(&[unp, "--tries", "1"]);
     for key in ["agents", "total_nodes", "aligned", "table_entries_sent"] {
-        assert_eq!(from_file[key], from_domain[key], "--tries 1 {key}");
+        assert_eq!(from_file[key], one_try[key], "--tries 1 {key}");
     }
+    // And it is taken, not ignored: here one try finds larger parts than the default's.
+    assert_ne!(
+        one_try["total_nodes"], from_domain["total_nodes"],
+        "--tries 1 and the default give the same parts, so the check above shows nothing"
+    );
 }
 
 /// `uplan stats --agents` reports every agent's part, and the aligned dtree's DPOP tables

@@ -258,13 +258,26 @@ fn an_interrupt_leaves_accepted_changes_listed_in_the_summary() {
     l.stop_by_signal("-INT", 130, Duration::from_secs(30));
     let found = script.line(&l, Duration::from_secs(60));
     script.finish(&l, Duration::from_secs(10));
-    assert_eq!(found["pending_from"], from);
 
     let summary = l.summary();
     assert_eq!(summary["interrupted"], true);
+    // Recorded: the ticks before the one under way at the interrupt (from − 1), and
+    // perhaps that one; never the promised tick.
+    let ticks = summary["ticks"]
+        .as_u64()
+        .expect("summary.json counts the ticks");
     assert!(
-        summary["ticks"].as_u64() < Some(from + 1),
-        "the promised tick never ran"
+        (from - 1..=from).contains(&ticks),
+        "{ticks} ticks recorded; the promised tick {from} never ran"
+    );
+    // The client was told the end the summary records.
+    assert_eq!(
+        found["end"],
+        format!(
+            "run '{}' ended at tick {} (interrupted)",
+            summary["run"].as_str().unwrap(),
+            ticks - 1
+        )
     );
     assert_eq!(
         summary["client_unapplied"],
