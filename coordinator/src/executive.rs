@@ -57,7 +57,7 @@ pub struct RunArgs {
     #[arg(long, value_name = "V=C,...")]
     pub state: Option<String>,
     /// How many ticks to run, at least 1.
-    #[arg(long, default_value_t = 1000, value_parser = crate::between::<u64>(1, u64::MAX))]
+    #[arg(long, default_value_t = 1000, value_parser = crate::at_least::<u64>(1))]
     pub ticks: u64,
     /// Per tick, the probability that a variable gets a uniformly random value.
     #[arg(long, default_value_t = 0.0, value_name = "P")]

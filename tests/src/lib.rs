@@ -12,6 +12,14 @@ use uplan_compiler::distribute::PartDecision;
 use uplan_compiler::domain::{Domain, OpId};
 use uplan_compiler::parse::parse_domain;
 
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Take the CPU for one real-time run (a test binary's runs that time their ticks go one
+/// at a time); a failed run before us does not poison it.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The workspace root.
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

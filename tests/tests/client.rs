@@ -16,16 +16,9 @@ use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
-use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use uplan_tests::launch::Launch;
-use uplan_tests::{domain, python_env, root, Scratch};
-
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+use uplan_tests::{domain, python_env, root, serial, Scratch};
 
 const STATE: &str =
     "pos-r1=ridge,sample-r1=t,sent-r1=f,pos-r2=crater,sample-r2=t,sent-r2=f,channel=free";

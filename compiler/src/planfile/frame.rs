@@ -116,7 +116,17 @@ pub(crate) fn magic_prefix_len(f: &Format) -> usize {
 /// Do `bytes` begin as a file of format `f` does, map head and magic tag whole?
 pub(crate) fn begins_with_magic(bytes: &[u8], f: &Format) -> bool {
     let tag = magic_tag(f);
-    bytes.len() >= magic_prefix_len(f) && bytes[0] & 0xe0 == 0xa0 && bytes[1..=tag.len()] == tag[..]
+    bytes.len() > tag.len() && agrees_with_magic(bytes, &tag)
+}
+
+/// Do `bytes` agree with a map head and then `tag`, as far as they go (a file cut inside
+/// the tag agrees)?
+fn agrees_with_magic(bytes: &[u8], tag: &[u8]) -> bool {
+    let Some((head, after_head)) = bytes.split_first() else {
+        return false;
+    };
+    let common = after_head.len().min(tag.len());
+    head & 0xe0 == 0xa0 && after_head[..common] == tag[..common]
 }
 
 /// Check the frame of `bytes` and decode its map; the error says what is wrong.
@@ -126,14 +136,12 @@ pub(crate) fn open(bytes: &[u8], f: &Format) -> Result<Opened, String> {
         return Err(format!("empty file, not a uplan {what} file"));
     }
     let tag = magic_tag(f);
-    let after_head = &bytes[1..];
-    let common = after_head.len().min(tag.len());
-    if bytes[0] & 0xe0 != 0xa0 || after_head[..common] != tag[..common] {
+    if !agrees_with_magic(bytes, &tag) {
         return Err(format!(
             "not a uplan {what} file (it does not begin with the magic tag)"
         ));
     }
-    if after_head.len() <= tag.len() {
+    if bytes.len() <= 1 + tag.len() {
         return Err(truncated());
     }
     let body = bytes.len() - 4;

@@ -55,11 +55,12 @@ impl Kind {
     }
 }
 
-/// A change that arrived, and the query to answer when it was one.
+/// A change that arrived, and when it was a query, the query and the key to answer on:
+/// the run's own, whatever key the query asked for.
 pub struct Request {
     pub kind: Kind,
     pub payload: Vec<u8>,
-    pub query: Option<zenoh::query::Query>,
+    pub query: Option<(zenoh::query::Query, String)>,
 }
 
 /// A checked change, ready to apply at the start of a tick.
@@ -142,9 +143,9 @@ impl Inbox {
     /// Tell the client what became of `r`: a reply on the run's own key to a query; for
     /// a refused put, which has no one to tell, a line on stderr and an entry in the next
     /// record's `client_rejected` (or, when no record comes, in `summary.json`).
-    pub fn answer(&mut self, r: Request, run: &str, answer: Result<u64, String>) {
+    pub fn answer(&mut self, r: Request, answer: Result<u64, String>) {
         match r.query {
-            Some(q) => reply(q, uplan_agent::keys::client(run, r.kind.key()), answer),
+            Some((q, key)) => reply(q, key, answer),
             None => {
                 if let Err(e) = answer {
                     crate::sink::eprintln(format_args!("uplan: launch: refused a client's {e}"));
@@ -488,7 +489,7 @@ mod tests {
         assert_eq!(inbox.start_tick().len(), 2);
         let obs = put(Kind::Observation, r#"{"pos-r2": "base"}"#);
         assert_eq!(inbox.receive(&d, &obs, 3, None), Ok(3));
-        inbox.answer(put(Kind::Goal, "{}"), "r", Err("goal: refused".into()));
+        inbox.answer(put(Kind::Goal, "{}"), Err("goal: refused".into()));
         inbox.end(Some(1));
         let e = inbox.receive(&d, &obs, 3, None).unwrap_err();
         assert_eq!(
@@ -516,7 +517,7 @@ mod tests {
         // A recorded tick applied its changes and listed the refused puts.
         let mut inbox = Inbox::default();
         inbox.receive(&d, &goal, 0, Some(2)).unwrap();
-        inbox.answer(put(Kind::Goal, "{}"), "r", Err("goal: refused".into()));
+        inbox.answer(put(Kind::Goal, "{}"), Err("goal: refused".into()));
         inbox.start_tick();
         assert_eq!(inbox.rejected(), [("goal", "goal: refused".into())]);
         // A tick that is not in the record (it could not be written) leaves both.

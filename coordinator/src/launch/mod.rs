@@ -464,7 +464,7 @@ impl Ctx<'_> {
         };
         let mut world = World::new(
             dist,
-            run.to_string(),
+            run,
             q,
             a.ticks,
             a.tick_ms,
@@ -678,7 +678,7 @@ impl Ctx<'_> {
                             "{}: the run has not started: the agents are still joining; try again",
                             r.kind.key()
                         );
-                        inbox.answer(r, &self.run, Err(e));
+                        inbox.answer(r, Err(e));
                     }
                     Some(_) => {}
                     None => return Err("the event channel closed".into()),

@@ -223,7 +223,7 @@ impl Net {
         // the world, which checks them against the domain.
         for kind in [Kind::Goal, Kind::Observation] {
             let key = keys::client(run, kind.key());
-            let tx_q = tx.clone();
+            let (tx_q, reply_key) = (tx.clone(), key.clone());
             let queryable = session
                 .declare_queryable(&key)
                 .callback(move |q| {
@@ -231,7 +231,7 @@ impl Net {
                     let _ = tx_q.send(Event::Client(Request {
                         kind,
                         payload: payload.unwrap_or_default(),
-                        query: Some(q),
+                        query: Some((q, reply_key.clone())),
                     }));
                 })
                 .await

@@ -120,8 +120,6 @@ pub struct World<'a> {
     pub dist: &'a Distribution,
     /// Of the run id and the plan fingerprint: what every envelope of this run carries.
     tag: Tag,
-    /// The run id, for the client API's keys.
-    run: String,
     pub state: Vec<u16>,
     pub goal: Vec<Option<u16>>,
     pub tick_ms: u64,
@@ -157,7 +155,7 @@ impl<'a> World<'a> {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         dist: &'a Distribution,
-        run: String,
+        run: &str,
         query: Query,
         ticks: u64,
         tick_ms: u64,
@@ -170,8 +168,7 @@ impl<'a> World<'a> {
     ) -> World<'a> {
         let n = dist.parts.len();
         World {
-            tag: Tag::new(&run, &dist.fingerprint()),
-            run,
+            tag: Tag::new(run, &dist.fingerprint()),
             dist,
             state: query.state,
             goal: query.goal,
@@ -390,7 +387,7 @@ impl<'a> World<'a> {
         let answer = self
             .inbox
             .receive(&self.dist.plan.domain, &r, from, self.last_tick);
-        self.inbox.answer(r, &self.run, answer);
+        self.inbox.answer(r, answer);
     }
 
     /// Refuse every change still on its way (the run's loop has ended after recording

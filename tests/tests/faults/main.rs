@@ -23,16 +23,9 @@ mod scenarios;
 use scenarios::{by_name, run, Scenario, ALL};
 use serde_json::Value;
 use std::fmt::Write as _;
-use std::sync::{Mutex, MutexGuard};
 use uplan_tests::invariants::p50;
 use uplan_tests::root;
-
-static SERIAL: Mutex<()> = Mutex::new(());
-
-/// Take the CPU for one real-time run; a failed run before us does not poison it.
-pub fn serial() -> MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+pub use uplan_tests::serial;
 
 fn scenario(name: &str) {
     let _g = serial();
