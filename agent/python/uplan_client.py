@@ -262,11 +262,16 @@ class Client:
             self._arrived.notify_all()
 
     def _end_text(self) -> str:
-        end = self.ended or {}
+        """How the run ended, once it has (`ended` is set)."""
+        end = self.ended
         how = " (interrupted)" if end.get("interrupted") else ""
         if end.get("last_tick") is None:
             return f"run '{self.run}' ended before its first tick{how}"
         return f"run '{self.run}' ended at tick {end['last_tick']}{how}"
+
+    def _after_end(self, what: str) -> UplanError:
+        """The refusal of a change `what` sent after the run ended."""
+        return UplanError(f"{what}: {self._end_text()}; nothing applies after it")
 
     def next_record(self, timeout: Optional[float] = None) -> dict:
         """The next tick's record (state, goal, executed, plan, cost, decisions, ...),
@@ -298,7 +303,7 @@ class Client:
         key = self._key(what)
         if self.ended is not None:
             # No one takes changes any more; a put would vanish without a word.
-            raise UplanError(f"{what}: {self._end_text()}; nothing applies after it")
+            raise self._after_end(what)
         try:
             payload = json.dumps(assignment)
         except (TypeError, ValueError) as e:
@@ -312,13 +317,13 @@ class Client:
         # The run answers on its own key, or with an error reply (which has none). Anything
         # else answering is not the run; and when two answer, nothing tells which is, so
         # neither is believed.
-        answers, zenoh_errors = [], []
+        answers, zenoh_errors = [], []  # answers: (sample, None) or (None, the run's error)
         for reply in self._get(key, payload):
             if reply.ok is not None:
                 if str(reply.ok.key_expr) == key:
-                    answers.append(reply)
-            elif _run_error(reply.err.payload) is not None:
-                answers.append(reply)
+                    answers.append((reply.ok, None))
+            elif (error := _run_error(reply.err.payload)) is not None:
+                answers.append((None, error))
             else:
                 zenoh_errors.append(_payload_text(reply.err.payload))
         if len(answers) > 1:
@@ -330,7 +335,7 @@ class Client:
         if not answers:
             if self.ended is not None:
                 # The run stopped taking changes as it ended, just before this one came.
-                raise UplanError(f"{what}: {self._end_text()}; nothing applies after it")
+                raise self._after_end(what)
             if zenoh_errors:
                 raise UplanError(
                     f"no answer from run '{self.run}' to the {what} within {self.timeout} s: "
@@ -342,16 +347,16 @@ class Client:
                 "router's access control denies this user the query (docs/python.md, "
                 "Who may steer)"
             )
-        reply = answers[0]
-        if reply.err is not None:
-            raise UplanError(_run_error(reply.err.payload))
+        ok, error = answers[0]
+        if error is not None:
+            raise UplanError(error)
         try:
-            return int(json.loads(reply.ok.payload.to_bytes())["applies_from_tick"])
+            return int(json.loads(ok.payload.to_bytes())["applies_from_tick"])
         except (ValueError, KeyError, TypeError):
             raise UplanError(
                 f"run '{self.run}' answered the {what} with something else than "
                 f"{{\"status\": \"ok\", \"applies_from_tick\": T}}: "
-                f"{_payload_text(reply.ok.payload)}"
+                f"{_payload_text(ok.payload)}"
             ) from None
 
     def set_goal(self, goal: dict, ack: bool = True) -> Optional[int]:
