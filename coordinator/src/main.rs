@@ -189,10 +189,7 @@ fn main() -> ExitCode {
         // No colour codes where standard error is a file.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let parsed = negative_numbers_as_values(Cli::command())
-        .try_get_matches()
-        .and_then(|m| Cli::from_arg_matches(&m));
-    let cli = match parsed {
+    let cli = match parse_cli(std::env::args_os()) {
         Ok(cli) => cli,
         Err(e) => return clap_exit(&e),
     };
@@ -211,6 +208,18 @@ fn main() -> ExitCode {
             }
         }
     }
+}
+
+/// The command line `args` (the program's name first) as uplan reads it: what `main`
+/// runs, and what the tests check the examples against.
+fn parse_cli<I, T>(args: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    negative_numbers_as_values(Cli::command())
+        .try_get_matches_from(args)
+        .and_then(|m| Cli::from_arg_matches(&m))
 }
 
 /// Let every option's value be a negative number, here and in every subcommand, so that
@@ -562,14 +571,24 @@ mod tests {
     }
 
     /// The command lines of a Markdown page's `sh` and `console` blocks (in a console
-    /// block, the lines after `$ ` and their continuations; the rest is output).
+    /// block, the lines after `$ ` and their continuations; the rest is output). Other
+    /// blocks (`text`, `lisp`, ...) hold no commands.
     fn page_command_lines(page: &str) -> String {
+        // Outside a block: None; inside one, whether it is a console block, or None for
+        // a block of another kind.
         let (mut lines, mut block, mut continued) = (String::new(), None, false);
         for l in page.lines() {
             match (block, l.strip_prefix("```")) {
-                (None, Some(kind)) => block = Some(kind == "console"),
+                (None, Some(kind)) => {
+                    block = Some(match kind.trim() {
+                        "console" => Some(true),
+                        "sh" => Some(false),
+                        _ => None,
+                    })
+                }
                 (Some(_), Some(_)) => block = None,
-                (Some(console), None) => {
+                (Some(None), None) => {}
+                (Some(Some(console)), None) => {
                     let command = match l.strip_prefix("$ ") {
                         Some(c) if console => Some(c),
                         _ if continued || !console => Some(l),
@@ -604,10 +623,7 @@ mod tests {
     /// `args` parses as uplan's command line, and every bundled domain it names exists;
     /// `whose` says where the example is shown.
     fn check_example(whose: &str, args: &[String]) {
-        let parsed = negative_numbers_as_values(Cli::command())
-            .try_get_matches_from(args)
-            .and_then(|m| Cli::from_arg_matches(&m));
-        if let Err(e) = parsed {
+        if let Err(e) = parse_cli(args) {
             panic!("{whose} {args:?}: {e}");
         }
         for file in args.iter().filter(|a| a.starts_with("domains/")) {
@@ -660,7 +676,8 @@ mod tests {
             ]
         );
         let page = "text\n```console\n$ uplan a \\\n  --b\noutput\n```\n\
-                    ```sh\n# c\ncargo build && target/release/uplan c\n```\n$ uplan d\n";
+                    ```sh\n# c\ncargo build && target/release/uplan c\n```\n$ uplan d\n\
+                    ```text\nuplan: an error\n```\n";
         assert_eq!(
             example_commands(&page_command_lines(page)),
             [vec!["uplan", "a", "--b"], vec!["uplan", "c"]]
