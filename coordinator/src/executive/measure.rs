@@ -224,19 +224,20 @@ pub fn covered(plan: &UniversalPlan, goals: &[Vec<Option<ValueId>>]) -> Result<V
     Ok(out)
 }
 
-/// The goals of `goals_text` and the number of complete states of `domain`, or why it
-/// cannot be measured. `coverage` asks this of every domain before it measures any.
-fn prepare(
-    file: &str,
-    domain: &Domain,
-    goals_text: &str,
-    args: &CoverageArgs,
-) -> Result<(Vec<Vec<Option<ValueId>>>, u64)> {
-    super::check_probability(args.disturb)?;
+/// A domain checked for measuring: the goals of its `--goals` text and the number of its
+/// complete states.
+pub struct Prepared {
+    goals: Vec<Vec<Option<ValueId>>>,
+    states: u64,
+}
+
+/// `domain` (read from `file`) with its goals, or why it cannot be measured. `coverage`
+/// asks this of every domain before it measures any.
+fn prepare(file: &str, domain: &Domain, goals_text: &str) -> Result<Prepared> {
     let goals =
         parse_goals(domain, goals_text).map_err(|e| Error::Query(format!("{file}: {e}")))?;
     let states = countable_states(domain)?;
-    Ok((goals, states))
+    Ok(Prepared { goals, states })
 }
 
 /// Measure one domain for n = 1..=max_n, or until saturation is proven (module docs): at
@@ -246,9 +247,9 @@ pub fn measure(
     name: &str,
     domain: &Domain,
     goals_text: &str,
+    Prepared { goals, states }: Prepared,
     args: &CoverageArgs,
 ) -> Result<Series> {
-    let (goals, states) = prepare(file, domain, goals_text, args)?;
     let opts = CompileOptions {
         tries: args.tries,
         seed: args.seed,
@@ -381,6 +382,7 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
     if args.max_n == 0 {
         return Err(Error::Invalid("--max-n must be at least 1".into()));
     }
+    super::check_probability(args.disturb)?;
     crate::sink::refuse_non_directory("--out", &args.out)?;
     let jobs = jobs(args)?;
     let md = args.out.join("coverage.md");
@@ -399,17 +401,20 @@ pub fn coverage(args: &CoverageArgs) -> Result<ExitCode> {
         .iter()
         .map(|(path, ..)| read_domain(path))
         .collect::<Result<_>>()?;
-    for ((path, _, goals), domain) in jobs.iter().zip(&domains) {
-        prepare(&path.display().to_string(), domain, goals, args)?;
-    }
+    let prepared: Vec<Prepared> = jobs
+        .iter()
+        .zip(&domains)
+        .map(|((path, _, goals), domain)| prepare(&path.display().to_string(), domain, goals))
+        .collect::<Result<_>>()?;
     crate::sink::make_directories("--out", &args.out, &["img"])?;
     let mut series = Vec::new();
-    for ((path, name, goals), domain) in jobs.iter().zip(&domains) {
+    for (((path, name, goals), domain), p) in jobs.iter().zip(&domains).zip(prepared) {
         series.push(measure(
             &path.display().to_string(),
             name,
             domain,
             goals,
+            p,
             args,
         )?);
     }
@@ -465,6 +470,17 @@ mod tests {
         .unwrap()
     }
 
+    /// `measure`, prepared as `coverage` prepares it.
+    fn measured(
+        file: &str,
+        name: &str,
+        d: &Domain,
+        goals: &str,
+        a: &CoverageArgs,
+    ) -> Result<Series> {
+        measure(file, name, d, goals, prepare(file, d, goals)?, a)
+    }
+
     fn percent(s: &Series) -> Vec<f64> {
         s.rows.iter().map(|r| r.coverage(s.states)).collect()
     }
@@ -473,14 +489,14 @@ mod tests {
     fn the_paper_domain_is_covered_at_n_1() {
         // at=b holds already, or do[a->b] reaches it: both states, one level.
         let d = bundled("paper.dom");
-        let s = measure("paper.dom", "paper", &d, "at=b", &args(2)).unwrap();
+        let s = measured("paper.dom", "paper", &d, "at=b", &args(2)).unwrap();
         assert_eq!(s.states, 2);
         assert_eq!(s.rows[0].covered, vec![2]);
         // A universal plan at n = 1, so the measurement stops there.
         assert_eq!(percent(&s), vec![100.0]);
         assert_eq!(s.saturation(), Some(1));
         // Both goals at once, averaged.
-        let s = measure("paper.dom", "paper", &d, "at=a;at=b", &args(1)).unwrap();
+        let s = measured("paper.dom", "paper", &d, "at=a;at=b", &args(1)).unwrap();
         assert_eq!(percent(&s), vec![100.0]);
     }
 
@@ -488,7 +504,7 @@ mod tests {
     fn a_one_way_domain_is_never_fully_covered() {
         // From x=b nothing leads back to x=a: half the states, whatever n.
         let d = parse_domain("t", "(make-op :name go :prec (x=a) :post (x=b))").unwrap();
-        let s = measure("t", "t", &d, "x=a", &args(3)).unwrap();
+        let s = measured("t", "t", &d, "x=a", &args(3)).unwrap();
         // n = 2 covers no more than n = 1, so nothing larger does either: stop.
         assert_eq!(percent(&s), vec![50.0, 50.0]);
         assert_eq!(s.saturation(), Some(1));
@@ -504,11 +520,11 @@ mod tests {
              (make-op :name cd :prec (x=c) :post (x=d))",
         )
         .unwrap();
-        let s = measure("t", "t", &d, "x=d", &args(4)).unwrap();
+        let s = measured("t", "t", &d, "x=d", &args(4)).unwrap();
         assert_eq!(percent(&s), vec![50.0, 75.0, 100.0]);
         assert_eq!(s.saturation(), Some(3));
         // Not seen when the run stops before the fixpoint shows.
-        let s = measure("t", "t", &d, "x=d", &args(2)).unwrap();
+        let s = measured("t", "t", &d, "x=d", &args(2)).unwrap();
         assert_eq!(s.saturation(), None);
     }
 
@@ -520,7 +536,7 @@ mod tests {
         // or low battery nothing helps (only driving home charges, and driving out needs a
         // full battery): those 4 states are dead ends, so M = 2.
         let d = bundled("robot.dom");
-        let s = measure("robot.dom", "Robot", &d, "loc=dock,battery=full", &args(5)).unwrap();
+        let s = measured("robot.dom", "Robot", &d, "loc=dock,battery=full", &args(5)).unwrap();
         assert_eq!(s.states, 12);
         let covered: Vec<u64> = s.rows.iter().map(|r| r.covered[0]).collect();
         assert_eq!(covered, vec![5, 8, 8]);
@@ -574,7 +590,7 @@ mod tests {
         let d = bundled("paper.dom");
         let mut a = args(2);
         a.out = dir.clone();
-        let s = vec![measure("paper.dom", "Paper", &d, "at=b;at=a", &a).unwrap()];
+        let s = vec![measured("paper.dom", "Paper", &d, "at=b;at=a", &a).unwrap()];
         let md = markdown(&a, &s);
         assert!(md.contains("Saturates at **M = 1**"), "{md}");
         assert!(md.contains("| 1 | "));
