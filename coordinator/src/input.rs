@@ -124,13 +124,14 @@ pub fn compile_options(a: &SourceArgs) -> CompileOptions {
 }
 
 /// The compile options given with a plan file: they would change nothing, since it is
-/// compiled already, so they are refused rather than ignored.
-fn refuse_compile_options(a: &SourceArgs) -> Result<()> {
+/// compiled already, so they are refused rather than ignored. `--tries` is not refused
+/// where the plan's parts are compiled anew (`tries_apply`).
+fn refuse_compile_options(a: &SourceArgs, tries_apply: bool) -> Result<()> {
     refuse_given(
         a,
         &[
             ("--seed", a.seed.is_some()),
-            ("--tries", a.tries.is_some()),
+            ("--tries", a.tries.is_some() && !tries_apply),
             ("--keep-zero-leaves", a.keep_zero_leaves),
         ],
     )
@@ -213,7 +214,7 @@ fn open_at(path: &Path, levels: Option<u32>, semantics: Option<Semantics>) -> Re
 fn open(a: &SourceArgs) -> Result<Opened> {
     let sem = semantics(&a.semantics)?;
     if kind(&a.input) == Source::PlanFile {
-        refuse_compile_options(a)?;
+        refuse_compile_options(a, false)?;
     }
     open_at(&a.input, a.levels, sem)
 }
@@ -255,13 +256,7 @@ pub fn to_distribute(
 /// anew and of which the file records nothing, as it does for `launch`.
 pub fn recompile_source(a: &SourceArgs) -> Result<(Domain, u32, Semantics, CompileOptions)> {
     if kind(&a.input) == Source::PlanFile {
-        refuse_given(
-            a,
-            &[
-                ("--seed", a.seed.is_some()),
-                ("--keep-zero-leaves", a.keep_zero_leaves),
-            ],
-        )?;
+        refuse_compile_options(a, true)?;
     }
     let sem = semantics(&a.semantics)?;
     to_distribute(
