@@ -72,7 +72,7 @@ pub fn agent_stats(
 pub fn agent_stats_text(v: &Value) -> String {
     let mut s = format!(
         "{}, agent tree depth {}\n{:<12} {:<12} {:>7} {:>7} {:>9} {:>9} {:>8}\n",
-        crate::output::counted(v["agents"].as_u64().unwrap_or(0), "agent"),
+        crate::output::counted_at(v, "agents", "agent"),
         v["agent_tree_depth"],
         "agent",
         "parent",

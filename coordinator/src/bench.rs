@@ -41,7 +41,7 @@ pub enum BenchCommand {
         #[command(flatten)]
         source: SourceArgs,
         /// How many random queries (1 to 1000000).
-        #[arg(long = "queries", default_value_t = 200, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
+        #[arg(long = "queries", default_value_t = QUERIES, value_parser = crate::between::<usize>(1, crate::MAX_QUERIES))]
         count: usize,
         /// Seed of the random queries.
         #[arg(long, default_value_t = 1)]

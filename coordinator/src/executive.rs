@@ -28,7 +28,7 @@ mod report;
 pub use measure::{coverage, CoverageArgs};
 
 use crate::input::load;
-use crate::output::counted;
+use crate::output::counted_at;
 use crate::SourceArgs;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -438,7 +438,7 @@ fn summary_text(r: &Value) -> String {
         s.push_str("note: a debug build; time with cargo run --release\n");
     }
     if r["interrupted"] == true {
-        let ticks = counted(r["ticks"].as_u64().unwrap_or(0), "tick");
+        let ticks = counted_at(r, "ticks", "tick");
         let _ = writeln!(s, "interrupted: stopped after {ticks}");
     }
     let f = |k: &str| r[k].as_f64().unwrap_or(0.0);
@@ -448,8 +448,8 @@ fn summary_text(r: &Value) -> String {
         r["domain"].as_str().unwrap_or("-"),
         r["levels"],
         r["semantics"].as_str().unwrap_or(""),
-        counted(r["edges"].as_u64().unwrap_or(0), "edge"),
-        counted(r["ticks"].as_u64().unwrap_or(0), "tick"),
+        counted_at(r, "edges", "edge"),
+        counted_at(r, "ticks", "tick"),
         r["disturb"],
         r["disturb_seed"]
     );
@@ -460,7 +460,7 @@ fn summary_text(r: &Value) -> String {
             "  goal {}: {}  — achieved {}",
             i + 1,
             g["goal"].as_str().unwrap_or(""),
-            counted(g["achieved"].as_u64().unwrap_or(0), "time")
+            counted_at(g, "achieved", "time")
         );
     }
     let _ = match r["ticks_per_goal"].as_f64() {
@@ -476,8 +476,8 @@ fn summary_text(r: &Value) -> String {
         "  failure signals: {} ({:.1} per 1000 ticks); {}; {}",
         r["failures"],
         f("failures_per_1000_ticks"),
-        counted(r["actions"].as_u64().unwrap_or(0), "action"),
-        counted(r["disturbances"].as_u64().unwrap_or(0), "disturbed value")
+        counted_at(r, "actions", "action"),
+        counted_at(r, "disturbances", "disturbed value")
     );
     let _ = writeln!(
         s,

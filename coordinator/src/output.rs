@@ -47,6 +47,11 @@ pub fn counted(n: impl Into<u64>, noun: &str) -> String {
     }
 }
 
+/// [`counted`] of the count at `key` of a JSON report (0 where it has none).
+pub fn counted_at(report: &Value, key: &str, noun: &str) -> String {
+    counted(report[key].as_u64().unwrap_or(0), noun)
+}
+
 pub fn answer_text(plan: &UniversalPlan, a: &Answer) -> String {
     let levels = counted(plan.levels(), "level");
     match a {

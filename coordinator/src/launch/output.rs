@@ -496,12 +496,12 @@ pub fn final_line(s: &Value, agents: usize, dir: &Path) -> String {
             g("plan_mismatches")
         ),
     };
-    let counted = crate::output::counted;
+    use crate::output::{counted, counted_at};
     format!(
         "{}: {} x {}: {} coordinated, {} fallback, {} down, {} missing, {} unsafe{mismatches}; {reached}; \
          decision latency p50 {} µs, p99 {} µs; {} messages, {} bytes; wrote {}",
         if s["interrupted"].as_bool() == Some(true) { "interrupted" } else { "done" },
-        counted(s["ticks"].as_u64().unwrap_or(0), "tick"),
+        counted_at(s, "ticks", "tick"),
         counted(agents as u64, "agent"),
         g("coordinated"),
         g("fallback"),
