@@ -78,14 +78,10 @@ fn earlier_record(dir: &Path) -> Result<Vec<PathBuf>> {
 /// and make the subdirectories. Called before anything of the run is written.
 pub fn prepare(a: &LaunchArgs, dir: &Path, agents: &[usize]) -> Result<()> {
     let earlier = earlier_record(dir)?;
-    let mut files = run_files(dir, agents);
-    for f in &earlier {
-        if !files.contains(f) {
-            files.push(f.clone());
-        }
-    }
-    refuse_inputs_among(a, &files)?;
-    refuse_directories_among(dir, &run_files(dir, agents))?;
+    let ours = run_files(dir, agents);
+    let theirs = earlier.iter().filter(|f| !ours.contains(f)).cloned();
+    refuse_inputs_among(a, &ours.iter().cloned().chain(theirs).collect::<Vec<_>>())?;
+    refuse_directories_among(dir, &ours)?;
     for f in &earlier {
         match std::fs::remove_file(f) {
             Ok(()) => {}
